@@ -1,0 +1,64 @@
+"""The contract between the control core and whatever feeds it (service, in-process loop)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+NAN = math.nan
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One validated sample of the vehicle's vertical-plane state, handed to a controller.
+
+    ``elevator_applied_rad`` is the stern-plane angle actually applied over the last
+    period (servo feedback where the vehicle reports it, else the last command after
+    clamping): the identifier must regress on what the plant received.
+    """
+
+    depth_m: float
+    pitch_rad: float
+    pitch_rate_radps: float
+    elevator_applied_rad: float
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class ControlStatus:
+    """Snapshot of a controller's internals after a step, for logs, records and telemetry.
+
+    Fields that do not apply to a controller are NaN (or False).
+    """
+
+    controller: str
+    elevator_cmd_rad: float
+    ref_depth_m: float = NAN
+    ref_pitch_rad: float = NAN
+    ref_pitch_rate_radps: float = NAN
+    s: float = NAN
+    a1: float = NAN
+    a2: float = NAN
+    b: float = NAN
+    pred_error: float = NAN
+    integral: float = NAN
+    saturated: bool = False
+    switching_saturated: bool = False
+    estimator_frozen: bool = False
+    fallback: bool = False
+
+
+class Controller(Protocol):
+    """A depth controller: pure, stepped once per tick by its runner."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget all internal state (integrators, estimates, reference) as at start."""
+
+    def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
+        """Elevator command (rad, clamped, always finite) for this tick."""
+
+    def status(self) -> ControlStatus:
+        """Internals after the last step."""

@@ -1,0 +1,1 @@
+"""Software-in-the-loop REMUS 100 vertical-plane vehicle that speaks ArduSub's MAVLink."""
