@@ -1,0 +1,52 @@
+# REMUS 100 vertical-plane SITL vehicle. Coefficients: Prestero (2001), "Verification of a
+# six-degree of freedom simulation model for the REMUS autonomous underwater vehicle",
+# MIT/WHOI thesis, as tabulated in DESIGN.md section 5. Units are in the key names; "per rad"
+# is spelled "per_radian" (a key ending in _rad could be written _deg and would be converted
+# the wrong way for a per-radian coefficient). Angles ending in _rad may be written _deg.
+# Sign conventions: NED body frame, w and z down +, q and theta nose-up +, a positive stern
+# plane gives a nose-down moment (m_uu_delta < 0). The equations: docs/sitl-model.md.
+
+plant:
+  # rigid body and hydrostatics, origin at the centre of buoyancy
+  mass_kg: 30.48
+  weight_n: 299.0
+  buoyancy_n: 301.0            # Prestero measured 306 N; trimmed to +2 N net buoyant
+  zg_m: 0.0196
+  iyy_kg_m2: 3.45
+  # added mass
+  z_wdot_kg: -35.5
+  z_qdot_kg_m_per_radian: -1.93
+  m_wdot_kg_m: -1.93
+  m_qdot_kg_m2_per_radian: -4.88
+  # lift and fin terms
+  z_uw_kg_per_m: -28.6
+  z_uq_kg_per_radian: -5.22
+  m_uw_kg: 24.0
+  m_uq_kg_m_per_radian: -2.00
+  z_uu_delta_kg_per_m_radian: -9.64
+  m_uu_delta_kg_per_radian: -6.15
+  # quadratic cross-flow drag
+  z_ww_kg_per_m: -131.0
+  m_ww_kg: 3.18
+  m_qq_kg_m2_per_radian2: -188.0
+  # speed loop, stern plane, integration
+  speed_mps: 1.5
+  speed_reference: water       # water: u through water = u0; ground: u0 - horizontal current
+  fin_tau_s: 0.1
+  fin_limit_deg: 20.0
+  physics_hz: 200.0
+  # initial state (a scenario's `initial:` overrides)
+  initial_depth_m: 0.0
+  initial_pitch_deg: 0.0
+  initial_heave_mps: 0.0
+  initial_pitch_rate_radps: 0.0
+
+sensors:
+  depth_noise_m: 0.02          # ArduSub SITL
+  pitch_noise_deg: 0.1
+  pitch_rate_noise_degps: 0.3
+  depth_bias_m: 0.0
+  pitch_bias_deg: 0.0
+  pitch_rate_bias_degps: 0.0
+  surface_pa: 101325.0
+  spec_grav: 1.0               # ArduSub BARO_SPEC_GRAV default (fresh water)

@@ -1,0 +1,238 @@
+"""Scenario files: duration, initial conditions and timed events, loaded into frozen objects.
+
+A scenario is YAML::
+
+    name: paper
+    duration_s: 50
+    noise: true
+    initial: {depth_m: 0, pitch_deg: 0, speed_mps: 1.5}
+    events:
+      - {time_s: 0, kind: depth_target, depth_m: 10}
+      - {time_s: 25, kind: scale_coefficients, factor: 1.25}
+
+Every event is checked against the declaration of its kind (:data:`EVENT_KINDS`),
+with the same rules as every other config file (autopilot.settings): unknown keys,
+wrong types and out-of-range values are all reported at once, each naming the
+file, the key (``events[2].depth_m``) and the bound. An event later than
+``duration_s`` is an error too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from autopilot.settings import ConfigError, Problem, build, param, section
+from sitl.sensors import SENSOR_CHOICES
+
+_DEG = math.pi / 180.0
+MAX_TIME_S = 7 * 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class Event:
+    """One timed scenario event: ``params`` holds the kind's declared fields (units in names)."""
+
+    time_s: float
+    kind: str
+    params: Mapping[str, Any]
+
+
+# --- per-kind declarations (time_s is common to all) -------------------------------------
+
+
+def _time() -> Any:
+    return param(0.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="when the event fires")
+
+
+@dataclass(frozen=True)
+class DepthTarget:
+    """A ground station sends a new depth target (the endpoint forwards it to the service)."""
+
+    time_s: float = _time()
+    depth_m: float = param(0.0, lo=0.0, hi=6000.0, unit="m", doc="target depth, down +")
+
+
+@dataclass(frozen=True)
+class ScaleCoefficients:
+    """Every hydrodynamic coefficient becomes ``factor`` times its nominal value."""
+
+    time_s: float = _time()
+    factor: float = param(1.0, lo=0.1, hi=10.0, unit="1", doc="absolute, relative to nominal")
+    added_mass: bool = param(True, doc="scale the added-mass coefficients too")
+
+
+@dataclass(frozen=True)
+class DisplaceDepth:
+    """The vehicle is moved instantly in depth (the paper's sudden variation)."""
+
+    time_s: float = _time()
+    delta_m: float = param(0.0, lo=-100.0, hi=100.0, unit="m", doc="added to depth, down +")
+
+
+@dataclass(frozen=True)
+class SetSpeed:
+    """The speed loop holds a new surge speed from now on (a step)."""
+
+    time_s: float = _time()
+    speed_mps: float = param(1.5, lo=0.0, hi=5.0, unit="m/s", doc="new surge speed")
+
+
+@dataclass(frozen=True)
+class Current:
+    """A uniform constant current from now on (both components replaced)."""
+
+    time_s: float = _time()
+    vertical_mps: float = param(0.0, lo=-2.0, hi=2.0, unit="m/s", doc="earth frame, down +")
+    horizontal_mps: float = param(0.0, lo=-3.0, hi=3.0, unit="m/s", doc="along track, + ahead")
+
+
+@dataclass(frozen=True)
+class Buoyancy:
+    """The net buoyancy B - W changes (payload dropped, ballast, density change)."""
+
+    time_s: float = _time()
+    net_buoyancy_n: float = param(0.0, lo=-100.0, hi=100.0, unit="N", doc="B - W, + rises")
+
+
+@dataclass(frozen=True)
+class SensorWindow:
+    """A sensor group drops out (reports nothing) or freezes (repeats) for a while."""
+
+    time_s: float = _time()
+    sensor: str = param("depth", choices=SENSOR_CHOICES, doc="depth | attitude | all")
+    duration_s: float = param(1.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="window length")
+
+
+@dataclass(frozen=True)
+class SensorGlitch:
+    """One sample of a sensor group is offset by ``magnitude`` (a spike)."""
+
+    time_s: float = _time()
+    sensor: str = param("depth", choices=SENSOR_CHOICES, doc="depth | attitude | all")
+    magnitude: float = param(
+        1.0, lo=-1000.0, hi=1000.0, unit="m or rad", doc="m for depth, rad (rad/s) for attitude"
+    )
+
+
+@dataclass(frozen=True)
+class LinkLoss:
+    """The MAVLink link is down: the SITL neither sends nor reads for a while."""
+
+    time_s: float = _time()
+    duration_s: float = param(1.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="outage length")
+
+
+EVENT_KINDS: dict[str, type] = {
+    "depth_target": DepthTarget,
+    "scale_coefficients": ScaleCoefficients,
+    "displace_depth": DisplaceDepth,
+    "set_speed": SetSpeed,
+    "current": Current,
+    "buoyancy": Buoyancy,
+    "sensor_dropout": SensorWindow,
+    "sensor_freeze": SensorWindow,
+    "sensor_glitch": SensorGlitch,
+    "link_loss": LinkLoss,
+}
+
+
+@dataclass(frozen=True)
+class InitialConditions:
+    """Initial state; a null (absent) entry keeps the vehicle file's value."""
+
+    depth_m: float | None = param(None, lo=-5.0, hi=6000.0, unit="m", doc="depth, down +")
+    pitch_rad: float | None = param(
+        None, lo=-80.0 * _DEG, hi=80.0 * _DEG, unit="rad", doc="pitch, nose-up +"
+    )
+    heave_mps: float | None = param(None, lo=-5.0, hi=5.0, unit="m/s", doc="heave w, down +")
+    pitch_rate_radps: float | None = param(None, lo=-5.0, hi=5.0, unit="rad/s", doc="q")
+    speed_mps: float | None = param(None, lo=0.0, hi=5.0, unit="m/s", doc="surge speed u0")
+    fin_rad: float | None = param(
+        None, lo=-45.0 * _DEG, hi=45.0 * _DEG, unit="rad", doc="stern plane and its command"
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario. ``events`` are sorted by time (file order kept for equal times)."""
+
+    name: str = param("", doc="short name for records and plots")
+    description: str = param("", doc="what the scenario shows")
+    duration_s: float = param(60.0, lo=0.05, hi=MAX_TIME_S, unit="s", doc="run length")
+    noise: bool = param(True, doc="sensor noise on (biases always apply)")
+    initial: InitialConditions = section(InitialConditions, "initial state")
+    events: tuple[Event, ...] = dataclasses.field(default=(), metadata={"doc": "timed events"})
+
+
+def _event(raw: Any, index: int, source: str) -> tuple[Event | None, list[Problem]]:
+    key = f"events[{index}]"
+    if not isinstance(raw, Mapping):
+        return None, [Problem(source, key, f"expected a mapping, got {raw!r}")]
+    kind = raw.get("kind")
+    if kind is None:
+        return None, [Problem(source, f"{key}.kind", "a value is required")]
+    if kind not in EVENT_KINDS:
+        msg = f"{kind!r} is not one of {', '.join(EVENT_KINDS)}"
+        return None, [Problem(source, f"{key}.kind", msg)]
+    if "time_s" not in raw:
+        return None, [Problem(source, f"{key}.time_s", "a value is required")]
+    body = {k: v for k, v in raw.items() if k != "kind"}
+    try:
+        obj = build(EVENT_KINDS[kind], body, source, prefix=f"{key}.")
+    except ConfigError as exc:
+        return None, exc.problems
+    params = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.name != "time_s"}
+    return Event(time_s=obj.time_s, kind=kind, params=params), []
+
+
+def scenario_from_mapping(data: Mapping[str, Any] | None, source: str) -> Scenario:
+    """Build a :class:`Scenario` from parsed YAML, or raise one ConfigError listing every fault."""
+    data = {} if data is None else data
+    if not isinstance(data, Mapping):
+        raise ConfigError([Problem(source, "<top>", "expected a mapping")])
+    problems: list[Problem] = []
+    head = {k: v for k, v in data.items() if k != "events"}
+    scenario: Scenario | None = None
+    try:
+        scenario = build(Scenario, head, source)
+    except ConfigError as exc:
+        problems.extend(exc.problems)
+    raw_events = data.get("events") or []
+    events: list[Event] = []
+    if not isinstance(raw_events, list):
+        problems.append(Problem(source, "events", "expected a list of events"))
+        raw_events = []
+    for i, raw in enumerate(raw_events):
+        ev, errs = _event(raw, i, source)
+        problems.extend(errs)
+        if ev is None:
+            continue
+        if scenario is not None and ev.time_s > scenario.duration_s:
+            msg = f"{ev.time_s:g} is above the maximum {scenario.duration_s:g} (duration_s)"
+            problems.append(Problem(source, f"events[{i}].time_s", msg))
+        events.append(ev)
+    if problems or scenario is None:
+        raise ConfigError(problems)
+    events.sort(key=lambda e: e.time_s)  # stable: file order for equal times
+    return dataclasses.replace(scenario, events=tuple(events))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario YAML file (errors name the file, the key and the bound)."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError([Problem(source, "<file>", f"cannot read: {exc.strerror}")]) from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError([Problem(source, "<file>", f"not valid YAML: {exc}")]) from exc
+    return scenario_from_mapping(data, source)
