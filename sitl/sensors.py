@@ -24,6 +24,7 @@ from sitl.vehicle_config import SensorConfig
 
 GROUPS: tuple[str, ...] = ("depth", "attitude")
 SENSOR_CHOICES: tuple[str, ...] = ("depth", "attitude", "all")
+_TIME_EPS_S = 1e-9  # the simulation's physics grid times are products k*dt
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,6 +53,11 @@ def groups_of(sensor: str) -> tuple[str, ...]:
     return (sensor,)
 
 
+def _inside(windows: list[tuple[float, float]], time_s: float) -> bool:
+    """True if ``time_s`` is in one of the [start, end) windows (to float grid tolerance)."""
+    return any(start - _TIME_EPS_S <= time_s < end - _TIME_EPS_S for start, end in windows)
+
+
 class Sensors:
     """Seeded sensor models with dropout, freeze and glitch windows."""
 
@@ -60,8 +66,8 @@ class Sensors:
         self.noise = noise
         self._rng = random.Random(seed)
         self._pa_per_m = PA_PER_M_FRESH_WATER * cfg.spec_grav
-        self._dropout_until: dict[str, float] = {g: -1.0 for g in GROUPS}
-        self._freeze_until: dict[str, float] = {g: -1.0 for g in GROUPS}
+        self._dropouts: dict[str, list[tuple[float, float]]] = {g: [] for g in GROUPS}
+        self._freezes: dict[str, list[tuple[float, float]]] = {g: [] for g in GROUPS}
         self._glitch: dict[str, float] = {g: 0.0 for g in GROUPS}
         self._last: dict[str, tuple[float | None, ...]] = {
             "depth": (None,),
@@ -73,12 +79,12 @@ class Sensors:
     def dropout(self, sensor: str, start_s: float, duration_s: float) -> None:
         """Report ``None`` for ``sensor`` during [start, start + duration)."""
         for g in groups_of(sensor):
-            self._dropout_until[g] = max(self._dropout_until[g], start_s + duration_s)
+            self._dropouts[g].append((start_s, start_s + duration_s))
 
     def freeze(self, sensor: str, start_s: float, duration_s: float) -> None:
         """Repeat the last reported value of ``sensor`` during [start, start + duration)."""
         for g in groups_of(sensor):
-            self._freeze_until[g] = max(self._freeze_until[g], start_s + duration_s)
+            self._freezes[g].append((start_s, start_s + duration_s))
 
     def glitch(self, sensor: str, magnitude: float) -> None:
         """Offset the next sample of ``sensor`` by ``magnitude`` (once)."""
@@ -87,7 +93,11 @@ class Sensors:
 
     def dropped(self, group: str, time_s: float) -> bool:
         """True while ``group`` is in a dropout window."""
-        return time_s < self._dropout_until[group]
+        return _inside(self._dropouts[group], time_s)
+
+    def frozen(self, group: str, time_s: float) -> bool:
+        """True while ``group`` is in a freeze window."""
+        return _inside(self._freezes[group], time_s)
 
     # -- sampling -------------------------------------------------------------------------
     def measure_depth(self, depth_m: float, noise_m: float) -> float:
@@ -115,7 +125,7 @@ class Sensors:
             n_d = n_p = n_r = 0.0
         out: dict[str, tuple[float | None, ...]] = {}
         # depth
-        if time_s < self._freeze_until["depth"] and self._last["depth"][0] is not None:
+        if self.frozen("depth", time_s) and self._last["depth"][0] is not None:
             out["depth"] = self._last["depth"]
             self.counts["frozen"] += 1
         else:
@@ -126,7 +136,7 @@ class Sensors:
                 self.counts["glitched"] += 1
             out["depth"] = (d,)
         # attitude
-        if time_s < self._freeze_until["attitude"] and self._last["attitude"][0] is not None:
+        if self.frozen("attitude", time_s) and self._last["attitude"][0] is not None:
             out["attitude"] = self._last["attitude"]
             self.counts["frozen"] += 1
         else:
