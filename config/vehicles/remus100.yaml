@@ -50,3 +50,43 @@ sensors:
   pitch_rate_bias_degps: 0.0
   surface_pa: 101325.0
   spec_grav: 1.0               # ArduSub BARO_SPEC_GRAV default (fresh water)
+
+# MAVLink endpoint (sitl/config.py EndpointConfig): a simulated ArduSub flight controller.
+# Defaults follow ArduSub and docs/contracts.md sections 3-4.
+mavlink:
+  sysid: 1
+  compid: 1                    # MAV_COMP_ID_AUTOPILOT1
+  gcs_sysid: 255               # SYSID_MYGCS: the only source of obeyed RC_CHANNELS_OVERRIDE
+  gcs_compid: 190              # scenario depth targets come from 255/190
+  service_sysid: 1             # ... addressed to the service 1/191
+  service_compid: 191
+  custom_mode: 19              # ArduSub MANUAL
+  servo_number: 9              # AUX1: DO_SET_SERVO and SERVO_OUTPUT_RAW.servo9_raw
+  rc_channel: 9
+  actuator_index: 1            # DO_SET_ACTUATOR param1 ...
+  actuator_set: 0              # ... with param7 = 0
+  pwm:                         # SERVO9_TRIM/MIN/MAX/REVERSED and the angle at MAX
+    trim_us: 1500
+    min_us: 1100
+    max_us: 1900
+    reversed: false
+    limit_deg: 20.0
+  rc_override_timeout_s: 3.0   # RC_OVERRIDE_TIME
+  rates:                       # ArduSub default stream rates; SET_MESSAGE_INTERVAL changes them
+    heartbeat_hz: 1.0
+    sys_status_hz: 1.0
+    system_time_hz: 1.0        # real-time mode; in lockstep SYSTEM_TIME ends every frame
+    attitude_hz: 10.0
+    scaled_pressure2_hz: 2.0
+    vfr_hud_hz: 4.0
+    global_position_int_hz: 4.0
+    servo_output_raw_hz: 2.0
+  max_message_hz: 200.0
+  frame_hz: 20.0               # lockstep frame = the service's tick
+  lockstep_timeout_s: 1.0
+  idle_heartbeat_s: 1.0
+  max_peers: 4
+  battery_v: 29.6
+  water_temperature_degc: 15.0
+  home_lat_deg: 41.5242
+  home_lon_deg: -70.6711

@@ -1,0 +1,147 @@
+"""``auv-sitl``: the simulated REMUS 100 behind a simulated ArduSub, on UDP.
+
+    auv-sitl [--config FILE] [--scenario FILE] [--listen URL] [--out URL]...
+             [--lockstep] [--duration S] [--seed N] [--record FILE]
+
+URLs are pymavlink connection strings (``udpin:HOST:PORT``, ``udpout:HOST:PORT``).
+The scenario clock starts at the first MAVLink message on ``--listen``. The
+program exits by itself when the scenario (or ``--duration``) ends, and on
+SIGINT/SIGTERM; in every case with status 0, the record flushed and one final
+``auv-sitl stats {...}`` line (JSON) on stdout. A bad config, scenario or URL
+exits with status 2 and a message naming the file, the key and the bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import signal
+import sys
+from collections.abc import Sequence
+from types import FrameType
+
+from autopilot.settings import ConfigError
+from sitl.config import DEFAULT_CONFIG_PATH, load_sitl_config
+from sitl.endpoint import Endpoint, Options
+from sitl.links import LinkUrlError, UdpLink, parse_url
+from sitl.record import TruthRecorder
+from sitl.scenario import MAX_TIME_S, Scenario, load_scenario
+from sitl.simulation import Simulation
+
+DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
+EXIT_USAGE = 2
+
+log = logging.getLogger("sitl.cli")
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive finite number of seconds")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (also used by the docs)."""
+    p = argparse.ArgumentParser(
+        prog="auv-sitl",
+        description="REMUS 100 vertical-plane SITL that speaks MAVLink like ArduSub.",
+    )
+    p.add_argument("--config", default=str(DEFAULT_CONFIG_PATH), help="vehicle YAML file")
+    p.add_argument("--scenario", help="scenario YAML file (default: no events, runs until stopped)")
+    p.add_argument("--listen", default=DEFAULT_LISTEN, help=f"main link (default {DEFAULT_LISTEN})")
+    p.add_argument(
+        "--out",
+        action="append",
+        default=[],
+        metavar="URL",
+        help="extra link that mirrors telemetry and accepts commands (repeatable), "
+        "e.g. udpout:127.0.0.1:14550 for MAVProxy/QGroundControl",
+    )
+    p.add_argument("--lockstep", action="store_true", help="lockstep frames (DESIGN 6.4)")
+    p.add_argument("--duration", type=_positive_seconds, metavar="S", help="stop after S sim s")
+    p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--record", metavar="FILE", help="ground truth per physics step, JSON Lines")
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="stderr log level (default INFO)",
+    )
+    return p
+
+
+def _open_links(args: argparse.Namespace, max_peers: int) -> tuple[UdpLink, list[UdpLink]]:
+    listen = UdpLink(parse_url(args.listen), max_peers, primary=True)
+    outs: list[UdpLink] = []
+    try:
+        for url in args.out:
+            outs.append(UdpLink(parse_url(url), max_peers, primary=False))
+    except LinkUrlError:
+        listen.close()
+        for link in outs:
+            link.close()
+        raise
+    return listen, outs
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the SITL; returns the process exit status."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level),
+        format="%(asctime)s auv-sitl %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        cfg = load_sitl_config(args.config)
+        if args.scenario:
+            scenario = load_scenario(args.scenario)
+        else:
+            scenario = Scenario(name="free", duration_s=MAX_TIME_S)
+    except ConfigError as exc:
+        print(f"auv-sitl: configuration error:\n{exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        listen, outs = _open_links(args, cfg.mavlink.max_peers)
+    except LinkUrlError as exc:
+        print(f"auv-sitl: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+    recorder = TruthRecorder(args.record) if args.record else None
+    sim = Simulation(cfg.plant, cfg.sensors, scenario, seed=args.seed)
+    options = Options(lockstep=args.lockstep, duration_s=args.duration, record=recorder)
+    endpoint = Endpoint(cfg, sim, listen, outs, options)
+
+    def _on_signal(signum: int, _frame: FrameType | None) -> None:
+        log.info("signal %s: stopping", signal.Signals(signum).name)
+        endpoint.request_stop()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    log.info(
+        "scenario %r (%g s), %s mode, listening on %s%s; waiting for the first message",
+        scenario.name,
+        scenario.duration_s,
+        "lockstep" if args.lockstep else "real-time",
+        args.listen,
+        "".join(f", out {u}" for u in args.out),
+    )
+    stats: dict[str, int] = {}
+    try:
+        stats = endpoint.run()
+    finally:
+        endpoint.close()
+        if recorder is not None:
+            recorder.close(stats or endpoint.final_stats())
+    print("auv-sitl stats " + json.dumps(stats), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""Top-level SITL configuration: the vehicle physics plus how it speaks MAVLink.
+
+``SitlConfig`` is what ``auv-sitl --config FILE`` loads: the ``plant:`` and
+``sensors:`` sections (declared in :mod:`sitl.vehicle_config`) and the
+``mavlink:`` section declared here (:class:`EndpointConfig`). Defaults follow
+ArduSub and ``docs/contracts.md`` sections 3-4, so a missing ``mavlink:``
+section gives a vehicle that behaves like a stock ArduSub flight controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from autopilot.pwm import PwmMap
+from autopilot.settings import load_yaml, param, section
+from sitl.vehicle_config import DEFAULT_VEHICLE_PATH, PlantConfig, SensorConfig
+
+# Highest telemetry rate a message interval may ask for (ArduSub's main loop is 400 Hz).
+_MAX_RATE_HZ = 400.0
+
+
+@dataclass(frozen=True)
+class MessageRates:
+    """Default telemetry rates, as ArduSub's stream defaults (0 Hz = not sent).
+
+    ``MAV_CMD_SET_MESSAGE_INTERVAL`` changes them at run time; an interval of 0
+    returns a message to the rate here. In lockstep mode ``SYSTEM_TIME`` ends
+    every frame whatever its rate says.
+    """
+
+    heartbeat_hz: float = param(1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="HEARTBEAT")
+    sys_status_hz: float = param(1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYS_STATUS")
+    system_time_hz: float = param(
+        1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYSTEM_TIME in real-time mode"
+    )
+    attitude_hz: float = param(10.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="ATTITUDE")
+    scaled_pressure2_hz: float = param(
+        2.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SCALED_PRESSURE2 (external Bar30)"
+    )
+    vfr_hud_hz: float = param(4.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="VFR_HUD")
+    global_position_int_hz: float = param(
+        4.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="GLOBAL_POSITION_INT"
+    )
+    servo_output_raw_hz: float = param(
+        2.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SERVO_OUTPUT_RAW"
+    )
+
+
+@dataclass(frozen=True)
+class EndpointConfig:
+    """Identity, elevator outputs, timeouts and rates of the simulated flight controller."""
+
+    sysid: int = param(1, lo=1, hi=255, doc="vehicle system id")
+    compid: int = param(1, lo=1, hi=255, doc="vehicle component id (MAV_COMP_ID_AUTOPILOT1)")
+    gcs_sysid: int = param(
+        255, lo=1, hi=255, doc="only system id whose RC_CHANNELS_OVERRIDE is obeyed (SYSID_MYGCS)"
+    )
+    gcs_compid: int = param(
+        190, lo=1, hi=255, doc="component id of scenario depth targets (MAV_COMP_ID_MISSIONPLANNER)"
+    )
+    service_sysid: int = param(1, lo=1, hi=255, doc="target system of scenario depth targets")
+    service_compid: int = param(
+        191, lo=1, hi=255, doc="target component of scenario depth targets (ONBOARD_COMPUTER)"
+    )
+    custom_mode: int = param(
+        19, lo=0, hi=2**32 - 1, doc="HEARTBEAT custom_mode (ArduSub 19 = MANUAL)"
+    )
+    servo_number: int = param(
+        9, lo=1, hi=16, doc="elevator servo for DO_SET_SERVO and SERVO_OUTPUT_RAW (9 = AUX1)"
+    )
+    rc_channel: int = param(9, lo=1, hi=18, doc="elevator RC_CHANNELS_OVERRIDE channel")
+    actuator_index: int = param(
+        1, lo=1, hi=6, doc="DO_SET_ACTUATOR param (1-6) that carries the elevator"
+    )
+    actuator_set: int = param(0, lo=0, hi=255, doc="DO_SET_ACTUATOR param7 (actuator set index)")
+    pwm: PwmMap = section(PwmMap, "elevator angle <-> PWM / normalized (SERVOn_*)")
+    rc_override_timeout_s: float = param(
+        3.0, lo=0.1, hi=120.0, unit="s", doc="override released after this (RC_OVERRIDE_TIME)"
+    )
+    rates: MessageRates = section(MessageRates, "default telemetry rates")
+    max_message_hz: float = param(
+        200.0,
+        lo=1.0,
+        hi=_MAX_RATE_HZ,
+        unit="Hz",
+        doc="fastest rate SET_MESSAGE_INTERVAL may set (shorter intervals are clamped)",
+    )
+    frame_hz: float = param(
+        20.0, lo=1.0, hi=1000.0, unit="Hz", doc="lockstep frame rate (= the service's tick)"
+    )
+    lockstep_timeout_s: float = param(
+        1.0, lo=0.001, hi=60.0, unit="s", doc="lockstep wall wait for a command (counted)"
+    )
+    idle_heartbeat_s: float = param(
+        1.0, lo=0.05, hi=60.0, unit="s", doc="wall period of HEARTBEAT to --out before the start"
+    )
+    max_peers: int = param(4, lo=1, hi=64, doc="remembered peers per udpin link (oldest dropped)")
+    battery_v: float = param(29.6, lo=0.0, hi=100.0, unit="V", doc="SYS_STATUS voltage (fixed)")
+    water_temperature_degc: float = param(
+        15.0, lo=-5.0, hi=40.0, unit="degC", doc="SCALED_PRESSURE2 temperature (fixed)"
+    )
+    home_lat_deg: float = param(
+        41.5242, lo=-90.0, hi=90.0, unit="deg", doc="GLOBAL_POSITION_INT latitude (fixed)"
+    )
+    home_lon_deg: float = param(
+        -70.6711, lo=-180.0, hi=180.0, unit="deg", doc="GLOBAL_POSITION_INT longitude (fixed)"
+    )
+
+    @property
+    def frame_period_s(self) -> float:
+        """Simulated time between two lockstep frames."""
+        return 1.0 / self.frame_hz
+
+
+@dataclass(frozen=True)
+class SitlConfig:
+    """Everything ``auv-sitl`` needs from its vehicle file: physics, sensors, MAVLink."""
+
+    plant: PlantConfig = section(PlantConfig, "vertical-plane plant")
+    sensors: SensorConfig = section(SensorConfig, "sensor models")
+    mavlink: EndpointConfig = section(EndpointConfig, "MAVLink endpoint (simulated ArduSub)")
+
+    def __post_init__(self) -> None:
+        steps = self.plant.physics_hz / self.mavlink.frame_hz
+        if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
+            raise ValueError(
+                f"plant.physics_hz ({self.plant.physics_hz:g}) must be a whole multiple of "
+                f"mavlink.frame_hz ({self.mavlink.frame_hz:g}) so a frame is whole physics steps"
+            )
+
+
+DEFAULT_CONFIG_PATH: Path = DEFAULT_VEHICLE_PATH
+
+
+def load_sitl_config(path: str | Path = DEFAULT_CONFIG_PATH) -> SitlConfig:
+    """Load a vehicle file (``plant:``, ``sensors:``, ``mavlink:``); errors name file/key/bound."""
+    return load_yaml(path, SitlConfig)

@@ -1,0 +1,123 @@
+"""UDP links of the SITL, addressed with pymavlink connection strings.
+
+The SITL does its own datagram I/O (one plain non-blocking socket per link,
+multiplexed with ``select``) instead of ``mavutil`` connections: each datagram
+is parsed on its own, so a truncated datagram can never corrupt the next one,
+and the lockstep loop has no per-message overheads beyond the encoder.
+
+Forms accepted (as pymavlink spells them):
+
+- ``udpin:HOST:PORT`` (or ``udp:HOST:PORT``): bind HOST:PORT and answer every
+  peer that has sent a valid MAVLink message (up to ``max_peers``, oldest
+  forgotten first) -- what ArduPilot SITL and ``mavutil`` ``udpin`` do.
+- ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral port and read the
+  replies on it (MAVProxy ``--master udpin:...`` or QGroundControl listening).
+"""
+
+from __future__ import annotations
+
+import errno
+import ipaddress
+import socket
+from dataclasses import dataclass
+
+Address = tuple[str, int]
+
+# Large enough for any MAVLink 2 frame (280 bytes) and for several in one datagram.
+_RECV_BYTES = 65535
+
+
+class LinkUrlError(ValueError):
+    """A connection string the SITL cannot open (the message says which and why)."""
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    """A parsed connection string: ``mode`` is ``in`` (bind) or ``out`` (send to)."""
+
+    mode: str
+    host: str
+    port: int
+    text: str
+
+
+def parse_url(text: str) -> LinkUrl:
+    """Parse ``udpin:HOST:PORT`` / ``udp:HOST:PORT`` / ``udpout:HOST:PORT``."""
+    scheme, sep, rest = text.partition(":")
+    modes = {"udpin": "in", "udp": "in", "udpout": "out"}
+    if not sep or scheme not in modes:
+        raise LinkUrlError(f"{text!r}: expected udpin:HOST:PORT or udpout:HOST:PORT")
+    host, sep, port_text = rest.rpartition(":")
+    if not sep or not host:
+        raise LinkUrlError(f"{text!r}: expected {scheme}:HOST:PORT")
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise LinkUrlError(f"{text!r}: port {port_text!r} is not a number") from None
+    if not 0 < port < 65536:
+        raise LinkUrlError(f"{text!r}: port {port} is outside 1..65535")
+    if host == "localhost":
+        host = "127.0.0.1"
+    try:
+        ipaddress.IPv4Address(host)
+    except ValueError:
+        raise LinkUrlError(f"{text!r}: host {host!r} is not an IPv4 address") from None
+    return LinkUrl(mode=modes[scheme], host=host, port=port, text=text)
+
+
+class UdpLink:
+    """One non-blocking UDP socket and the peers it sends telemetry to."""
+
+    def __init__(self, url: LinkUrl, max_peers: int, primary: bool) -> None:
+        self.url = url
+        self.primary = primary
+        self.max_peers = max_peers
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.peers: list[Address] = []
+        self.send_errors = 0
+        try:
+            if url.mode == "in":
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self.sock.bind((url.host, url.port))
+            else:
+                self.peers.append((url.host, url.port))
+        except OSError as exc:
+            self.sock.close()
+            raise LinkUrlError(f"{url.text!r}: cannot bind: {exc.strerror}") from exc
+        self.sock.setblocking(False)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def learn(self, addr: Address) -> None:
+        """Remember ``addr`` as a telemetry peer (udpin links only)."""
+        if self.url.mode != "in" or addr in self.peers:
+            return
+        self.peers.append(addr)
+        if len(self.peers) > self.max_peers:
+            del self.peers[0]
+
+    def send(self, data: bytes) -> None:
+        """Send ``data`` to every peer; a full or refused socket loses it (counted), as UDP does."""
+        sendto = self.sock.sendto
+        for peer in self.peers:
+            try:
+                sendto(data, peer)
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.ECONNREFUSED, errno.ENOBUFS):
+                    raise
+                self.send_errors += 1
+
+    def recv(self) -> tuple[bytes, Address] | None:
+        """One pending datagram, or None when there is none."""
+        try:
+            data, addr = self.sock.recvfrom(_RECV_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except ConnectionRefusedError:
+            # ICMP port unreachable from an earlier send to a peer that went away.
+            return None
+        return data, addr
+
+    def close(self) -> None:
+        self.sock.close()
