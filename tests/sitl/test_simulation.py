@@ -213,3 +213,9 @@ def test_buoyancy_and_vertical_current_events_move_a_passive_vehicle() -> None:
         [{"time_s": 0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0}]
     )
     assert drift == pytest.approx(5.2, abs=1e-9)
+
+
+def test_every_truth_field_is_documented_in_the_model_page() -> None:
+    doc = (ROOT / "docs" / "sitl-model.md").read_text()
+    missing = [k for k in TRUTH_FIELDS if f"| `{k}` |" not in doc]
+    assert not missing
