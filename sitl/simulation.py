@@ -129,14 +129,20 @@ class Simulation:
 
     def command_fin(self, fin_rad: float) -> None:
         """Set the stern-plane setpoint, clamped to +-limit; non-finite values are ignored."""
-        if not isinstance(fin_rad, (int, float)) or not math.isfinite(fin_rad):
+        try:
+            value = float(fin_rad)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not math.isfinite(value):
             self.stats["fin_nonfinite_ignored"] += 1
             return
-        if self._plant.command_fin(float(fin_rad)) != fin_rad:
+        if self._plant.command_fin(value) != value:
             self.stats["fin_clamped"] += 1
 
     def advance(self, duration_s: float, record: Callable[[dict], None] | None = None) -> None:
         """Integrate ``duration_s`` seconds; events due in the interval act at their time.
+
+        A non-positive or non-finite duration does nothing.
 
         ``record(truth)`` is called after every physics step (and after a split
         step's first part, at the event time, before the event is applied).
