@@ -95,6 +95,8 @@ def make_coefficients(
     c = -fa * cfg.m_wdot_kg_m
     iyy_eff = cfg.iyy_kg_m2 - fa * cfg.m_qdot_kg_m2_per_radian
     det = a * iyy_eff - b * c
+    if det <= 0.0:
+        raise ValueError(f"mass matrix with added mass x{fa:g} is not positive definite")
     net_b = cfg.net_buoyancy_n if net_buoyancy_n is None else net_buoyancy_n
     m_q = f * cfg.m_uq_kg_m_per_radian * u
     m_fin = f * cfg.m_uu_delta_kg_per_radian * u * u

@@ -219,3 +219,20 @@ def test_every_truth_field_is_documented_in_the_model_page() -> None:
     doc = (ROOT / "docs" / "sitl-model.md").read_text()
     missing = [k for k in TRUTH_FIELDS if f"| `{k}` |" not in doc]
     assert not missing
+
+
+def test_physics_rate_that_does_not_divide_the_frame_still_lands_on_frame_times() -> None:
+    def run(physics_hz: float) -> Simulation:
+        plant = dataclasses.replace(PLANT, physics_hz=physics_hz)
+        sc = scenario_from_mapping({"duration_s": 5.0, "initial": {"depth_m": 5.0}}, "t.yaml")
+        sim = Simulation(plant, SENSORS, sc, seed=1)
+        for i in range(20):
+            sim.command_fin(0.05 if i % 2 else -0.05)  # a new command every frame
+            sim.advance(0.05)
+        return sim
+
+    odd, even = run(256.0), run(200.0)
+    assert odd.time_s == pytest.approx(1.0, abs=1e-12)
+    assert odd.stats["physics_steps"] > 256  # steps split at frame boundaries
+    for key in ("depth_m", "pitch_rad", "pitch_rate_radps", "fin_rad"):
+        assert odd.truth()[key] == pytest.approx(even.truth()[key], abs=1e-7), key
