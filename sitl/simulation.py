@@ -75,7 +75,7 @@ class Simulation:
         self._fired: list[Event] = []
         self._link_down_until_s = -1.0
         self._target_depth_m = math.nan
-        self.stats: dict[str, int] = {
+        self._stats: dict[str, int] = {
             "physics_steps": 0,
             "events_fired": 0,
             "fin_nonfinite_ignored": 0,
@@ -123,6 +123,14 @@ class Simulation:
         return self._t_s >= self.scenario.duration_s - _TIME_EPS_S
 
     @property
+    def stats(self) -> dict[str, int]:
+        """Counters: physics steps, events fired, fin commands ignored/clamped, sensor faults."""
+        out = dict(self._stats)
+        for name, count in self._sensors.counts.items():
+            out[f"samples_{name}"] = count
+        return out
+
+    @property
     def physics_dt_s(self) -> float:
         """The fixed RK4 step (s)."""
         return self._dt_s
@@ -134,10 +142,10 @@ class Simulation:
         except (TypeError, ValueError):
             value = math.nan
         if not math.isfinite(value):
-            self.stats["fin_nonfinite_ignored"] += 1
+            self._stats["fin_nonfinite_ignored"] += 1
             return
         if self._plant.command_fin(value) != value:
-            self.stats["fin_clamped"] += 1
+            self._stats["fin_clamped"] += 1
 
     def advance(self, duration_s: float, record: Callable[[dict], None] | None = None) -> None:
         """Integrate ``duration_s`` seconds; events due in the interval act at their time.
@@ -170,11 +178,11 @@ class Simulation:
                 n = max(1, n_free)
                 plant.step(dt, n, self._decay)
                 self._steps += n
-                self.stats["physics_steps"] += n
+                self._stats["physics_steps"] += n
                 self._t_s = self._steps * dt
             else:
                 plant.step(h, 1, self._decay if full else None)
-                self.stats["physics_steps"] += 1
+                self._stats["physics_steps"] += 1
                 if on_grid:
                     self._steps += 1
                     self._t_s = self._steps * dt
@@ -246,7 +254,7 @@ class Simulation:
             self._next_event += 1
             self._apply(ev)
             self._fired.append(ev)
-            self.stats["events_fired"] += 1
+            self._stats["events_fired"] += 1
 
     def _apply(self, ev: Event) -> None:
         """Act on one event inside the simulation (depth targets are for the endpoint)."""

@@ -173,6 +173,7 @@ def test_dropout_scenario_blanks_depth_and_attitude_for_two_seconds() -> None:
     assert dropped[0] == pytest.approx(ev.time_s)
     assert dropped[-1] == pytest.approx(ev.time_s + 2.0 - 0.05)
     assert len(dropped) == 40
+    assert sim.stats["samples_dropped"] == 2 * 40  # depth and attitude groups
 
 
 def test_glitch_and_freeze_events_act_on_the_next_samples() -> None:
