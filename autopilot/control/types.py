@@ -47,6 +47,7 @@ class ControlStatus:
     switching_saturated: bool = False
     estimator_frozen: bool = False
     fallback: bool = False
+    safe: bool = False  # the output is the safe position (non-finite input or result)
 
 
 class Controller(Protocol):

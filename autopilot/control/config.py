@@ -1,0 +1,291 @@
+"""Typed, bounded configuration of the control core, and the controller factory.
+
+Every value is declared once with its default, bounds, unit and doc
+(:func:`autopilot.settings.param`). The declared defaults ARE the tuned ones: a
+service YAML nests this object under ``control:`` and only states what it changes.
+The tick period ``T`` is never configured here: controllers receive ``dt_s`` each
+step and rebuild their discrete model from it (20 Hz default, 10-50 Hz supported).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.settings import param, section
+
+CONTROLLERS = ("asmc", "smc", "pid")
+
+
+@dataclass(frozen=True)
+class VehicleNominal:
+    """REMUS 100 pitch-plane coefficients (Prestero 2001, DESIGN section 5 table).
+
+    They give the nominal continuous model of DESIGN section 4, evaluated at the
+    measured forward speed ``u0``:
+    ``alpha_q = M_uq*u0/(Iyy - M_qdot)``, ``alpha_th = -W*zG/(Iyy - M_qdot)``,
+    ``beta = M_uu_delta*u0^2/(Iyy - M_qdot)``. The fixed-parameter SMC uses these
+    throughout; the adaptive SMC starts from them and falls back to them.
+    """
+
+    iyy_kgm2: float = param(3.45, lo=0.01, hi=1000.0, unit="kg m^2", doc="pitch inertia")
+    m_qdot_kgm2: float = param(
+        -4.88, lo=-1000.0, hi=0.0, unit="kg m^2/rad", doc="added pitch inertia M_qdot"
+    )
+    m_uq_kgm: float = param(
+        -2.0, lo=-1000.0, hi=1000.0, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
+    )
+    m_uu_delta_kg: float = param(
+        -6.15, lo=-1000.0, hi=-1e-6, unit="kg/rad", doc="fin moment M_uu_delta (times u0^2); < 0"
+    )
+    weight_n: float = param(299.0, lo=1.0, hi=1e6, unit="N", doc="weight W")
+    zg_m: float = param(0.0196, lo=0.0, hi=1.0, unit="m", doc="CG below CB (restoring arm)")
+    nominal_speed_mps: float = param(
+        1.5, lo=0.1, hi=5.0, unit="m/s", doc="speed used when the measured speed is unusable"
+    )
+    min_speed_mps: float = param(
+        0.3, lo=0.05, hi=5.0, unit="m/s", doc="floor on u0 in the model (depth needs speed)"
+    )
+    max_speed_mps: float = param(4.0, lo=0.1, hi=10.0, unit="m/s", doc="ceiling on u0 in the model")
+
+
+@dataclass(frozen=True)
+class IdentifierConfig:
+    """Recursive least squares with forgetting and dead zone (paper eqs. 25-29), guarded."""
+
+    memory_s: float = param(
+        10.0,
+        lo=0.2,
+        hi=3600.0,
+        unit="s",
+        doc="forgetting memory; rho = exp(-T/memory_s) (paper rho=0.99 is 5 s at 20 Hz)",
+    )
+    dead_zone_radps: float = param(
+        0.006,
+        lo=0.0,
+        hi=1.0,
+        unit="rad/s",
+        doc="dead zone g on the pitch-rate prediction error (set above the noise floor)",
+    )
+    p0: float = param(0.1, lo=1e-9, hi=1e3, unit="1", doc="initial covariance P = p0*I")
+    trace_max: float = param(
+        1.0, lo=1e-9, hi=1e6, unit="1", doc="bound on trace(P) (no excitation winds P up)"
+    )
+    beta_min_radps2: float = param(
+        0.2,
+        lo=1e-6,
+        hi=100.0,
+        unit="rad/s^2/rad",
+        doc="floor on |beta| (fin effectiveness): |B1| >= T*beta_min, sign kept from nominal",
+    )
+    alpha_abs_max_per_s2: float = param(
+        30.0,
+        lo=0.1,
+        hi=1e4,
+        unit="1/s^2",
+        doc="estimates with |alpha_q|, |alpha_th| or |beta| above this fall back to nominal",
+    )
+    estimate_bias: bool = param(
+        False, doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)"
+    )
+
+
+@dataclass(frozen=True)
+class SurfaceConfig:
+    """Sliding surface s = G^T e: designed from poles each tick, or the paper's fixed G."""
+
+    design: str = param(
+        "poles",
+        choices=("poles", "paper"),
+        doc="'poles': Ackermann from sliding_poles_per_s against the current model; "
+        "'paper': the printed G = [1, 0.15, 0.0001] (unstable sliding motion, kept for study)",
+    )
+    sliding_poles_per_s: tuple[float, ...] = param(
+        (-1.5, -1.0, -0.5),
+        lo=-20.0,
+        hi=-0.01,
+        unit="1/s",
+        doc="continuous sliding poles (theta, depth, integral); discrete = exp(p*T)",
+    )
+    integral: bool = param(
+        True, doc="integral of depth error as a 4th surface state (removes steady offsets)"
+    )
+    integral_limit_ms: float = param(
+        20.0, lo=0.0, hi=1e4, unit="m s", doc="clamp on the depth-error integral"
+    )
+    integral_zone_m: float = param(
+        2.0,
+        lo=0.0,
+        hi=1e3,
+        unit="m",
+        doc="integrate only while |z - z_r| is below this (no wind-up on gross errors)",
+    )
+
+
+@dataclass(frozen=True)
+class LawConfig:
+    """Equivalent control (eq. 18) plus the sign-corrected saturated switching term (20, 24).
+
+    In the boundary layer ``s(k+1) = (1 - K/Delta) s(k)``: ``0 < K/Delta < 2`` is
+    required (checked here, so a bad file or PARAM_SET is refused at load).
+    """
+
+    switching_gain_radps: float = param(
+        0.04, lo=1e-6, hi=10.0, unit="rad/s", doc="K: per-tick reaching decrement of s"
+    )
+    boundary_layer_radps: float = param(
+        0.16, lo=1e-6, hi=10.0, unit="rad/s", doc="Delta: boundary-layer half width on s"
+    )
+    elevator_limit_rad: float = param(
+        math.radians(20.0), lo=0.0, hi=math.radians(45.0), unit="rad", doc="stern-plane clamp"
+    )
+    safe_elevator_rad: float = param(
+        0.0,
+        lo=-math.radians(45.0),
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="output on any non-finite input or result (trim; > 0 is nose-down for REMUS)",
+    )
+
+    def __post_init__(self) -> None:
+        ratio = self.switching_gain_radps / self.boundary_layer_radps
+        if not 0.0 < ratio < 2.0:
+            raise ValueError(
+                f"switching_gain/boundary_layer = {ratio:g} must be in (0, 2): "
+                "inside the layer s(k+1) = (1 - K/Delta) s(k)"
+            )
+        if abs(self.safe_elevator_rad) > self.elevator_limit_rad:
+            raise ValueError("safe_elevator_rad must lie within +-elevator_limit_rad")
+
+
+@dataclass(frozen=True)
+class GovernorConfig:
+    """Reference governor: a smooth [q_r, theta_r, z_r] consistent with the model kinematics.
+
+    Depth rate is limited to ``u0*sin(theta_max)``; ``theta_r = -z_r_dot/u0``;
+    ``q_r = theta_r_dot`` with its own rate and acceleration limits, so a 10 m step
+    asks for neither more pitch nor more fin than the vehicle has.
+    """
+
+    theta_max_rad: float = param(
+        math.radians(30.0),
+        lo=math.radians(1.0),
+        hi=math.radians(60.0),
+        unit="rad",
+        doc="pitch limit of the reference (sets the pitch-limited settling bound)",
+    )
+    pitch_rate_max_radps: float = param(0.25, lo=0.01, hi=2.0, unit="rad/s", doc="limit on q_r")
+    pitch_accel_max_radps2: float = param(
+        0.35, lo=0.01, hi=10.0, unit="rad/s^2", doc="limit on q_r_dot (fin authority)"
+    )
+    pitch_bandwidth_radps: float = param(
+        2.0, lo=0.1, hi=20.0, unit="rad/s", doc="natural frequency of the theta_r follower"
+    )
+    depth_time_constant_s: float = param(
+        3.0, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"
+    )
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """Depth observer with a vertical-velocity bias: ``z_dot = -u0*theta + w_b``.
+
+    ``z_hat`` (filtered depth, no lag: it is predicted by the kinematics) replaces
+    the 2 cm-noisy pressure depth in the surface, and ``w_b`` (current, net
+    buoyancy drift, angle of attack) is the paper's disturbance ``d`` of the depth
+    row, fed forward in the equivalent control. Critically damped, bandwidth ``w``:
+    ``z_hat += T*(-u0*theta + w_b + 2w*nu)``, ``w_b += T*w^2*nu``, ``nu = z - z_hat``.
+    """
+
+    enabled: bool = param(True, doc="use the observer (else the raw depth, d = 0)")
+    bandwidth_radps: float = param(1.0, lo=0.01, hi=20.0, unit="rad/s", doc="observer bandwidth w")
+    feedforward: bool = param(True, doc="feed w_b forward in the model's depth row")
+    bias_limit_mps: float = param(
+        1.0, lo=0.0, hi=5.0, unit="m/s", doc="clamp on the vertical-velocity bias w_b"
+    )
+    jump_gate_m: float = param(
+        0.25,
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="an innovation above this is a depth jump (displacement): z_hat re-seeded to "
+        "the measurement, w_b left alone, so a jump is not read as drift (0 = off)",
+    )
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Cascaded PID baseline: depth PID -> pitch reference (clamped) -> pitch PID -> elevator.
+
+    As ArduSub, MOOS-IvP pMarinePID and DUNE: conditional-integration anti-windup on
+    both loops, derivative on measurement (pitch rate, depth rate from pitch and speed).
+    """
+
+    depth_kp_radpm: float = param(0.12, lo=0.0, hi=10.0, unit="rad/m", doc="depth P")
+    depth_ki_radpms: float = param(0.01, lo=0.0, hi=10.0, unit="rad/(m s)", doc="depth I")
+    depth_kd_radspm: float = param(
+        0.0, lo=0.0, hi=10.0, unit="rad s/m", doc="depth D (on measured depth rate)"
+    )
+    depth_integral_limit_rad: float = param(
+        math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the depth I contribution"
+    )
+    pitch_max_rad: float = param(
+        math.radians(30.0),
+        lo=math.radians(1.0),
+        hi=math.radians(60.0),
+        unit="rad",
+        doc="clamp on the pitch reference",
+    )
+    pitch_kp: float = param(1.2, lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
+    pitch_ki_per_s: float = param(0.1, lo=0.0, hi=50.0, unit="1/s", doc="pitch I")
+    pitch_kd_s: float = param(0.6, lo=0.0, hi=50.0, unit="s", doc="pitch D (on pitch rate)")
+    pitch_integral_limit_rad: float = param(
+        math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the pitch I contribution"
+    )
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The whole control core: which controller, and every piece's parameters."""
+
+    controller: str = param(
+        "asmc",
+        choices=CONTROLLERS,
+        doc="asmc: adaptive SMC; smc: same law, fixed nominal model; pid: cascaded PID",
+    )
+    vehicle: VehicleNominal = section(VehicleNominal, doc="nominal model coefficients")
+    identifier: IdentifierConfig = section(IdentifierConfig, doc="online identifier")
+    surface: SurfaceConfig = section(SurfaceConfig, doc="sliding surface")
+    law: LawConfig = section(LawConfig, doc="sliding-mode law and output limits")
+    governor: GovernorConfig = section(GovernorConfig, doc="reference governor")
+    observer: ObserverConfig = section(ObserverConfig, doc="depth observer (SMC)")
+    pid: PidConfig = section(PidConfig, doc="cascaded PID baseline")
+
+    def __post_init__(self) -> None:
+        if self.surface.design == "poles":
+            n_need = 3 if self.surface.integral else 2
+            if len(self.surface.sliding_poles_per_s) != n_need:
+                raise ValueError(
+                    f"surface.sliding_poles_per_s needs {n_need} poles "
+                    f"(integral={self.surface.integral}), got "
+                    f"{len(self.surface.sliding_poles_per_s)}"
+                )
+        if self.vehicle.min_speed_mps >= self.vehicle.max_speed_mps:
+            raise ValueError("vehicle.min_speed_mps must be below vehicle.max_speed_mps")
+
+
+def make_controller(cfg: ControlConfig, name: str | None = None):
+    """The controller ``name`` (default ``cfg.controller``) built from ``cfg``.
+
+    Returns an object satisfying :class:`autopilot.control.types.Controller`.
+    """
+    from autopilot.control.controllers import CascadedPid, SlidingModeController
+
+    which = cfg.controller if name is None else name
+    if which == "asmc":
+        return SlidingModeController(cfg, adaptive=True)
+    if which == "smc":
+        return SlidingModeController(cfg, adaptive=False)
+    if which == "pid":
+        return CascadedPid(cfg)
+    raise ValueError(f"unknown controller {which!r}; choose one of {', '.join(CONTROLLERS)}")

@@ -1,0 +1,377 @@
+"""The controllers behind :class:`autopilot.control.types.Controller`.
+
+* :class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with
+  the reference governor and the depth-error integral; ``adaptive=True`` ("asmc")
+  rebuilds ``A0, B`` each tick from the online identifier, ``adaptive=False`` ("smc")
+  uses the fixed nominal REMUS model (scheduled with the measured speed).
+* :class:`CascadedPid` -- the baseline field teams run: depth PID -> pitch reference
+  -> pitch PID -> elevator, with anti-windup.
+
+Both are pure: ``step(meas, target_depth_m, dt_s)`` -> elevator (rad), clamped and
+always finite; any non-finite input gives the configured safe position and leaves
+the internal state as it was.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.control.config import ControlConfig
+from autopilot.control.governor import ReferenceGovernor
+from autopilot.control.identifier import RlsIdentifier
+from autopilot.control.law import sliding_law
+from autopilot.control.model import (
+    continuous_from_row,
+    model_speed,
+    nominal_params,
+    paper_from_row,
+    row_from_continuous,
+)
+from autopilot.control.surface import PAPER_G, design_surface_fast
+from autopilot.control.types import NAN, ControlStatus, Measurement
+
+
+def _finite_inputs(meas: Measurement, target_depth_m: float, dt_s: float) -> bool:
+    isf = math.isfinite
+    return (
+        isf(meas.depth_m)
+        and isf(meas.pitch_rad)
+        and isf(meas.pitch_rate_radps)
+        and isf(meas.elevator_applied_rad)
+        and isf(meas.speed_mps)
+        and isf(target_depth_m)
+        and isf(dt_s)
+        and dt_s > 0.0
+    )
+
+
+def _clamp(x: float, lim: float) -> float:
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+class SlidingModeController:
+    """Discrete sliding-mode depth controller, adaptive (identifier) or fixed-model."""
+
+    def __init__(self, cfg: ControlConfig, adaptive: bool = True) -> None:
+        self.adaptive = adaptive
+        self.name = "asmc" if adaptive else "smc"
+        self.cfg = cfg
+        self.governor = ReferenceGovernor(cfg.governor)
+        self.identifier: RlsIdentifier | None = None
+        self.reset()
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget estimates, integral, reference and the last sample."""
+        self.governor.reset()
+        self.identifier = None
+        self._id_dt_s = NAN
+        self._prev: tuple[float, float] | None = None
+        self._xi = 0.0
+        self._z_hat = NAN
+        self._w_b = 0.0
+        self._obs_theta: float | None = None
+        self._surface_key: tuple[float, float] | None = None
+        self._g: tuple[float, ...] = PAPER_G
+        self._status = ControlStatus(
+            controller=self.name, elevator_cmd_rad=self.cfg.law.safe_elevator_rad
+        )
+
+    def reconfigure(self, cfg: ControlConfig) -> None:
+        """Apply new gains and limits live; estimates, covariance and integral are kept."""
+        self.cfg = cfg
+        self.governor.reconfigure(cfg.governor)
+        self._surface_key = None
+        if not (cfg.surface.integral and cfg.surface.design == "poles"):
+            self._xi = 0.0
+        ident = self.identifier
+        if ident is not None:
+            if (ident.n == 4) != cfg.identifier.estimate_bias:
+                self.identifier = None  # regression changed shape: restart it from the prior
+            else:
+                t = self._id_dt_s
+                ic = cfg.identifier
+                ident.set_tuning(
+                    forgetting=math.exp(-t / ic.memory_s),
+                    dead_zone=ic.dead_zone_radps,
+                    trace_max=ic.trace_max,
+                    b_min=t * ic.beta_min_radps2,
+                )
+
+    def status(self) -> ControlStatus:
+        """Internals after the last step."""
+        return self._status
+
+    # -- pieces --------------------------------------------------------------------------------
+    def _new_identifier(
+        self, nominal_row: tuple[float, float, float], dt_s: float
+    ) -> RlsIdentifier:
+        ic = self.cfg.identifier
+        prior: tuple[float, ...] = nominal_row + ((0.0,) if ic.estimate_bias else ())
+        self._id_dt_s = dt_s
+        return RlsIdentifier(
+            prior,
+            forgetting=math.exp(-dt_s / ic.memory_s),
+            dead_zone=ic.dead_zone_radps,
+            p0=ic.p0,
+            trace_max=ic.trace_max,
+            b_index=2,
+            b_sign=-1.0 if nominal_row[2] < 0.0 else 1.0,
+            b_min=dt_s * ic.beta_min_radps2,
+        )
+
+    def _rescale_identifier(self, ident: RlsIdentifier, dt_s: float) -> None:
+        """The tick period changed: carry the estimate over through the continuous model."""
+        old = self._id_dt_s
+        cont = continuous_from_row(tuple(ident.p), old)
+        new = row_from_continuous(cont, dt_s)
+        rest = tuple(v * dt_s / old for v in ident.p[3:])
+        ident.set_estimate(new + rest)
+        ic = self.cfg.identifier
+        ident.set_tuning(
+            forgetting=math.exp(-dt_s / ic.memory_s),
+            dead_zone=ic.dead_zone_radps,
+            trace_max=ic.trace_max,
+            b_min=dt_s * ic.beta_min_radps2,
+        )
+        self._id_dt_s = dt_s
+        self._prev = None
+
+    def _surface(self, speed_mps: float, dt_s: float) -> tuple[float, ...]:
+        key = (speed_mps, dt_s)
+        if key != self._surface_key:
+            sc = self.cfg.surface
+            if sc.design == "paper":
+                self._g = PAPER_G
+            else:
+                poles = tuple(math.exp(p * dt_s) for p in sc.sliding_poles_per_s)
+                self._g = design_surface_fast(poles, speed_mps, dt_s)
+            self._surface_key = key
+        return self._g
+
+    def _observe(self, z_meas: float, u0: float, dt_s: float) -> float:
+        """Depth observer step (see ObserverConfig); returns the depth the law uses."""
+        oc = self.cfg.observer
+        if not oc.enabled:
+            self._w_b = 0.0
+            return z_meas
+        th_prev = self._obs_theta
+        if th_prev is None or not math.isfinite(self._z_hat):
+            self._z_hat = z_meas
+            return z_meas
+        w = oc.bandwidth_radps
+        z_pred = self._z_hat + dt_s * (-u0 * th_prev + self._w_b)
+        nu = z_meas - z_pred
+        if oc.jump_gate_m > 0.0 and abs(nu) > oc.jump_gate_m:
+            self._z_hat = z_meas
+            return z_meas
+        self._z_hat = z_pred + 2.0 * w * dt_s * nu
+        self._w_b = _clamp(self._w_b + w * w * dt_s * nu, oc.bias_limit_mps)
+        return self._z_hat
+
+    def _safe(self, reason_fallback: bool = False) -> float:
+        self._prev = None
+        self._obs_theta = None
+        u = self.cfg.law.safe_elevator_rad
+        old = self._status
+        self._status = ControlStatus(
+            controller=self.name,
+            elevator_cmd_rad=u,
+            ref_depth_m=old.ref_depth_m,
+            ref_pitch_rad=old.ref_pitch_rad,
+            ref_pitch_rate_radps=old.ref_pitch_rate_radps,
+            a1=old.a1,
+            a2=old.a2,
+            b=old.b,
+            integral=self._xi,
+            estimator_frozen=True,
+            fallback=reason_fallback,
+            safe=True,
+        )
+        return u
+
+    # -- the tick ------------------------------------------------------------------------------
+    def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
+        """Elevator command (rad) for this tick; see the module docstring."""
+        if not _finite_inputs(meas, target_depth_m, dt_s):
+            return self._safe()
+        cfg = self.cfg
+        law = cfg.law
+        t = dt_s
+        u0 = model_speed(cfg.vehicle, meas.speed_mps)
+        q, th, z = meas.pitch_rate_radps, meas.pitch_rad, meas.depth_m
+        nom = row_from_continuous(nominal_params(cfg.vehicle, u0), t)
+
+        # 1. identifier (pitch-rate regression on the input actually applied)
+        pred_error = NAN
+        updated = False
+        fallback = False
+        if self.adaptive:
+            ident = self.identifier
+            if ident is None:
+                ident = self.identifier = self._new_identifier(nom, t)
+            elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
+                self._rescale_identifier(ident, t)
+            prev = self._prev
+            if prev is not None:
+                if ident.n == 4:
+                    phi: tuple[float, ...] = (prev[0], prev[1], meas.elevator_applied_rad, 1.0)
+                else:
+                    phi = (prev[0], prev[1], meas.elevator_applied_rad)
+                updated = ident.update(phi, q)
+                pred_error = ident.pred_error
+            p = ident.p
+            a11, a12, b1 = p[0], p[1], p[2]
+            d = p[3] if ident.n == 4 else 0.0
+            lim_a = cfg.identifier.alpha_abs_max_per_s2 * t
+            if not (
+                abs(a11 - 1.0) <= lim_a
+                and abs(a12) <= lim_a
+                and abs(b1) <= lim_a
+                and math.isfinite(d)
+                and abs(d) <= lim_a
+            ):
+                a11, a12, b1 = nom
+                d = 0.0
+                fallback = True
+        else:
+            a11, a12, b1 = nom
+            d = 0.0
+
+        # 2. surface designed against the current model (speed, period)
+        g = self._surface(u0, t)
+        use_xi = cfg.surface.integral and cfg.surface.design == "poles"
+
+        # 3. depth observer (filtered depth, vertical drift w_b) and reference governor
+        z = self._observe(z, u0, t)
+        self._obs_theta = th
+        w_b = self._w_b if cfg.observer.feedforward else 0.0
+        gov = self.governor
+        if not gov.started:
+            gov.start(z, th)
+            self._xi = 0.0
+        qr, thr, zr = gov.q_radps, gov.theta_rad, gov.z_m
+        nxt = gov.advance(target_depth_m, u0, t, w_b)
+
+        # 4. the law
+        xi = self._xi if use_xi else 0.0
+        res = sliding_law(
+            g,
+            (a11, a12, b1, d),
+            u0,
+            t,
+            (q, th, z, xi),
+            (qr, thr, zr),
+            (nxt.q_radps, nxt.theta_rad, nxt.z_m),
+            law.switching_gain_radps,
+            law.boundary_layer_radps,
+            t * w_b,
+        )
+        if res is None:
+            return self._safe()
+        u_raw, s, _u_eq, sw = res
+        lim = law.elevator_limit_rad
+        u = _clamp(u_raw, lim)
+        saturated = u != u_raw
+
+        # 5. depth-error integral, with conditional integration (anti-windup)
+        if use_xi:
+            ez = z - zr
+            sc = cfg.surface
+            if abs(ez) < sc.integral_zone_m:
+                new_xi = _clamp(xi + t * ez, sc.integral_limit_ms)
+                # d u / d xi = -(K/Delta) * g4 / alpha inside the layer
+                push = -(new_xi - xi) * g[3] / (g[0] * b1)
+                if not (saturated and push * u_raw > 0.0):
+                    self._xi = new_xi
+
+        self._prev = (q, th)
+        a1, a2, b = paper_from_row((a11, a12, b1), t)
+        self._status = ControlStatus(
+            controller=self.name,
+            elevator_cmd_rad=u,
+            ref_depth_m=zr,
+            ref_pitch_rad=thr,
+            ref_pitch_rate_radps=qr,
+            s=s,
+            a1=a1,
+            a2=a2,
+            b=b,
+            pred_error=pred_error,
+            integral=self._xi,
+            saturated=saturated,
+            switching_saturated=abs(sw) >= 1.0,
+            estimator_frozen=self.adaptive and not updated,
+            fallback=fallback,
+            safe=False,
+        )
+        return u
+
+
+class CascadedPid:
+    """Depth PID -> pitch reference (clamped) -> pitch PID -> elevator, anti-windup.
+
+    Signs: a deeper target needs nose-down (``theta_ref < 0``); nose-down needs a
+    positive stern plane (REMUS ``M_delta < 0``). Derivative terms act on measured
+    rates (pitch rate; depth rate ``-u0*sin(theta)``), never on the error, so a target
+    step gives no derivative kick.
+    """
+
+    name = "pid"
+
+    def __init__(self, cfg: ControlConfig) -> None:
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Integrators to zero."""
+        self._iz = 0.0
+        self._ith = 0.0
+        self._status = ControlStatus(controller=self.name, elevator_cmd_rad=0.0)
+
+    def reconfigure(self, cfg: ControlConfig) -> None:
+        """New gains and limits live; integrators kept (re-clamped to the new limits)."""
+        self.cfg = cfg
+        self._iz = _clamp(self._iz, cfg.pid.depth_integral_limit_rad)
+        self._ith = _clamp(self._ith, cfg.pid.pitch_integral_limit_rad)
+
+    def status(self) -> ControlStatus:
+        """Internals after the last step."""
+        return self._status
+
+    def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
+        """Elevator command (rad) for this tick."""
+        law = self.cfg.law
+        if not _finite_inputs(meas, target_depth_m, dt_s):
+            self._status = ControlStatus(
+                controller=self.name, elevator_cmd_rad=law.safe_elevator_rad, safe=True
+            )
+            return law.safe_elevator_rad
+        c = self.cfg.pid
+        t = dt_s
+        u0 = model_speed(self.cfg.vehicle, meas.speed_mps)
+        ez = target_depth_m - meas.depth_m
+        zdot = -u0 * math.sin(meas.pitch_rad)
+        demand = c.depth_kp_radpm * ez + self._iz - c.depth_kd_radspm * zdot
+        th_ref_raw = -demand
+        th_ref = _clamp(th_ref_raw, c.pitch_max_rad)
+        if th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0:
+            # integrate unless the pitch clamp is active and integrating would deepen it
+            self._iz = _clamp(self._iz + c.depth_ki_radpms * ez * t, c.depth_integral_limit_rad)
+        eth = meas.pitch_rad - th_ref
+        u_raw = c.pitch_kp * eth + self._ith + c.pitch_kd_s * meas.pitch_rate_radps
+        lim = law.elevator_limit_rad
+        u = _clamp(u_raw, lim)
+        if u == u_raw or (u_raw - u) * eth < 0.0:
+            self._ith = _clamp(self._ith + c.pitch_ki_per_s * eth * t, c.pitch_integral_limit_rad)
+        if not math.isfinite(u):
+            u = law.safe_elevator_rad
+        self._status = ControlStatus(
+            controller=self.name,
+            elevator_cmd_rad=u,
+            ref_depth_m=target_depth_m,
+            ref_pitch_rad=th_ref,
+            integral=self._iz,
+            saturated=u != u_raw,
+        )
+        return u

@@ -1,0 +1,96 @@
+"""Reference governor: a smooth, pitch-limited reference ``r = [q_r, theta_r, z_r]``.
+
+A 10 m step fed raw to the sliding law would saturate it for seconds. The governor
+turns the target depth into a trajectory of the model's own kinematics (forward
+Euler, as the discrete model): ``z_r(k+1) = z_r - u0*T*theta_r``,
+``theta_r(k+1) = theta_r + T*q_r``, ``q_r(k+1) = q_r + T*qdot_r``, so
+``Delta r(k+1)`` in eq. (18) is exactly what the model can follow.
+
+* outer: ``v = clamp((z_t - z_r)/tau_z, +-u0*sin(theta_max))``, the depth rate limited
+  as DESIGN section 4 asks, and ``theta_cmd = clamp((w_b - v)/u0, +-sin(theta_max))``,
+  i.e. ``theta_r = -z_r_dot/u0`` when the drift estimate ``w_b`` (see the observer in
+  :mod:`autopilot.control.controllers`) is zero;
+* inner: ``theta_r`` follows ``theta_cmd`` as a critically damped second-order system
+  (natural frequency ``w``) with ``|q_r| <= q_max`` and ``|qdot_r| <= qdot_max``, so the
+  feed-forward pitch acceleration never asks for more fin than the vehicle has.
+
+It never reads the clock: ``step`` is given ``u0`` and ``T``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.control.config import GovernorConfig
+
+
+@dataclass(frozen=True)
+class Reference:
+    """One reference sample (``q_r`` rad/s, ``theta_r`` rad, ``z_r`` m)."""
+
+    q_radps: float
+    theta_rad: float
+    z_m: float
+
+
+def _clamp(x: float, lim: float) -> float:
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+class ReferenceGovernor:
+    """Stateful reference generator; :meth:`step` returns ``(r(k), r(k+1))``."""
+
+    def __init__(self, cfg: GovernorConfig) -> None:
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the reference; the next :meth:`start` (or step) re-seeds it."""
+        self.started = False
+        self.z_m = 0.0
+        self.theta_rad = 0.0
+        self.q_radps = 0.0
+
+    def reconfigure(self, cfg: GovernorConfig) -> None:
+        """New limits live; the reference state is kept."""
+        self.cfg = cfg
+
+    def start(self, depth_m: float, pitch_rad: float) -> None:
+        """Seed the reference at the vehicle's state (bumpless start)."""
+        lim = math.sin(self.cfg.theta_max_rad)
+        self.z_m = depth_m
+        self.theta_rad = _clamp(pitch_rad, lim)
+        self.q_radps = 0.0
+        self.started = True
+
+    def current(self) -> Reference:
+        """``r(k)``."""
+        return Reference(self.q_radps, self.theta_rad, self.z_m)
+
+    def advance(
+        self, target_depth_m: float, speed_mps: float, dt_s: float, depth_bias_mps: float = 0.0
+    ) -> Reference:
+        """Move to ``r(k+1)`` toward ``target_depth_m`` and return it.
+
+        ``depth_bias_mps`` is the estimated vertical drift ``w_b`` of the model
+        ``z_dot = -u0*theta + w_b``: the reference pitch compensates it, so the
+        reference stays a trajectory of the (disturbed) model.
+        """
+        c = self.cfg
+        lim = math.sin(c.theta_max_rad)
+        v_lim = speed_mps * lim
+        v_des = _clamp((target_depth_m - self.z_m) / c.depth_time_constant_s, v_lim)
+        theta_cmd = _clamp((depth_bias_mps - v_des) / speed_mps, lim)
+        w = c.pitch_bandwidth_radps
+        qdot = w * w * (theta_cmd - self.theta_rad) - 2.0 * w * self.q_radps
+        qdot = _clamp(qdot, c.pitch_accel_max_radps2)
+        z_next = self.z_m + dt_s * (depth_bias_mps - speed_mps * self.theta_rad)
+        theta_next = self.theta_rad + dt_s * self.q_radps
+        q_next = _clamp(self.q_radps + dt_s * qdot, c.pitch_rate_max_radps)
+        # theta_r may not leave the pitch limit (q is then cut to stay consistent).
+        if abs(theta_next) > lim:
+            theta_next = _clamp(theta_next, lim)
+            q_next = 0.0 if q_next * theta_next > 0.0 else q_next
+        self.z_m, self.theta_rad, self.q_radps = z_next, theta_next, q_next
+        return Reference(q_next, theta_next, z_next)

@@ -1,0 +1,179 @@
+"""Online identifier: RLS with forgetting and dead zone (paper eqs. 25-29), guarded.
+
+Regression (the choice, see docs/control.md for the figures): the *pitch-rate* row
+of the discrete model,
+
+    y = q(k+1),   phi = [q(k), theta(k), u(k) (, 1)],   p = [A11, A12, B1 (, d)]
+
+instead of the paper's pitch regression ``theta(k+2) = -a1*theta(k+1) - a2*theta(k)
++ b*u(k)``. Both carry the same three numbers (``autopilot.control.model`` converts),
+but at 20 Hz ``theta(k+1) ~ theta(k)`` makes the paper's regressor nearly collinear
+and ``b = T^2*beta ~ 4e-3`` tiny, so its information matrix is orders of magnitude
+worse conditioned. The estimate is always reported as the paper's ``[a1, a2, b]``.
+
+Update, with a priori error ``eps = y - phi^T p``::
+
+    K = P phi / (rho + phi^T P phi)
+    p = p + K*eps,  P = (P - K phi^T P)/rho        only when |eps| > g (dead zone)
+
+Guards (DESIGN section 4): ``trace(P) <= trace_max`` (rescaled, so forgetting with no
+excitation cannot wind P up); ``sign(B1)`` kept and ``|B1| >= T*beta_min`` (the law
+divides by it); non-finite data or results rejected and counted, the previous
+estimate kept; :meth:`reset` returns to the prior.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class IdentifierStatus:
+    """Snapshot of the identifier after the last update."""
+
+    estimate: tuple[float, ...]
+    pred_error: float
+    updated: bool
+    trace_p: float
+    rejected: int
+    updates: int
+    b_clamped: bool
+
+
+class RlsIdentifier:
+    """Dead-zone RLS with forgetting on a regression of ``n`` parameters (plain floats)."""
+
+    def __init__(
+        self,
+        prior: tuple[float, ...],
+        *,
+        forgetting: float,
+        dead_zone: float,
+        p0: float,
+        trace_max: float,
+        b_index: int = 2,
+        b_sign: float = -1.0,
+        b_min: float = 0.0,
+    ) -> None:
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError("forgetting must be in (0, 1]")
+        self.n = len(prior)
+        self.prior = tuple(float(v) for v in prior)
+        self.forgetting = forgetting
+        self.dead_zone = dead_zone
+        self.p0 = p0
+        self.trace_max = trace_max
+        self.b_index = b_index
+        self.b_sign = 1.0 if b_sign >= 0.0 else -1.0
+        self.b_min = b_min
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the prior estimate and ``P = p0*I``; counters cleared."""
+        n = self.n
+        self.p = list(self.prior)
+        self.cov = [[self.p0 if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self.pred_error = math.nan
+        self.updated = False
+        self.rejected = 0
+        self.updates = 0
+        self.b_clamped = False
+
+    def set_tuning(
+        self, *, forgetting: float, dead_zone: float, trace_max: float, b_min: float
+    ) -> None:
+        """Change tuning live, keeping the estimate and covariance (PARAM_SET)."""
+        self.forgetting = forgetting
+        self.dead_zone = dead_zone
+        self.trace_max = trace_max
+        self.b_min = b_min
+        self._clamp_trace()
+        self._clamp_b()
+
+    def set_estimate(self, estimate: tuple[float, ...]) -> None:
+        """Overwrite the estimate (e.g. a new prior on a speed change); P is kept."""
+        self.p = [float(v) for v in estimate]
+        self._clamp_b()
+
+    def predict(self, phi: tuple[float, ...] | list[float]) -> float:
+        """One-step prediction ``phi^T p``."""
+        return sum(f * e for f, e in zip(phi, self.p, strict=True))
+
+    def update(self, phi: tuple[float, ...] | list[float], y: float) -> bool:
+        """One RLS step on regressor ``phi`` and output ``y``; True if the estimate moved."""
+        self.updated = False
+        n = self.n
+        p = self.p
+        eps = y
+        for i in range(n):
+            eps -= phi[i] * p[i]
+        if not math.isfinite(eps):
+            self.rejected += 1
+            self.pred_error = math.nan
+            return False
+        self.pred_error = eps
+        if abs(eps) <= self.dead_zone:
+            return False
+        cov = self.cov
+        pphi = [sum(cov[i][j] * phi[j] for j in range(n)) for i in range(n)]
+        den = self.forgetting
+        for i in range(n):
+            den += phi[i] * pphi[i]
+        if not (math.isfinite(den) and den > 0.0):
+            self.rejected += 1
+            return False
+        gain = [v / den for v in pphi]
+        new_p = [p[i] + gain[i] * eps for i in range(n)]
+        inv_rho = 1.0 / self.forgetting
+        new_cov = [[(cov[i][j] - gain[i] * pphi[j]) * inv_rho for j in range(n)] for i in range(n)]
+        if not all(math.isfinite(v) for v in new_p) or not all(
+            math.isfinite(v) for r in new_cov for v in r
+        ):
+            self.rejected += 1
+            return False
+        # Symmetrise (round-off) and keep the diagonal positive.
+        for i in range(n):
+            for j in range(i + 1, n):
+                m = 0.5 * (new_cov[i][j] + new_cov[j][i])
+                new_cov[i][j] = m
+                new_cov[j][i] = m
+            if new_cov[i][i] <= 0.0:
+                self.rejected += 1
+                return False
+        self.p = new_p
+        self.cov = new_cov
+        self._clamp_trace()
+        self._clamp_b()
+        self.updates += 1
+        self.updated = True
+        return True
+
+    def trace(self) -> float:
+        """``trace(P)``."""
+        return sum(self.cov[i][i] for i in range(self.n))
+
+    def _clamp_trace(self) -> None:
+        tr = self.trace()
+        if tr > self.trace_max:
+            scale = self.trace_max / tr
+            self.cov = [[v * scale for v in r] for r in self.cov]
+
+    def _clamp_b(self) -> None:
+        k = self.b_index
+        signed = self.p[k] * self.b_sign
+        self.b_clamped = signed < self.b_min
+        if self.b_clamped:
+            self.p[k] = self.b_sign * self.b_min
+
+    def status(self) -> IdentifierStatus:
+        """Snapshot for logging."""
+        return IdentifierStatus(
+            estimate=tuple(self.p),
+            pred_error=self.pred_error,
+            updated=self.updated,
+            trace_p=self.trace(),
+            rejected=self.rejected,
+            updates=self.updates,
+            b_clamped=self.b_clamped,
+        )

@@ -1,0 +1,76 @@
+"""The discrete sliding-mode law (paper eqs. 15-24, DESIGN section 4, corrected).
+
+With ``e = x - r`` (``x = [q, theta, z (, xi)]``, ``xi`` the depth-error integral with
+``xi(k+1) = xi(k) + T*(z - z_r)``) and ``s = G^T e`` (eq. 16), imposing
+``s(k+1) = s(k)`` (eq. 17) on the model ``x(k+1) = A0 x + B u + d`` gives eq. (18)::
+
+    u_eq = alpha^-1 [ G^T (r(k+1) - r(k)) - G^T (A0 - I) x(k) - G^T d - g4*T*(z - z_r) ],
+    d = [d_q, 0, T*w_b]  (pitch-rate bias if estimated; depth-rate bias from the observer)
+    alpha = G^T B = g1*B1
+
+and the switching term, sign corrected (the paper prints ``+ k sgn(s)``) and smoothed
+by the boundary layer (eq. 24)::
+
+    u = u_eq - alpha^-1 * K * sat(s/Delta)    =>   s(k+1) = s(k) - K*sat(s(k)/Delta)
+
+so outside the layer ``|s|`` falls by ``K`` per tick (finite reaching) and inside it
+``s(k+1) = (1 - K/Delta) s(k)``, which contracts only for ``0 < K/Delta < 2``.
+The result is clamped to the stern-plane limit; anything non-finite gives ``None``
+(the caller outputs the safe position).
+
+Plain floats, one function: this is the hot path.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def sat(x: float) -> float:
+    """Unit saturation (eq. 24 with ``k = 1/Delta`` folded into the argument)."""
+    return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+
+
+def sliding_law(
+    g: tuple[float, ...],
+    row: tuple[float, float, float, float],
+    speed_mps: float,
+    dt_s: float,
+    x: tuple[float, float, float, float],
+    r: tuple[float, float, float],
+    r_next: tuple[float, float, float],
+    switching_gain: float,
+    boundary_layer: float,
+    depth_bias: float = 0.0,
+) -> tuple[float, float, float, float] | None:
+    """``(u_unclamped, s, u_eq, sat(s/Delta))`` for one tick, or None if non-finite.
+
+    ``g``: surface, 3 or 4 entries (``g1`` first). ``row``: ``(A11, A12, B1, d)`` of the
+    model (``d`` the pitch-rate bias per tick, 0 if not estimated). ``x``: measured
+    ``(q, theta, z, xi)``. ``r``/``r_next``: ``(q_r, theta_r, z_r)`` at ``k`` and ``k+1``.
+    ``depth_bias``: the depth row's disturbance per tick (``T*w_b``, m), 0 if unknown.
+    """
+    a11, a12, b1, d = row
+    q, th, z, xi = x
+    qr, thr, zr = r
+    g1 = g[0]
+    g2 = g[1]
+    g3 = g[2]
+    g4 = g[3] if len(g) > 3 else 0.0
+    ez = z - zr
+    s = g1 * (q - qr) + g2 * (th - thr) + g3 * ez + g4 * xi
+    alpha = g1 * b1
+    if alpha == 0.0:
+        return None
+    num = (
+        g1 * ((a11 - 1.0) * q + a12 * th + d - (r_next[0] - qr))
+        + g2 * (dt_s * q - (r_next[1] - thr))
+        + g3 * (-speed_mps * dt_s * th + depth_bias - (r_next[2] - zr))
+        + g4 * dt_s * ez
+    )
+    u_eq = -num / alpha
+    sw = sat(s / boundary_layer)
+    u = u_eq - switching_gain * sw / alpha
+    if not math.isfinite(u):
+        return None
+    return u, s, u_eq, sw

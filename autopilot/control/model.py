@@ -1,0 +1,111 @@
+"""The discrete pitch/depth model of DESIGN section 4 and its parameterisations.
+
+Continuous (paper eq. 5, heave neglected), ``x = [q, theta, z]``::
+
+    q_dot = alpha_q*q + alpha_th*theta + beta*delta,  theta_dot = q,  z_dot = -u0*theta
+
+Forward-Euler sampled with period ``T`` (the form the paper's eq. 10 implies; its
+printed eq. 7 drops ``T`` and the identity terms)::
+
+    A = [[1 + T*alpha_q, T*alpha_th, 0], [T, 1, 0], [0, -u0*T, 1]],  B = [T*beta, 0, 0]
+
+Three equivalent parameter sets are used:
+
+* continuous ``(alpha_q, alpha_th, beta)``;
+* the first row of ``A`` and ``B``: ``row = (A11, A12, B1)`` -- what the identifier
+  estimates (pitch-rate regression ``q(k+1) = A11*q + A12*theta + B1*u``);
+* the paper's pitch input-output model (eq. 10) ``(a1, a2, b)`` with
+  ``a1 = -(2 + T*alpha_q)``, ``a2 = 1 + T*alpha_q - T^2*alpha_th``, ``b = T^2*beta``.
+
+Everything is plain Python floats: these are evaluated every tick and a 3x3 model
+is far cheaper without numpy call overhead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.control.config import VehicleNominal
+
+
+@dataclass(frozen=True)
+class ContinuousParams:
+    """Continuous 3-state pitch model coefficients (1/s, 1/s^2, rad/s^2 per rad)."""
+
+    alpha_q: float
+    alpha_th: float
+    beta: float
+
+
+def nominal_params(v: VehicleNominal, speed_mps: float) -> ContinuousParams:
+    """Nominal ``(alpha_q, alpha_th, beta)`` of the REMUS coefficients at forward speed ``u0``."""
+    inertia = v.iyy_kgm2 - v.m_qdot_kgm2
+    return ContinuousParams(
+        alpha_q=v.m_uq_kgm * speed_mps / inertia,
+        alpha_th=-v.weight_n * v.zg_m / inertia,
+        beta=v.m_uu_delta_kg * speed_mps * speed_mps / inertia,
+    )
+
+
+def model_speed(v: VehicleNominal, speed_mps: float) -> float:
+    """The ``u0`` the model uses: the measurement if finite, clamped to the configured range."""
+    if not math.isfinite(speed_mps):
+        return v.nominal_speed_mps
+    return min(max(speed_mps, v.min_speed_mps), v.max_speed_mps)
+
+
+def row_from_continuous(p: ContinuousParams, dt_s: float) -> tuple[float, float, float]:
+    """``(A11, A12, B1)`` = first row of ``A`` and ``B`` for period ``T``."""
+    return (1.0 + dt_s * p.alpha_q, dt_s * p.alpha_th, dt_s * p.beta)
+
+
+def continuous_from_row(row: tuple[float, ...], dt_s: float) -> ContinuousParams:
+    """Inverse of :func:`row_from_continuous` (extra entries, e.g. a bias, are ignored)."""
+    a11, a12, b1 = row[0], row[1], row[2]
+    return ContinuousParams(alpha_q=(a11 - 1.0) / dt_s, alpha_th=a12 / dt_s, beta=b1 / dt_s)
+
+
+def paper_from_row(row: tuple[float, ...], dt_s: float) -> tuple[float, float, float]:
+    """The paper's ``[a1, a2, b]`` (eq. 10) from ``(A11, A12, B1)``.
+
+    ``1 + T*alpha_q = A11 = -1 - a1``, ``T*alpha_th = A12 = -(1 + a1 + a2)/T``,
+    ``T*beta = B1 = b/T``.
+    """
+    a11, a12, b1 = row[0], row[1], row[2]
+    a1 = -1.0 - a11
+    a2 = a11 - dt_s * a12
+    b = dt_s * b1
+    return (a1, a2, b)
+
+
+def row_from_paper(abc: tuple[float, float, float], dt_s: float) -> tuple[float, float, float]:
+    """``(A11, A12, B1)`` from the paper's ``[a1, a2, b]``."""
+    a1, a2, b = abc
+    return (-1.0 - a1, -(1.0 + a1 + a2) / dt_s, b / dt_s)
+
+
+def paper_from_continuous(p: ContinuousParams, dt_s: float) -> tuple[float, float, float]:
+    """The paper's ``[a1, a2, b]`` directly from continuous coefficients (for Fig. 5)."""
+    return paper_from_row(row_from_continuous(p, dt_s), dt_s)
+
+
+def state_matrices(
+    row: tuple[float, ...], speed_mps: float, dt_s: float
+) -> tuple[list[list[float]], list[float]]:
+    """``A0`` (3x3) and ``B`` (3) of DESIGN section 4 from the first row and ``u0``.
+
+    Used by tests, the numpy reference and documentation; the hot path inlines it.
+    """
+    a11, a12, b1 = row[0], row[1], row[2]
+    a = [[a11, a12, 0.0], [dt_s, 1.0, 0.0], [0.0, -speed_mps * dt_s, 1.0]]
+    return a, [b1, 0.0, 0.0]
+
+
+def augmented_matrices(
+    row: tuple[float, ...], speed_mps: float, dt_s: float
+) -> tuple[list[list[float]], list[float]]:
+    """``A0``, ``B`` with the depth-error integral ``xi(k+1) = xi(k) + T*z(k)`` as a 4th state."""
+    a, b = state_matrices(row, speed_mps, dt_s)
+    a4 = [r + [0.0] for r in a] + [[0.0, 0.0, dt_s, 1.0]]
+    return a4, b + [0.0]
