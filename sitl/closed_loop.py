@@ -93,7 +93,7 @@ def run_closed_loop(
             "true_b",
         )
     }
-    n_ticks = int(round(scenario.duration_s * tick_hz))
+    n_ticks = round(scenario.duration_s * tick_hz)
     for _ in range(n_ticks):
         for ev in sim.take_events():
             if ev.kind == "depth_target":

@@ -107,5 +107,5 @@ def augmented_matrices(
 ) -> tuple[list[list[float]], list[float]]:
     """``A0``, ``B`` with the depth-error integral ``xi(k+1) = xi(k) + T*z(k)`` as a 4th state."""
     a, b = state_matrices(row, speed_mps, dt_s)
-    a4 = [r + [0.0] for r in a] + [[0.0, 0.0, dt_s, 1.0]]
-    return a4, b + [0.0]
+    a4 = [[*r, 0.0] for r in a] + [[0.0, 0.0, dt_s, 1.0]]
+    return a4, [*b, 0.0]
