@@ -1,0 +1,148 @@
+"""``autopilot``: the onboard depth autopilot service.
+
+    autopilot run [--config FILE] [--connect URL] [--clock wall|vehicle] [--record FILE]
+                  [--tlog FILE] [--log-level LEVEL]
+    autopilot check-config FILE
+    autopilot params [--config FILE]
+
+``run`` refuses to start on a bad config (exit 1, every problem listed with file,
+key and bound) and exits 0 after SIGTERM/SIGINT once the elevator is safe and the
+record flushed. ``check-config`` exits 0 (valid) or 1 (every problem listed).
+``params`` prints the MAVLink parameter table as Markdown. Also ``python -m autopilot.cli``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import signal
+import sys
+from collections.abc import Sequence
+
+from autopilot import config as config_mod
+from autopilot import logs
+from autopilot.settings import ConfigError
+
+EXIT_OK, EXIT_BAD = 0, 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="autopilot", description="Onboard AUV depth autopilot.")
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run the service")
+    run.add_argument("--config", help="service YAML (default: built-in defaults)")
+    run.add_argument("--connect", help="MAVLink connection string (overrides link.connect)")
+    run.add_argument("--clock", choices=("wall", "vehicle"), help="overrides clock")
+    run.add_argument("--record", help="flight record JSON Lines file (overrides record.path)")
+    run.add_argument("--tlog", help=".tlog of all MAVLink traffic (overrides record.tlog)")
+    run.add_argument(
+        "--log-level", choices=("debug", "info", "warning", "error"), help="overrides log_level"
+    )
+    chk = sub.add_parser("check-config", help="validate a config file (exit 0/1)")
+    chk.add_argument("file")
+    par = sub.add_parser("params", help="print the MAVLink parameter table (Markdown)")
+    par.add_argument("--config")
+    return p
+
+
+def _print_problems(exc: ConfigError) -> None:
+    print(f"autopilot: {len(exc.problems)} configuration problem(s):", file=sys.stderr)
+    for problem in exc.problems:
+        print(f"  {problem}", file=sys.stderr)
+
+
+def _with_overrides(cfg: config_mod.ServiceConfig, args: argparse.Namespace) -> object:
+    link, record = cfg.link, cfg.record
+    if args.connect:
+        link = dataclasses.replace(link, connect=args.connect)
+    if args.record:
+        record = dataclasses.replace(record, path=args.record)
+    if args.tlog:
+        record = dataclasses.replace(record, tlog=args.tlog)
+    changes: dict[str, object] = {"link": link, "record": record}
+    if args.clock:
+        changes["clock"] = args.clock
+    if args.log_level:
+        changes["log_level"] = args.log_level
+    return dataclasses.replace(cfg, **changes)  # type: ignore[arg-type]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from autopilot.link import parse_url
+    from autopilot.service import Service
+
+    try:
+        cfg = config_mod.load(args.config)
+        cfg = _with_overrides(cfg, args)  # type: ignore[assignment]
+        parse_url(cfg.link.connect, cfg.link.baud)  # type: ignore[attr-defined]
+    except ConfigError as exc:
+        _print_problems(exc)
+        return EXIT_BAD
+    except ValueError as exc:
+        print(f"autopilot: {exc}", file=sys.stderr)
+        return EXIT_BAD
+    assert isinstance(cfg, config_mod.ServiceConfig)
+    logs.configure(cfg.log_level)
+
+    async def main() -> int:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, stop.set)
+        service = Service(cfg)
+        return await service.run(stop)
+
+    try:
+        return asyncio.run(main())
+    except OSError as exc:
+        logs.get("cli").error("cannot start", error=str(exc))
+        return EXIT_BAD
+
+
+def _check(args: argparse.Namespace) -> int:
+    try:
+        config_mod.load(args.file)
+    except ConfigError as exc:
+        _print_problems(exc)
+        return EXIT_BAD
+    print(f"{args.file}: OK")
+    return EXIT_OK
+
+
+def _params(args: argparse.Namespace) -> int:
+    from autopilot.gcs import build_params
+
+    try:
+        cfg = config_mod.load(args.config)
+    except ConfigError as exc:
+        _print_problems(exc)
+        return EXIT_BAD
+    print("| MAVLink name | key | unit | min | max | doc |")
+    print("|---|---|---|---|---|---|")
+    for d in build_params(cfg):
+        if d.choices:
+            lo, hi = "0", str(len(d.choices) - 1)
+            doc = ", ".join(f"{i} {c}" for i, c in enumerate(d.choices))
+        else:
+            lo = "" if d.lo is None else f"{d.lo:g}"
+            hi = "" if d.hi is None else f"{d.hi:g}"
+            doc = d.doc + (f" (item {d.index + 1})" if d.index is not None else "")
+            if d.kind is bool:
+                lo, hi = "0", "1"
+        print(f"| `{d.name}` | `{d.key}` | {d.unit} | {lo} | {hi} | {doc} |")
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``autopilot`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if args.command == "run":
+        return _run(args)
+    if args.command == "check-config":
+        return _check(args)
+    return _params(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""Tick clocks: when the control tick runs and what ``dt`` it hands the controller.
+
+The controller never reads a clock; the tick loop asks a :class:`Clock` for the
+next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (DESIGN 3, 6.4):
+
+- :class:`WallClock` — real time. Tick ``k`` is due at the absolute deadline
+  ``t0 + k*T`` (never ``sleep(T)`` after the work, which drifts by the work's
+  duration). asyncio timers wake with millisecond granularity (epoll), so the
+  wait is coarse up to ``fine_wait_s`` before the deadline and a short precise
+  sleep after it. A tick that starts a whole period or more late skips the
+  deadlines it missed (counted) instead of bursting to catch up; a tick whose
+  work runs past the next deadline is an overrun (counted).
+- :class:`VehicleClock` — lockstep with the SITL (contracts section 4). Each
+  ``SYSTEM_TIME`` from the vehicle ends a frame; the tick runs on each frame whose
+  ``time_boot_ms`` reaches the next deadline. A frame step that differs from the
+  tick period is reported (the discrete model depends on ``T``). If no frame
+  arrives for ``timeout_s`` of wall time the clock still ticks (``timed_out``),
+  so the service can put the elevator in its safe position: the tick never stalls.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import Counter
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One control tick."""
+
+    index: int
+    t_s: float  # tick time: vehicle time (vehicle clock) or monotonic since start (wall)
+    dt_s: float  # period handed to the controller
+    lateness_s: float  # wall: start - deadline; vehicle: start - frame arrival
+    missed: int = 0  # deadlines skipped just before this tick
+    vehicle_ms: int | None = None
+    timed_out: bool = False  # vehicle clock: no frame within the timeout
+
+
+class Clock(Protocol):
+    """Source of ticks."""
+
+    period_s: float
+    stats: Counter[str]
+
+    async def next_tick(self) -> Tick:
+        """Wait for, and describe, the next tick."""
+
+
+class WallClock:
+    """Real-time ticks against absolute deadlines ``t0 + k*T``."""
+
+    def __init__(
+        self,
+        period_s: float,
+        fine_wait_s: float = 0.0015,
+        now: Callable[[], float] = time.monotonic,
+        coarse_sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+        fine_sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        if period_s <= 0:
+            raise ValueError(f"tick period must be positive, got {period_s}")
+        self.period_s = period_s
+        self.fine_wait_s = fine_wait_s
+        self._now = now
+        self._coarse_sleep = coarse_sleep
+        self._fine_sleep = fine_sleep
+        self._t0: float | None = None
+        self._k = 0
+        self.stats: Counter[str] = Counter()
+
+    def deadline(self, k: int) -> float:
+        """Monotonic time at which tick ``k`` is due."""
+        assert self._t0 is not None
+        return self._t0 + k * self.period_s
+
+    async def next_tick(self) -> Tick:
+        if self._t0 is None:
+            self._t0 = self._now()
+        elif self._now() > self.deadline(self._k):
+            # The previous tick's work (or the loop) ran past this deadline.
+            self.stats["overruns"] += 1
+        deadline = self.deadline(self._k)
+        remaining = deadline - self._now()
+        if remaining > self.fine_wait_s:
+            await self._coarse_sleep(remaining - self.fine_wait_s)
+            remaining = deadline - self._now()
+        if remaining > 0:
+            self._fine_sleep(remaining)
+        start = self._now()
+        lateness = start - deadline
+        missed = int(lateness // self.period_s) if lateness >= self.period_s else 0
+        if missed:
+            self.stats["missed_ticks"] += missed
+            self._k += missed
+            lateness = start - self.deadline(self._k)
+        tick = Tick(
+            index=self._k,
+            t_s=start - self._t0,
+            dt_s=self.period_s * (1 + missed),
+            lateness_s=lateness,
+            missed=missed,
+        )
+        self._k += 1
+        self.stats["ticks"] += 1
+        return tick
+
+
+class VehicleClock:
+    """Lockstep ticks on the vehicle's frames (SYSTEM_TIME terminates each SITL frame)."""
+
+    def __init__(
+        self,
+        period_s: float,
+        timeout_s: float,
+        on_mismatch: Callable[[int, float], None] | None = None,
+        now: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.period_s = period_s
+        self.period_ms = period_s * 1000.0
+        self.timeout_s = timeout_s
+        self.on_mismatch = on_mismatch
+        self._now = now
+        self._due = asyncio.Event()
+        self._frame: tuple[int, float] | None = None  # (time_boot_ms, arrival) of the due frame
+        self._last_frame_ms: int | None = None
+        self._next_deadline_ms: float | None = None
+        self._last_tick_ms: int | None = None
+        self._last_tick_wall: float | None = None
+        self._reported_step: int | None = None
+        self._k = 0
+        self.stats: Counter[str] = Counter()
+
+    def on_frame(self, vehicle_ms: int, t_rx_s: float) -> None:
+        """A frame ended at vehicle time ``vehicle_ms``; it arrived at monotonic ``t_rx_s``."""
+        self.stats["frames"] += 1
+        last = self._last_frame_ms
+        self._last_frame_ms = vehicle_ms
+        if last is not None:
+            step = vehicle_ms - last
+            if step < 0:
+                self.stats["time_backwards"] += 1
+                self._next_deadline_ms = None  # vehicle restarted: re-anchor
+            elif abs(step - self.period_ms) > max(1.5, 0.1 * self.period_ms):
+                self.stats["period_mismatch"] += 1
+                if step != self._reported_step and self.on_mismatch is not None:
+                    self._reported_step = step
+                    self.on_mismatch(step, self.period_ms)
+        if self._next_deadline_ms is None or vehicle_ms >= self._next_deadline_ms - (
+            self.period_ms / 2
+        ):
+            if self._frame is not None:
+                self.stats["frames_coalesced"] += 1  # the tick had not consumed the last one
+            self._frame = (vehicle_ms, t_rx_s)
+            self._next_deadline_ms = vehicle_ms + self.period_ms
+            self._due.set()
+        else:
+            self.stats["frames_early"] += 1
+
+    async def next_tick(self) -> Tick:
+        try:
+            await asyncio.wait_for(self._due.wait(), self.timeout_s)
+        except TimeoutError:
+            self.stats["timeouts"] += 1
+            now = self._now()
+            base_ms = self._last_tick_ms or 0
+            since = now - self._last_tick_wall if self._last_tick_wall is not None else 0.0
+            self._last_tick_wall = now
+            tick = Tick(self._k, base_ms / 1000.0 + since, self.period_s, 0.0, timed_out=True)
+            self._last_tick_ms = round(tick.t_s * 1000.0)
+            self._k += 1
+            return tick
+        self._due.clear()
+        assert self._frame is not None
+        vehicle_ms, t_rx = self._frame
+        self._frame = None
+        now = self._now()
+        self._last_tick_ms = vehicle_ms
+        self._last_tick_wall = now
+        tick = Tick(self._k, vehicle_ms / 1000.0, self.period_s, now - t_rx, vehicle_ms=vehicle_ms)
+        self._k += 1
+        self.stats["ticks"] += 1
+        return tick

@@ -1,0 +1,314 @@
+"""Service configuration: one frozen, typed object loaded once from YAML.
+
+Every setting is declared with :func:`autopilot.settings.param` (default, bounds,
+unit, doc), so ``autopilot check-config`` and the service reject a bad file with
+every problem named by file, key and bound, and unknown keys are errors. The
+control core's own settings are nested unchanged under ``control:``; their
+defaults live in :mod:`autopilot.control.config`, not here.
+
+Cross-field rules that a single declaration cannot express (telemetry requested
+at least at the tick rate, the safe position inside the stern-plane limit) are
+checked by :func:`check` and reported the same way, naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from autopilot.control.config import ControlConfig
+from autopilot.pwm import PwmMap
+from autopilot.settings import ConfigError, Problem, build, load_yaml, param, section
+
+DEPTH_SOURCES = ("scaled_pressure2", "vfr_hud", "global_position_int")
+OUTPUT_FORMS = ("servo", "rc_override", "actuator")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Where the vehicle is and who we are on the MAVLink network."""
+
+    connect: str = param(
+        "udpout:127.0.0.1:14560",
+        doc="pymavlink-style connection: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+        "tcpin:HOST:PORT, or a serial device (/dev/ttyAMA0 or /dev/ttyAMA0,BAUD)",
+    )
+    baud: int = param(115200, lo=1200, hi=4_000_000, unit="baud", doc="serial baud rate")
+    source_system: int = param(1, lo=1, hi=255, doc="our MAVLink system id (the vehicle's)")
+    source_component: int = param(
+        191, lo=1, hi=255, doc="our MAVLink component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)"
+    )
+    vehicle_system: int = param(1, lo=1, hi=255, doc="flight controller system id")
+    vehicle_component: int = param(1, lo=1, hi=255, doc="flight controller component id")
+    allowed_sysids: tuple[int, ...] = param(
+        (),
+        lo=1,
+        hi=255,
+        doc="system ids whose commands (targets, PARAM_SET) are obeyed; empty = any",
+    )
+    signing_key_file: str | None = param(
+        None, doc="MAVLink 2 signing: file holding the 32-byte secret key (raw or 64 hex chars)"
+    )
+    accept_unsigned: bool = param(
+        True, doc="with signing on: still accept unsigned messages (off = reject and count)"
+    )
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """Which vehicle messages feed the controller, how they are decoded and requested."""
+
+    depth_source: str = param(
+        "scaled_pressure2",
+        choices=DEPTH_SOURCES,
+        doc="depth from SCALED_PRESSURE2.press_abs (Bar30), VFR_HUD.alt or "
+        "GLOBAL_POSITION_INT.relative_alt",
+    )
+    surface_pa: float = param(
+        101325.0, lo=80000.0, hi=120000.0, unit="Pa", doc="pressure at the surface (depth 0)"
+    )
+    spec_grav: float = param(
+        1.0, lo=0.9, hi=1.1, unit="1", doc="water specific gravity (ArduSub BARO_SPEC_GRAV)"
+    )
+    attitude_hz: float = param(50.0, lo=1.0, hi=400.0, unit="Hz", doc="ATTITUDE rate requested")
+    depth_hz: float = param(50.0, lo=1.0, hi=400.0, unit="Hz", doc="depth message rate requested")
+    servo_hz: float = param(
+        50.0, lo=0.0, hi=400.0, unit="Hz", doc="SERVO_OUTPUT_RAW rate requested (0 = none)"
+    )
+    speed_source: str = param(
+        "config",
+        choices=("config", "vfr_hud"),
+        doc="forward speed handed to the controller: the configured speed_mps or VFR_HUD",
+    )
+    speed_mps: float = param(
+        1.5, lo=0.1, hi=5.0, unit="m/s", doc="nominal forward speed (and fallback)"
+    )
+    feedback_servo: int = param(
+        9,
+        lo=0,
+        hi=16,
+        doc="SERVO_OUTPUT_RAW output that carries the elevator (0 = no feedback, use the command)",
+    )
+    depth_valid_min_m: float = param(-5.0, lo=-100.0, hi=0.0, unit="m", doc="plausible range")
+    depth_valid_max_m: float = param(
+        1000.0, lo=1.0, hi=11000.0, unit="m", doc="depth readings beyond are rejected"
+    )
+    pitch_rate_valid_radps: float = param(
+        math.radians(360.0),
+        lo=0.1,
+        hi=math.radians(2000.0),
+        unit="rad/s",
+        doc="pitch-rate readings beyond +-this are rejected",
+    )
+    heartbeat_loss_s: float = param(
+        3.0, lo=0.5, hi=60.0, unit="s", doc="vehicle heartbeat gap treated as a possible reboot"
+    )
+
+
+@dataclass(frozen=True)
+class FailsafeConfig:
+    """DESIGN 8: what counts as bad input or out of envelope, and where the elevator goes."""
+
+    stale_s: float = param(
+        0.5, lo=0.01, hi=10.0, unit="s", doc="telemetry older than this is stale: safe position"
+    )
+    max_depth_m: float = param(
+        100.0, lo=0.5, hi=6000.0, unit="m", doc="envelope: deeper than this: safe position"
+    )
+    max_pitch_rad: float = param(
+        math.radians(45.0),
+        lo=math.radians(5.0),
+        hi=math.radians(89.0),
+        unit="rad",
+        doc="envelope: |pitch| beyond this: safe position",
+    )
+    safe_mode: str = param(
+        "trim",
+        choices=("trim", "nose_up"),
+        doc="safe elevator: trim (0) or a small nose-up angle (-nose_up_rad: positive "
+        "stern-plane angle is nose-down, DESIGN 4)",
+    )
+    nose_up_rad: float = param(
+        math.radians(5.0),
+        lo=0.0,
+        hi=math.radians(20.0),
+        unit="rad",
+        doc="pitch-up stern-plane angle magnitude used by safe_mode nose_up",
+    )
+    resume_ticks: int = param(
+        2, lo=1, hi=1000, doc="consecutive good ticks before control resumes after a failsafe"
+    )
+    reset_on_resume: bool = param(
+        True, doc="reset the controller (reference, integrator, estimates) when control resumes"
+    )
+    link_timeout_s: float = param(
+        1.0,
+        lo=0.05,
+        hi=30.0,
+        unit="s",
+        doc="vehicle clock: no frame for this long (wall time): safe position, tick anyway",
+    )
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """How the elevator command reaches the vehicle (DESIGN 6.2)."""
+
+    form: str = param(
+        "servo",
+        choices=OUTPUT_FORMS,
+        doc="servo: MAV_CMD_DO_SET_SERVO; rc_override: RC_CHANNELS_OVERRIDE; "
+        "actuator: MAV_CMD_DO_SET_ACTUATOR (PX4)",
+    )
+    servo: int = param(9, lo=1, hi=16, doc="servo output number for DO_SET_SERVO (9 = AUX1)")
+    rc_channel: int = param(9, lo=1, hi=18, doc="RC override channel")
+    gcs_sysid: int = param(
+        255, lo=1, hi=255, doc="the vehicle's GCS sysid (SYSID_MYGCS): RC override is sent as it"
+    )
+    gcs_compid: int = param(190, lo=0, hi=255, doc="component id used with gcs_sysid")
+    actuator_index: int = param(1, lo=1, hi=6, doc="DO_SET_ACTUATOR param number (1..6)")
+    actuator_set: int = param(0, lo=0, hi=255, doc="DO_SET_ACTUATOR param7 (actuator set index)")
+    pwm: PwmMap = section(PwmMap, doc="angle <-> PWM (SERVOn_TRIM/MIN/MAX/REVERSED)")
+
+
+@dataclass(frozen=True)
+class GcsConfig:
+    """What we publish to ground stations."""
+
+    heartbeat_hz: float = param(1.0, lo=0.2, hi=10.0, unit="Hz", doc="HEARTBEAT rate")
+    status_hz: float = param(
+        5.0, lo=0.0, hi=50.0, unit="Hz", doc="NAMED_VALUE_FLOAT internals rate (0 = off)"
+    )
+    target_min_m: float = param(0.0, lo=-10.0, hi=100.0, unit="m", doc="shallowest depth target")
+    target_max_m: float = param(
+        50.0, lo=0.5, hi=6000.0, unit="m", doc="deepest depth target accepted"
+    )
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """Per-tick flight record and optional raw traffic log."""
+
+    path: str | None = param(None, doc="JSON Lines flight record file (none = no record)")
+    tlog: str | None = param(None, doc=".tlog of all MAVLink traffic (mavlogdump.py reads it)")
+    flush_s: float = param(1.0, lo=0.05, hi=1.0, unit="s", doc="flush at least this often")
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """Everything the onboard service needs; nested sections mirror the YAML file."""
+
+    tick_hz: float = param(20.0, lo=1.0, hi=200.0, unit="Hz", doc="control tick rate")
+    clock: str = param(
+        "wall", choices=("wall", "vehicle"), doc="wall: real time; vehicle: SITL lockstep"
+    )
+    fine_wait_s: float = param(
+        0.0015,
+        lo=0.0,
+        hi=0.005,
+        unit="s",
+        doc="wall clock: the last part of the wait to a deadline is a precise sleep "
+        "(asyncio timers have millisecond granularity)",
+    )
+    engaged: bool = param(
+        True,
+        doc="start with the controller engaged (false = 'off': elevator at trim until a GCS "
+        "sets the controller parameter); which controller is control.controller",
+    )
+    target_depth_m: float | None = param(
+        None, unit="m", doc="depth target at start (none = hold the first valid depth)"
+    )
+    log_level: str = param(
+        "info", choices=("debug", "info", "warning", "error"), doc="structured log level"
+    )
+    link: LinkConfig = section(LinkConfig)
+    telemetry: TelemetryConfig = section(TelemetryConfig)
+    failsafe: FailsafeConfig = section(FailsafeConfig)
+    output: OutputConfig = section(OutputConfig)
+    gcs: GcsConfig = section(GcsConfig)
+    record: RecordConfig = section(RecordConfig)
+    control: ControlConfig = section(ControlConfig, doc="the control core (autopilot.control)")
+
+    @property
+    def period_s(self) -> float:
+        """Tick period in seconds."""
+        return 1.0 / self.tick_hz
+
+
+def check(cfg: ServiceConfig, source: str) -> list[Problem]:
+    """Cross-field problems of an otherwise valid config, each naming its key and bound."""
+    problems: list[Problem] = []
+    tel = cfg.telemetry
+    for key in ("attitude_hz", "depth_hz"):
+        rate = getattr(tel, key)
+        if rate < cfg.tick_hz:
+            problems.append(
+                Problem(
+                    source,
+                    f"telemetry.{key}",
+                    f"{rate:g} is below the minimum {cfg.tick_hz:g} (tick_hz: needed every tick)",
+                )
+            )
+    limit = cfg.output.pwm.limit_rad
+    if cfg.failsafe.nose_up_rad > limit:
+        problems.append(
+            Problem(
+                source,
+                "failsafe.nose_up_rad",
+                f"{cfg.failsafe.nose_up_rad:g} is above the maximum {limit:g} "
+                "(output.pwm.limit_rad)",
+            )
+        )
+    gcs = cfg.gcs
+    if gcs.target_min_m >= gcs.target_max_m:
+        problems.append(
+            Problem(
+                source,
+                "gcs.target_min_m",
+                f"{gcs.target_min_m:g} is above the maximum {gcs.target_max_m:g} "
+                "(gcs.target_max_m)",
+            )
+        )
+    if gcs.target_max_m > cfg.failsafe.max_depth_m:
+        problems.append(
+            Problem(
+                source,
+                "gcs.target_max_m",
+                f"{gcs.target_max_m:g} is above the maximum {cfg.failsafe.max_depth_m:g} "
+                "(failsafe.max_depth_m)",
+            )
+        )
+    if cfg.target_depth_m is not None and not (
+        gcs.target_min_m <= cfg.target_depth_m <= gcs.target_max_m
+    ):
+        problems.append(
+            Problem(
+                source,
+                "target_depth_m",
+                f"{cfg.target_depth_m:g} is outside [{gcs.target_min_m:g}, {gcs.target_max_m:g}] "
+                "(gcs.target_min_m, gcs.target_max_m)",
+            )
+        )
+    return problems
+
+
+def from_mapping(data: dict[str, Any] | None, source: str = "<mapping>") -> ServiceConfig:
+    """Build and cross-check a config from parsed YAML (tests, overrides)."""
+    cfg = build(ServiceConfig, data, source)
+    problems = check(cfg, source)
+    if problems:
+        raise ConfigError(problems)
+    return cfg
+
+
+def load(path: str | Path | None) -> ServiceConfig:
+    """The config in ``path`` (all defaults when None), or a ConfigError listing every problem."""
+    if path is None:
+        return from_mapping(None, "<defaults>")
+    cfg = load_yaml(path, ServiceConfig)
+    problems = check(cfg, str(path))
+    if problems:
+        raise ConfigError(problems)
+    return cfg

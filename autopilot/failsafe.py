@@ -1,0 +1,160 @@
+"""Failsafes (DESIGN 8): bad or old telemetry and envelope limits never reach the controller.
+
+Each tick :meth:`Failsafe.assess` turns the latest samples into either a
+:class:`~autopilot.control.types.Measurement` for the controller, or a reason
+why not (missing, non-finite, out of range, stale, beyond the envelope). The
+tick loop then sends the configured safe position instead of a control output.
+:meth:`Failsafe.update` keeps the mode across ticks and returns the transitions
+(enter, reason changed, resume) that the service announces with STATUSTEXT;
+control resumes only after ``resume_ticks`` consecutive good ticks, and the
+controller can be reset at that point so no stale reference or integrator
+carries over (``reset_on_resume``).
+
+The safe elevator is trim (0 rad) or a small nose-up angle. In DESIGN's
+convention a positive stern-plane angle gives a nose-down moment, so nose-up is
+``-nose_up_rad``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from autopilot.config import FailsafeConfig, TelemetryConfig
+from autopilot.control.types import Measurement
+from autopilot.telemetry import Sample, Telemetry
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """This tick's verdict on the telemetry."""
+
+    meas: Measurement | None  # None: do not control
+    code: str = ""  # short machine-readable cause, e.g. "stale_depth"; "" when good
+    reason: str = ""  # human text for STATUSTEXT and logs
+
+    @property
+    def ok(self) -> bool:
+        return self.meas is not None
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A change of failsafe state to announce."""
+
+    kind: str  # "enter" | "change" | "resume"
+    reason: str
+
+
+def safe_elevator_rad(cfg: FailsafeConfig) -> float:
+    """The configured safe stern-plane angle (trim, or nose-up = negative angle)."""
+    return 0.0 if cfg.safe_mode == "trim" else -cfg.nose_up_rad
+
+
+class Failsafe:
+    """Telemetry checks and the failsafe state machine."""
+
+    def __init__(self, cfg: FailsafeConfig, tel_cfg: TelemetryConfig) -> None:
+        self.cfg = cfg
+        self.tel_cfg = tel_cfg
+        self.active = True  # no data yet: start safe
+        self.reason = "waiting for telemetry"
+        self.code = "no_data"
+        self._good = 0
+        self.counts: Counter[str] = Counter()
+
+    @property
+    def safe_elevator_rad(self) -> float:
+        return safe_elevator_rad(self.cfg)
+
+    def _check(
+        self, name: str, s: Sample | None, now_s: float, now_ms: int | None, vehicle: bool
+    ) -> tuple[str, str] | None:
+        if s is None:
+            return f"missing_{name}", f"no {name} yet"
+        if not s.valid:
+            code = "nonfinite" if s.reason == "non-finite" else "range"
+            return f"{code}_{name}", f"{name} {s.reason}"
+        age = s.age_s(now_s, now_ms, vehicle)
+        if age > self.cfg.stale_s:
+            return f"stale_{name}", f"{name} stale {age:.2f}s>{self.cfg.stale_s:.2f}s"
+        return None
+
+    def assess(
+        self,
+        tel: Telemetry,
+        now_s: float,
+        now_vehicle_ms: int | None,
+        vehicle_clock: bool,
+        last_command_rad: float,
+    ) -> Assessment:
+        """Measurement for the controller, or why there is none this tick."""
+        for name, sample in (
+            ("depth", tel.depth),
+            ("pitch", tel.pitch),
+            ("pitch_rate", tel.pitch_rate),
+        ):
+            bad = self._check(name, sample, now_s, now_vehicle_ms, vehicle_clock)
+            if bad is not None:
+                return Assessment(None, *bad)
+        assert tel.depth is not None and tel.pitch is not None and tel.pitch_rate is not None
+        depth, pitch = tel.depth.value, tel.pitch.value
+        if depth > self.cfg.max_depth_m:
+            text = f"depth {depth:.1f}m beyond envelope {self.cfg.max_depth_m:g}m"
+            return Assessment(None, "envelope_depth", text)
+        if abs(pitch) > self.cfg.max_pitch_rad:
+            text = (
+                f"pitch {math.degrees(pitch):.0f}deg beyond envelope "
+                f"{math.degrees(self.cfg.max_pitch_rad):.0f}deg"
+            )
+            return Assessment(None, "envelope_pitch", text)
+        applied = last_command_rad
+        el = tel.elevator
+        if (
+            el is not None
+            and el.valid
+            and el.age_s(now_s, now_vehicle_ms, vehicle_clock) <= (self.cfg.stale_s)
+        ):
+            applied = el.value
+        speed = self.tel_cfg.speed_mps
+        sp = tel.speed
+        if (
+            sp is not None
+            and sp.valid
+            and sp.age_s(now_s, now_vehicle_ms, vehicle_clock) <= (self.cfg.stale_s)
+        ):
+            speed = sp.value
+        meas = Measurement(
+            depth_m=depth,
+            pitch_rad=pitch,
+            pitch_rate_radps=tel.pitch_rate.value,
+            elevator_applied_rad=applied,
+            speed_mps=speed,
+        )
+        return Assessment(meas)
+
+    def update(self, a: Assessment) -> tuple[bool, Transition | None]:
+        """Advance the state with this tick's assessment: (control now?, transition or None)."""
+        if not a.ok:
+            self._good = 0
+            self.counts[a.code] += 1
+            if not self.active:
+                self.active, self.code, self.reason = True, a.code, a.reason
+                return False, Transition("enter", a.reason)
+            if a.code != self.code:
+                self.code, self.reason = a.code, a.reason
+                return False, Transition("change", a.reason)
+            self.reason = a.reason
+            return False, None
+        if not self.active:
+            return True, None
+        self._good += 1
+        if self._good >= self.cfg.resume_ticks:
+            self.active, self.code, self.reason = False, "", ""
+            return True, Transition("resume", "telemetry good")
+        return False, None
+
+    def force(self, code: str, reason: str) -> Transition | None:
+        """Enter failsafe for a cause outside the telemetry (link lost, controller output)."""
+        return self.update(Assessment(None, code, reason))[1]

@@ -1,0 +1,461 @@
+"""The ground-station side (DESIGN 6.3): heartbeat, depth targets, parameters, internals, events.
+
+- HEARTBEAT as ``MAV_TYPE_ONBOARD_CONTROLLER`` / ``MAV_AUTOPILOT_INVALID`` with a
+  truthful ``system_status`` (BOOT before telemetry, STANDBY when off, ACTIVE when
+  controlling, CRITICAL in failsafe, POWEROFF on the way out); ``custom_mode`` is
+  the controller number of the ``AP_CONTROLLER`` parameter.
+- Depth targets from ``SET_POSITION_TARGET_LOCAL_NED`` (``z``, down positive,
+  ``MAV_FRAME_LOCAL_NED``) or ``SET_POSITION_TARGET_GLOBAL_INT`` (``alt``, up
+  positive, ArduSub style: depth = -alt), range-checked; what was adopted is
+  published back as ``POSITION_TARGET_LOCAL_NED`` and a STATUSTEXT.
+- The parameter protocol: ``PARAM_REQUEST_LIST``/``PARAM_REQUEST_READ``/``PARAM_SET``
+  each answered with ``PARAM_VALUE`` (a refused set is answered with the unchanged
+  value and a STATUSTEXT naming the bound). All values travel as ``REAL32``;
+  angles (``*_rad`` keys) are in degrees on the wire, enums as their index.
+- ``NAMED_VALUE_FLOAT`` controller internals (names <= 10 characters) and
+  ``STATUSTEXT`` events (split into MAVLink 2 chunks when longer than 50 chars).
+
+The parameter table is derived from the declared settings (:func:`build_params`),
+so every gain of the control core is tunable without a hand-kept list; each name
+is at most 16 characters and unique, checked when the table is built.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from autopilot.config import ServiceConfig
+from autopilot.control.config import CONTROLLERS, ControlConfig
+from autopilot.link import mavlink
+from autopilot.settings import ParamInfo, get_path, iter_params
+
+CONTROLLER_CHOICES = ("off", *CONTROLLERS)  # AP_CONTROLLER: 0 off, 1 asmc, 2 smc, 3 pid
+PARAM_NAME_MAX = 16
+NVF_NAME_MAX = 10
+STATUSTEXT_LEN = 50
+
+# Live-tunable service settings (the rest of the service config needs a restart).
+SERVICE_LIVE = (
+    "failsafe.stale_s",
+    "failsafe.max_depth_m",
+    "failsafe.max_pitch_rad",
+    "failsafe.safe_mode",
+    "failsafe.nose_up_rad",
+    "failsafe.resume_ticks",
+    "gcs.status_hz",
+)
+SECTION_PREFIX = {
+    "failsafe": "FS",
+    "gcs": "GCS",
+    "vehicle": "VEH",
+    "identifier": "ID",
+    "surface": "SURF",
+    "law": "LAW",
+    "governor": "GOV",
+    "pid": "PID",
+}
+UNIT_TOKENS = {
+    "m", "s", "s2", "ms", "rad", "radps", "radps2", "mps", "kg", "kgm", "kgm2", "n", "hz",
+    "radpm", "radpms", "radspm", "per", "us", "pa",
+}  # fmt: skip
+
+# Word abbreviations used only when a name would exceed 16 characters.
+ABBREVIATIONS = {
+    "NOMINAL": "NOM", "SLIDING": "", "SWITCHING": "SW", "BOUNDARY": "BND", "ELEVATOR": "ELEV",
+    "BANDWIDTH": "BW", "INTEGRAL": "INT", "ACCEL": "ACC", "PITCH": "PIT", "DEPTH": "DEP",
+    "CONSTANT": "C", "TIME": "T", "LIMIT": "LIM", "ESTIMATE": "EST", "MAX": "MAX",
+}  # fmt: skip
+
+# Special (non-config) parameter keys.
+KEY_CONTROLLER = "controller"
+KEY_TARGET = "target_depth_m"
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    """One MAVLink parameter and the setting behind it."""
+
+    name: str  # MAVLink param_id, <= 16 characters
+    key: str  # dotted ServiceConfig key, or KEY_CONTROLLER / KEY_TARGET
+    kind: type  # float, int, bool or str (enum)
+    unit: str  # unit on the wire
+    lo: float | None  # bounds on the wire (None = unbounded)
+    hi: float | None
+    scale: float = 1.0  # wire value = stored value * scale
+    choices: tuple[str, ...] | None = None
+    index: int | None = None  # element of a tuple setting
+    doc: str = ""
+
+    def to_wire(self, stored: Any) -> float:
+        """The REAL32 value a GCS sees for a stored value."""
+        if self.choices is not None:
+            return float(self.choices.index(stored))
+        if self.kind is bool:
+            return 1.0 if stored else 0.0
+        if stored is None:
+            return math.nan
+        return float(stored) * self.scale
+
+    def from_wire(self, value: float) -> Any:
+        """The stored value for a wire value, or a ValueError naming the bound."""
+        if not math.isfinite(value):
+            raise ValueError(f"{self.name}: {value} is not a finite number")
+        if self.choices is not None:
+            i = round(value)
+            if abs(value - i) > 1e-6 or not 0 <= i < len(self.choices):
+                opts = ", ".join(f"{k}={c}" for k, c in enumerate(self.choices))
+                raise ValueError(f"{self.name}: {value:g} is not one of {opts}")
+            return self.choices[i]
+        if self.kind is bool:
+            if value not in (0.0, 1.0):
+                raise ValueError(f"{self.name}: {value:g} is not 0 or 1")
+            return value == 1.0
+        if self.lo is not None and value < self.lo - 1e-9 * max(1.0, abs(self.lo)):
+            raise ValueError(f"{self.name}: {value:g} is below the minimum {self.lo:g}")
+        if self.hi is not None and value > self.hi + 1e-9 * max(1.0, abs(self.hi)):
+            raise ValueError(f"{self.name}: {value:g} is above the maximum {self.hi:g}")
+        if self.kind is int:
+            i = round(value)
+            if abs(value - i) > 1e-6:
+                raise ValueError(f"{self.name}: {value:g} is not an integer")
+            return i
+        return value / self.scale
+
+
+def _short_name(prefix: str, field: str, taken: set[str]) -> str:
+    """``PREFIX_FIELD`` without unit suffix words, abbreviated to at most 16 characters."""
+    words = field.split("_")
+    while len(words) > 1 and words[-1] in UNIT_TOKENS:
+        words.pop()
+    words = [w.upper() for w in words]
+    name = "_".join([prefix, *words]) if prefix else "_".join(words)
+    if len(name) > PARAM_NAME_MAX:
+        words = [ABBREVIATIONS.get(w, w) for w in words]
+        words = [w for w in words if w]
+        name = "_".join([prefix, *words]) if prefix else "_".join(words)
+    while len(name) > PARAM_NAME_MAX:
+        longest = max(range(len(words)), key=lambda i: len(words[i]))
+        if len(words[longest]) <= 2:
+            name = name[:PARAM_NAME_MAX]
+            break
+        words[longest] = words[longest][:-1]
+        name = "_".join([prefix, *words]) if prefix else "_".join(words)
+    base, n = name, 2
+    while name in taken:
+        name = f"{base[: PARAM_NAME_MAX - len(str(n))]}{n}"
+        n += 1
+    return name
+
+
+def _def_from_info(info: ParamInfo, name: str, key: str, index: int | None = None) -> ParamDef:
+    scale, unit = 1.0, info.unit
+    if key.endswith("_rad"):
+        scale, unit = 180.0 / math.pi, "deg"
+    lo = None if info.lo is None else info.lo * scale
+    hi = None if info.hi is None else info.hi * scale
+    kind = info.kind
+    if typing_origin_is_tuple(kind):
+        kind = float
+    return ParamDef(name, key, kind, unit, lo, hi, scale, info.choices, index, info.doc)
+
+
+def typing_origin_is_tuple(tp: Any) -> bool:
+    """Whether ``tp`` is a ``tuple[...]`` annotation."""
+    return typing.get_origin(tp) is tuple
+
+
+def build_params(cfg: ServiceConfig) -> list[ParamDef]:
+    """The MAVLink parameter table for ``cfg`` (names unique, <= 16 characters)."""
+    taken: set[str] = set()
+    out: list[ParamDef] = []
+
+    def add(d: ParamDef) -> None:
+        if len(d.name) > PARAM_NAME_MAX or d.name in taken:
+            raise ValueError(f"parameter name {d.name!r} too long or duplicated")
+        taken.add(d.name)
+        out.append(d)
+
+    add(
+        ParamDef(
+            "AP_CONTROLLER",
+            KEY_CONTROLLER,
+            str,
+            "",
+            None,
+            None,
+            choices=CONTROLLER_CHOICES,
+            doc="0 off (elevator at trim), 1 asmc, 2 smc, 3 pid",
+        )
+    )
+    g = cfg.gcs
+    add(
+        ParamDef(
+            "AP_TARGET_M",
+            KEY_TARGET,
+            float,
+            "m",
+            g.target_min_m,
+            g.target_max_m,
+            doc="depth target (down positive), also set by SET_POSITION_TARGET_*",
+        )
+    )
+    infos = {p.key: p for p in iter_params(ServiceConfig)}
+    for key in SERVICE_LIVE:
+        section, field = key.split(".", 1)
+        add(_def_from_info(infos[key], _short_name(SECTION_PREFIX[section], field, taken), key))
+    for info in iter_params(ControlConfig, prefix="control."):
+        parts = info.key.split(".")
+        if info.key == "control.controller":
+            continue  # AP_CONTROLLER
+        prefix = SECTION_PREFIX.get(parts[1], parts[1][:4].upper()) if len(parts) > 2 else "CTL"
+        field = parts[-1]
+        if typing_origin_is_tuple(info.kind):
+            value = get_path(cfg, info.key)
+            stem = field
+            while "_" in stem and stem.rsplit("_", 1)[1] in UNIT_TOKENS:
+                stem = stem.rsplit("_", 1)[0]
+            stem = stem.rstrip("s") if stem.endswith("poles") else stem
+            for i in range(len(value)):
+                name = _short_name(prefix, f"{stem}{i + 1}", taken)
+                add(_def_from_info(info, name, info.key, index=i))
+            continue
+        if info.kind not in (float, int, bool, str):
+            continue
+        add(_def_from_info(info, _short_name(prefix, field, taken), info.key))
+    return out
+
+
+def stored_value(d: ParamDef, cfg: ServiceConfig, engaged: bool, target_m: float) -> Any:
+    """The current stored value of parameter ``d``."""
+    if d.key == KEY_CONTROLLER:
+        return cfg.control.controller if engaged else "off"
+    if d.key == KEY_TARGET:
+        return target_m
+    value = get_path(cfg, d.key)
+    if d.index is not None:
+        return value[d.index] if d.index < len(value) else math.nan
+    return value
+
+
+class Gcs:
+    """Encodes and decodes the GCS-facing messages; the service decides what they mean."""
+
+    def __init__(
+        self,
+        link: Any,
+        cfg: ServiceConfig,
+        *,
+        on_param_set: Callable[[ParamDef, Any], str | None],
+        on_target: Callable[[float, str], str | None],
+        param_state: Callable[[], tuple[ServiceConfig, bool, float]],
+        log: Any = None,
+    ) -> None:
+        self.link = link
+        self.cfg = cfg
+        self.sysid = cfg.link.source_system
+        self.compid = cfg.link.source_component
+        self.allowed = set(cfg.link.allowed_sysids)
+        self.params = build_params(cfg)
+        self.by_name = {p.name: p for p in self.params}
+        self.on_param_set = on_param_set
+        self.on_target = on_target
+        self.param_state = param_state
+        self.log = log
+        self.stats: Counter[str] = Counter()
+        self._statustext_id = 0
+
+    # --------------------------------------------------------------- receive
+    def _for_us(self, msg: Any) -> bool:
+        ts = getattr(msg, "target_system", None)
+        tc = getattr(msg, "target_component", None)
+        if ts not in (self.sysid, 0):
+            return False
+        return tc in (None, 0, self.compid)
+
+    def _allowed(self, msg: Any) -> bool:
+        if self.allowed and msg.get_srcSystem() not in self.allowed:
+            self.stats["rejected_sysid"] += 1
+            return False
+        return True
+
+    def handle(self, msg: Any) -> bool:
+        """Handle ``msg`` if it is a GCS request for us; True when it was one."""
+        kind = msg.get_type()
+        if kind not in _HANDLERS or not self._for_us(msg):
+            return False
+        _HANDLERS[kind](self, msg)
+        return True
+
+    def _param_request_list(self, msg: Any) -> None:
+        self.stats["param_list"] += 1
+        for i in range(len(self.params)):
+            self.send_param(i)
+
+    def _param_request_read(self, msg: Any) -> None:
+        self.stats["param_read"] += 1
+        if 0 <= msg.param_index < len(self.params):
+            self.send_param(msg.param_index)
+            return
+        name = _param_id(msg.param_id)
+        d = self.by_name.get(name)
+        if d is None:
+            self.stats["param_unknown"] += 1
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
+            return
+        self.send_param(self.params.index(d))
+
+    def _param_set(self, msg: Any) -> None:
+        self.stats["param_set"] += 1
+        name = _param_id(msg.param_id)
+        d = self.by_name.get(name)
+        if d is None:
+            self.stats["param_unknown"] += 1
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
+            return
+        if not self._allowed(msg):
+            self.send_param(self.params.index(d))
+            return
+        try:
+            value = d.from_wire(float(msg.param_value))
+            error = self.on_param_set(d, value)
+        except ValueError as exc:
+            error = str(exc)
+        if error:
+            self.stats["param_rejected"] += 1
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{name} refused: {error}")
+        else:
+            self.stats["param_accepted"] += 1
+        self.send_param(self.params.index(d))
+
+    def _set_position_local(self, msg: Any) -> None:
+        if not self._allowed(msg):
+            return
+        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+            self._reject_target(f"frame {msg.coordinate_frame} (use MAV_FRAME_LOCAL_NED)")
+            return
+        if msg.type_mask & mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE:
+            self._reject_target("z ignored by type_mask")
+            return
+        self._target(float(msg.z), "local_ned")
+
+    def _set_position_global(self, msg: Any) -> None:
+        if not self._allowed(msg):
+            return
+        if msg.coordinate_frame not in _GLOBAL_FRAMES:
+            self._reject_target(f"frame {msg.coordinate_frame} (use a relative-alt frame)")
+            return
+        if msg.type_mask & mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE:
+            self._reject_target("alt ignored by type_mask")
+            return
+        self._target(-float(msg.alt), "global_int")
+
+    def _target(self, depth_m: float, source: str) -> None:
+        self.stats["targets"] += 1
+        error = self.on_target(depth_m, source)
+        if error:
+            self._reject_target(error)
+
+    def _reject_target(self, why: str) -> None:
+        self.stats["targets_rejected"] += 1
+        self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Depth target refused: {why}")
+
+    def _command_long(self, msg: Any) -> None:
+        # Nothing is commanded through COMMAND_LONG yet: say so, as MAVLink expects.
+        self.stats["commands_unsupported"] += 1
+        ack = mavlink.MAVLink_command_ack_message(
+            msg.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0, msg.get_srcSystem(),
+            msg.get_srcComponent(),
+        )  # fmt: skip
+        self.link.send(ack)
+
+    # ------------------------------------------------------------------ send
+    def send_param(self, index: int) -> None:
+        d = self.params[index]
+        cfg, engaged, target = self.param_state()
+        value = d.to_wire(stored_value(d, cfg, engaged, target))
+        self.link.send(
+            mavlink.MAVLink_param_value_message(
+                d.name.encode("ascii"),
+                value,
+                mavlink.MAV_PARAM_TYPE_REAL32,
+                len(self.params),
+                index,
+            )
+        )
+
+    def send_param_named(self, name: str) -> None:
+        """Publish one parameter (after it changed for another reason than PARAM_SET)."""
+        d = self.by_name[name]
+        self.send_param(self.params.index(d))
+
+    def heartbeat(self, system_status: int, custom_mode: int) -> None:
+        self.link.send(
+            mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                mavlink.MAV_AUTOPILOT_INVALID,
+                0,
+                custom_mode,
+                system_status,
+                3,
+            )
+        )
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT, chunked (MAVLink 2 id/chunk_seq) when longer than 50 characters."""
+        data = text.encode("utf-8", errors="replace")
+        if len(data) <= STATUSTEXT_LEN:
+            self.link.send(mavlink.MAVLink_statustext_message(severity, data, 0, 0))
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        chunks = [data[i : i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
+        for seq, chunk in enumerate(chunks):
+            self.link.send(
+                mavlink.MAVLink_statustext_message(severity, chunk, self._statustext_id, seq)
+            )
+
+    def named_values(self, time_boot_ms: int, values: dict[str, float]) -> None:
+        for name, value in values.items():
+            if len(name) > NVF_NAME_MAX:
+                raise ValueError(f"NAMED_VALUE_FLOAT name {name!r} longer than 10")
+            self.link.send(
+                mavlink.MAVLink_named_value_float_message(
+                    time_boot_ms & 0xFFFFFFFF, name.encode("ascii"), float(value)
+                )
+            )
+
+    def position_target(self, time_boot_ms: int, depth_m: float) -> None:
+        """Publish the adopted depth target (only z is meaningful)."""
+        mask = 0x0FFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        self.link.send(
+            mavlink.MAVLink_position_target_local_ned_message(
+                time_boot_ms & 0xFFFFFFFF, mavlink.MAV_FRAME_LOCAL_NED, mask,
+                0.0, 0.0, depth_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            )
+        )  # fmt: skip
+
+
+def _param_id(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0].strip()
+
+
+_GLOBAL_FRAMES = {
+    mavlink.MAV_FRAME_GLOBAL,
+    mavlink.MAV_FRAME_GLOBAL_INT,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+}
+_HANDLERS: dict[str, Callable[[Gcs, Any], None]] = {
+    "PARAM_REQUEST_LIST": Gcs._param_request_list,
+    "PARAM_REQUEST_READ": Gcs._param_request_read,
+    "PARAM_SET": Gcs._param_set,
+    "SET_POSITION_TARGET_LOCAL_NED": Gcs._set_position_local,
+    "SET_POSITION_TARGET_GLOBAL_INT": Gcs._set_position_global,
+    "COMMAND_LONG": Gcs._command_long,
+}

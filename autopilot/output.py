@@ -1,0 +1,147 @@
+"""Elevator output: the three command forms of DESIGN 6.2 behind one small interface.
+
+- :class:`ServoOutput` — ``MAV_CMD_DO_SET_SERVO`` (COMMAND_LONG: servo number, PWM).
+  ArduPilot holds the last value with no timeout, so the service owns the failsafe.
+- :class:`RcOverrideOutput` — ``RC_CHANNELS_OVERRIDE`` on one channel, every other
+  channel "ignore". ArduSub obeys it only from its GCS system id (``SYSID_MYGCS``),
+  so it is sent as that id, and releases it after ``RC_OVERRIDE_TIME``.
+- :class:`ActuatorOutput` — ``MAV_CMD_DO_SET_ACTUATOR`` (PX4), normalized -1..1,
+  the other five actuator slots NaN ("no change").
+
+Every form clamps to the stern-plane limit and maps through the configured
+:class:`~autopilot.pwm.PwmMap` (trim, min, max, reversal). A non-finite angle is
+refused with a ValueError: the tick loop replaces it with the safe position before
+it gets here, so this is the last line of defence, not the failsafe.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from autopilot.config import OutputConfig
+from autopilot.link import mavlink
+
+RC_IGNORE = 65535  # UINT16_MAX: "ignore this field" on every RC override channel
+
+
+@dataclass(frozen=True)
+class Sent:
+    """What one command put on the wire."""
+
+    angle_rad: float  # the angle the vehicle will apply (after clamping and quantization)
+    raw: float  # PWM (us) or normalized actuator value
+
+
+class Sender(Protocol):
+    """The part of :class:`autopilot.link.Link` an output needs."""
+
+    def send(self, msg: Any) -> None: ...
+
+    def send_as(self, msg: Any, sysid: int, compid: int) -> None: ...
+
+
+class ElevatorOutput(Protocol):
+    """Sends one elevator command."""
+
+    form: str
+    limit_rad: float
+
+    def command(self, angle_rad: float) -> Sent:
+        """Encode and send ``angle_rad`` (finite); returns what was sent."""
+
+
+def _checked(angle_rad: float, limit_rad: float) -> float:
+    if not math.isfinite(angle_rad):
+        raise ValueError(f"refusing a non-finite elevator command {angle_rad!r}")
+    return max(-limit_rad, min(limit_rad, angle_rad))
+
+
+class ServoOutput:
+    """MAV_CMD_DO_SET_SERVO to the flight controller."""
+
+    form = "servo"
+
+    def __init__(self, link: Sender, cfg: OutputConfig, target: tuple[int, int], limit_rad: float):
+        self.link, self.pwm, self.servo, self.target = link, cfg.pwm, cfg.servo, target
+        self.limit_rad = min(limit_rad, cfg.pwm.limit_rad)
+
+    def command(self, angle_rad: float) -> Sent:
+        pwm = self.pwm.angle_to_pwm(_checked(angle_rad, self.limit_rad))
+        msg = mavlink.MAVLink_command_long_message(
+            self.target[0],
+            self.target[1],
+            mavlink.MAV_CMD_DO_SET_SERVO,
+            0,
+            float(self.servo),
+            float(pwm),
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
+        self.link.send(msg)
+        return Sent(self.pwm.pwm_to_angle(pwm), float(pwm))
+
+
+class RcOverrideOutput:
+    """RC_CHANNELS_OVERRIDE on one channel, sent as the vehicle's GCS system id."""
+
+    form = "rc_override"
+
+    def __init__(self, link: Sender, cfg: OutputConfig, target: tuple[int, int], limit_rad: float):
+        self.link, self.pwm, self.channel, self.target = link, cfg.pwm, cfg.rc_channel, target
+        self.gcs = (cfg.gcs_sysid, cfg.gcs_compid)
+        self.limit_rad = min(limit_rad, cfg.pwm.limit_rad)
+
+    def command(self, angle_rad: float) -> Sent:
+        pwm = self.pwm.angle_to_pwm(_checked(angle_rad, self.limit_rad))
+        chans = [RC_IGNORE] * 18
+        chans[self.channel - 1] = pwm
+        msg = mavlink.MAVLink_rc_channels_override_message(self.target[0], self.target[1], *chans)
+        self.link.send_as(msg, *self.gcs)
+        return Sent(self.pwm.pwm_to_angle(pwm), float(pwm))
+
+
+class ActuatorOutput:
+    """MAV_CMD_DO_SET_ACTUATOR (PX4): normalized -1..1 in one of param1..6."""
+
+    form = "actuator"
+
+    def __init__(self, link: Sender, cfg: OutputConfig, target: tuple[int, int], limit_rad: float):
+        self.link, self.pwm, self.target = link, cfg.pwm, target
+        self.index, self.set_index = cfg.actuator_index, cfg.actuator_set
+        self.limit_rad = min(limit_rad, cfg.pwm.limit_rad)
+
+    def command(self, angle_rad: float) -> Sent:
+        value = self.pwm.angle_to_normalized(_checked(angle_rad, self.limit_rad))
+        params = [math.nan] * 6
+        params[self.index - 1] = value
+        msg = mavlink.MAVLink_command_long_message(
+            self.target[0],
+            self.target[1],
+            mavlink.MAV_CMD_DO_SET_ACTUATOR,
+            0,
+            *params,
+            float(self.set_index),
+        )
+        self.link.send(msg)
+        return Sent(self.pwm.normalized_to_angle(value), value)
+
+
+FORMS: dict[str, Callable[[Sender, OutputConfig, tuple[int, int], float], ElevatorOutput]] = {
+    "servo": ServoOutput,
+    "rc_override": RcOverrideOutput,
+    "actuator": ActuatorOutput,
+}
+
+
+def make_output(
+    link: Sender, cfg: OutputConfig, target: tuple[int, int], limit_rad: float
+) -> ElevatorOutput:
+    """The configured output form, clamping to ``min(limit_rad, cfg.pwm.limit_rad)``."""
+    return FORMS[cfg.form](link, cfg, target, limit_rad)
+

@@ -1,0 +1,106 @@
+"""The per-tick flight record: one JSON object per line (contracts section 5).
+
+Fields, in this order (NaN and infinities are written as ``null``):
+
+``t_s`` tick time (vehicle time in ``vehicle`` clock mode, monotonic seconds since
+start in ``wall``), ``depth_m``, ``pitch_rad``, ``pitch_rate_radps`` (the
+measurement used, ``null`` in failsafe when it was unusable), ``target_depth_m``,
+``ref_depth_m``, ``ref_pitch_rad``, ``elevator_cmd_rad`` (what was sent, after
+clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
+``s``, ``a1``, ``a2``, ``b``, ``pred_error`` (controller internals), ``controller``,
+``mode`` (``control``, ``failsafe``, ``off``), ``failsafe_reason`` (``""`` unless
+failsafe), ``lateness_s`` (tick start minus its deadline; in ``vehicle`` mode,
+minus the frame's arrival), plus ``fallback`` (identifier fell back to the
+nominal model) and ``missed`` (deadlines skipped before this tick).
+
+The file is flushed at least every ``flush_s`` seconds (and on close), so a
+crash or power loss loses at most about a second of flight.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import IO, Any
+
+FIELDS = (
+    "t_s",
+    "depth_m",
+    "pitch_rad",
+    "pitch_rate_radps",
+    "target_depth_m",
+    "ref_depth_m",
+    "ref_pitch_rad",
+    "elevator_cmd_rad",
+    "elevator_applied_rad",
+    "s",
+    "a1",
+    "a2",
+    "b",
+    "pred_error",
+    "controller",
+    "mode",
+    "failsafe_reason",
+    "lateness_s",
+    "fallback",
+    "missed",
+)
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+class FlightRecord:
+    """Append-only JSON Lines writer with a time-bounded flush."""
+
+    def __init__(self, path: str, flush_s: float = 1.0, now: Any = time.monotonic) -> None:
+        self.path = path
+        self.flush_s = flush_s
+        self._now = now
+        self._file: IO[str] = open(path, "a", encoding="utf-8")  # noqa: SIM115 - close()
+        self._last_flush = now()
+        self.rows = 0
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Append one tick; unknown keys are an error (the fields are a contract)."""
+        extra = set(row) - set(FIELDS)
+        if extra:
+            raise KeyError(f"not flight-record fields: {sorted(extra)}")
+        obj = {k: _clean(row.get(k)) for k in FIELDS}
+        self._file.write(json.dumps(obj, separators=(",", ":")) + "\n")
+        self.rows += 1
+        self.maybe_flush()
+
+    def maybe_flush(self) -> None:
+        """Flush when the last flush is ``flush_s`` old (called every tick and every second)."""
+        now = self._now()
+        if now - self._last_flush >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        self._file.flush()
+        self._last_flush = self._now()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.flush()
+            self._file.close()
+
+
+def read(path: str) -> list[dict[str, Any]]:
+    """All rows of a flight record (``null`` becomes NaN for numeric fields)."""
+    rows = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if not line.strip():
+                continue
+            obj = json.loads(line)
+            for k, v in obj.items():
+                if v is None and k not in ("controller", "mode", "failsafe_reason"):
+                    obj[k] = math.nan
+            rows.append(obj)
+    return rows

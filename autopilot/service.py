@@ -1,0 +1,534 @@
+"""The onboard service: one asyncio loop wiring link, telemetry, clock, controller and output.
+
+A thin adapter (all control math is in :mod:`autopilot.control`). One
+``asyncio.TaskGroup`` runs the named tasks:
+
+- ``receive`` — decoded messages (queued by the link's protocol callback) are
+  dispatched to telemetry, the lockstep clock and the GCS handler;
+- ``tick`` — the control tick on the configured :mod:`~autopilot.clock`: assess
+  the telemetry (:mod:`~autopilot.failsafe`), step the controller or choose the
+  safe position, send exactly one elevator command, write the flight record and
+  ping systemd (READY once, then WATCHDOG) — only here, so a stalled tick is seen;
+- ``heartbeat`` — our HEARTBEAT, vehicle heartbeat-loss detection, re-requesting
+  message rates the vehicle stopped sending;
+- ``status`` — NAMED_VALUE_FLOAT internals at ``gcs.status_hz`` and time-bounded
+  flushes of the record and tlog;
+- ``stop`` — waits for the stop event (SIGTERM/SIGINT) and ends the group.
+
+On the way out the elevator is commanded to its safe position, a STATUSTEXT and a
+POWEROFF heartbeat are sent, and the record is flushed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import math
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from autopilot import config as config_mod
+from autopilot import logs
+from autopilot.clock import Clock, Tick, VehicleClock, WallClock
+from autopilot.config import ServiceConfig
+from autopilot.control.types import Controller, ControlStatus
+from autopilot.failsafe import Assessment, Failsafe, Transition
+from autopilot.gcs import KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
+from autopilot.link import Link, load_signing_key, mavlink
+from autopilot.output import make_output
+from autopilot.record import FlightRecord
+from autopilot.sdnotify import Notifier
+from autopilot.settings import ConfigError, replace_path
+from autopilot.telemetry import Request, Telemetry
+
+ControllerFactory = Callable[[Any, str], Controller]
+RX_QUEUE_MAX = 2000
+REQUEST_RETRY_S = 2.0
+
+
+def default_factory(cfg: Any, name: str) -> Controller:
+    """The control core's factory (imported late so tests can run without it)."""
+    from autopilot.control.config import make_controller
+
+    return make_controller(cfg, name)
+
+
+class _Stop(Exception):
+    """Raised by the ``stop`` task to end the TaskGroup."""
+
+
+class Service:
+    """The autopilot service for one vehicle link."""
+
+    def __init__(
+        self,
+        cfg: ServiceConfig,
+        *,
+        controller_factory: ControllerFactory = default_factory,
+        notifier: Notifier | None = None,
+        log: Any = None,
+    ) -> None:
+        self.cfg = cfg
+        self.factory = controller_factory
+        self.notifier = notifier if notifier is not None else Notifier()
+        self.log = log if log is not None else logs.get("service")
+        self.vehicle_clock = cfg.clock == "vehicle"
+        self.engaged = cfg.engaged
+        self.controller: Controller = controller_factory(cfg.control, cfg.control.controller)
+        self.target_depth_m: float | None = cfg.target_depth_m
+        self.stats: Counter[str] = Counter()
+        self.link = Link(
+            cfg.link.connect,
+            on_message=self._on_message,
+            source_system=cfg.link.source_system,
+            source_component=cfg.link.source_component,
+            baud=cfg.link.baud,
+            tlog_path=cfg.record.tlog,
+        )
+        if cfg.link.signing_key_file:
+            self.link.setup_signing(
+                load_signing_key(cfg.link.signing_key_file), cfg.link.accept_unsigned
+            )
+        self.vehicle = (cfg.link.vehicle_system, cfg.link.vehicle_component)
+        self.telemetry = Telemetry(
+            cfg.telemetry, cfg.output.pwm, *self.vehicle, on_restart=self._vehicle_restarted
+        )
+        self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry)
+        self.output = make_output(
+            self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
+        )
+        self.gcs = Gcs(
+            self.link,
+            cfg,
+            on_param_set=self._param_set,
+            on_target=self._target_from_gcs,
+            param_state=lambda: (self.cfg, self.engaged, self._target_or_nan()),
+        )
+        self.clock: Clock
+        if self.vehicle_clock:
+            self.clock = VehicleClock(
+                cfg.period_s, cfg.failsafe.link_timeout_s, on_mismatch=self._period_mismatch
+            )
+        else:
+            self.clock = WallClock(cfg.period_s, cfg.fine_wait_s)
+        self.record = FlightRecord(cfg.record.path, cfg.record.flush_s) if cfg.record.path else None
+        self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
+        self._rx: asyncio.Queue[tuple[Any, float]] = asyncio.Queue(RX_QUEUE_MAX)
+        self._last_request_s = -1e9
+        self._t0 = time.monotonic()
+        self.last_command_rad = self.failsafe.safe_elevator_rad
+        self.last_status: ControlStatus | None = None
+        self.mode = "failsafe"
+        self.fallback = False
+        self.ticks = 0
+        self.stopping = False
+        self.latencies_s: list[float] = []  # telemetry arrival -> command sent (bench)
+        self.keep_latencies = False
+        self.on_tick: Callable[[Tick, dict[str, Any]], None] | None = None
+
+    # ------------------------------------------------------------------ run
+    async def run(self, stop: asyncio.Event) -> int:
+        """Run until ``stop`` is set; returns the process exit status (0 clean)."""
+        code = 0
+        await self.link.open()
+        self.log.info(
+            "started",
+            connect=self.cfg.link.connect,
+            clock=self.cfg.clock,
+            tick_hz=self.cfg.tick_hz,
+            controller=self.controller_name,
+            output=self.cfg.output.form,
+            record=self.cfg.record.path,
+        )
+        self._send_heartbeat()
+        self._request_rates("start")
+        try:
+            async with asyncio.TaskGroup() as tg:
+                tg.create_task(self._receive_task(), name="receive")
+                tg.create_task(self._tick_task(), name="tick")
+                tg.create_task(self._heartbeat_task(), name="heartbeat")
+                tg.create_task(self._status_task(), name="status")
+                tg.create_task(self._stop_task(stop), name="stop")
+        except* _Stop:
+            pass
+        except* Exception as group:
+            code = 1
+            for exc in group.exceptions:
+                self.log.error("task failed", error=repr(exc), exc_info=exc)
+        finally:
+            self._shutdown()
+        return code
+
+    async def _stop_task(self, stop: asyncio.Event) -> None:
+        await stop.wait()
+        raise _Stop
+
+    def _shutdown(self) -> None:
+        self.stopping = True
+        self.notifier.stopping()
+        try:
+            sent = self.output.command(self.failsafe.safe_elevator_rad)
+            self.last_command_rad = sent.angle_rad
+            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Autopilot stopping: elevator safe")
+            self._send_heartbeat()
+        except Exception as exc:
+            self.log.error("safe command on exit failed", error=repr(exc))
+        if self.record is not None:
+            self.record.close()
+        self.log.info(
+            "stopped",
+            ticks=self.ticks,
+            clock=dict(self.clock.stats),
+            link=dict(self.link.stats),
+            failsafes=dict(self.failsafe.counts),
+            telemetry_rejected=dict(self.telemetry.rejected),
+            gcs=dict(self.gcs.stats),
+            service=dict(self.stats),
+        )
+        self.link.close()
+        self.notifier.close()
+
+    # -------------------------------------------------------------- receive
+    def _on_message(self, msg: Any, t_rx: float) -> None:
+        try:
+            self._rx.put_nowait((msg, t_rx))
+        except asyncio.QueueFull:
+            self.stats["rx_dropped"] += 1
+
+    async def _receive_task(self) -> None:
+        while True:
+            msg, t_rx = await self._rx.get()
+            try:
+                self.dispatch(msg, t_rx)
+            except Exception as exc:
+                self.stats["handler_error"] += 1
+                self.log.warning("message handler failed", type=msg.get_type(), error=repr(exc))
+
+    def dispatch(self, msg: Any, t_rx: float) -> None:
+        """Route one decoded message."""
+        kind = msg.get_type()
+        if self.telemetry.is_vehicle(msg):
+            self.telemetry.handle(msg, t_rx)
+            if kind == "SYSTEM_TIME" and self.vehicle_clock:
+                assert isinstance(self.clock, VehicleClock)
+                self.clock.on_frame(int(msg.time_boot_ms), t_rx)
+            elif kind == "COMMAND_ACK":
+                ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
+                self.stats["vehicle_ack_ok" if ok else "vehicle_ack_refused"] += 1
+            return
+        if not self.gcs.handle(msg):
+            self.stats["ignored_msgs"] += 1
+
+    # ----------------------------------------------------------------- tick
+    async def _tick_task(self) -> None:
+        while True:
+            tick = await self.clock.next_tick()
+            self.tick(tick)
+
+    def tick(self, tick: Tick) -> None:
+        """One control tick: assess, control or stay safe, send one command, record."""
+        now = time.monotonic()
+        if tick.timed_out:
+            a = Assessment(
+                None, "link", f"no vehicle frame for {self.cfg.failsafe.link_timeout_s:g}s"
+            )
+        else:
+            a = self.failsafe.assess(
+                self.telemetry, now, tick.vehicle_ms, self.vehicle_clock, self.last_command_rad
+            )
+        control, transition = self.failsafe.update(a)
+        if transition is not None:
+            self._announce(transition)
+        if self.target_depth_m is None and a.meas is not None:
+            g = self.cfg.gcs
+            self._adopt_target(min(g.target_max_m, max(g.target_min_m, a.meas.depth_m)), "hold")
+        status: ControlStatus | None = None
+        cmd = self.failsafe.safe_elevator_rad
+        if not self.engaged:
+            mode, cmd = "off", 0.0
+        elif control and a.meas is not None and self.target_depth_m is not None:
+            out = self.controller.step(a.meas, self.target_depth_m, tick.dt_s)
+            status = self.controller.status()
+            if math.isfinite(out):
+                mode, cmd = "control", out
+            else:
+                t = self.failsafe.force("controller", "controller output non-finite")
+                if t is not None:
+                    self._announce(t)
+                mode = "failsafe"
+        else:
+            mode = "failsafe"
+        sent = self.output.command(cmd)
+        t_sent = time.monotonic()
+        self.last_command_rad = sent.angle_rad
+        self.mode = mode
+        self.ticks += 1
+        if status is not None:
+            self.last_status = status
+            if status.fallback != self.fallback:
+                self.fallback = status.fallback
+                text = (
+                    "Identifier fallback: nominal model"
+                    if status.fallback
+                    else ("Identifier estimates back in use")
+                )
+                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+                self.log.warning("identifier", fallback=status.fallback)
+        self._latency(tick, t_sent)
+        row = self._row(tick, a, sent.angle_rad, status, mode)
+        if self.record is not None:
+            self.record.write(row)
+        if self.on_tick is not None:
+            self.on_tick(tick, row)
+        if not tick.timed_out:
+            # Only a tick that really ran on fresh frames/deadlines keeps systemd happy.
+            self.notifier.ready(f"ticking at {self.cfg.tick_hz:g} Hz")
+            self.notifier.watchdog(t_sent)
+
+    def _latency(self, tick: Tick, t_sent: float) -> None:
+        if not self.keep_latencies or tick.timed_out:
+            return
+        p = self.telemetry.pitch  # the newest attitude sample the tick used
+        if p is not None:
+            self.latencies_s.append(t_sent - p.t_rx_s)
+
+    def _row(
+        self,
+        tick: Tick,
+        a: Assessment,
+        cmd_rad: float,
+        status: ControlStatus | None,
+        mode: str,
+    ) -> dict[str, Any]:
+        tel = self.telemetry
+
+        def val(sample: Any) -> float:
+            return sample.value if sample is not None and sample.valid else math.nan
+
+        meas = a.meas
+        st = status
+        nan = math.nan
+        return {
+            "t_s": tick.t_s,
+            "depth_m": meas.depth_m if meas else val(tel.depth),
+            "pitch_rad": meas.pitch_rad if meas else val(tel.pitch),
+            "pitch_rate_radps": meas.pitch_rate_radps if meas else val(tel.pitch_rate),
+            "target_depth_m": self._target_or_nan(),
+            "ref_depth_m": st.ref_depth_m if st else nan,
+            "ref_pitch_rad": st.ref_pitch_rad if st else nan,
+            "elevator_cmd_rad": cmd_rad,
+            "elevator_applied_rad": meas.elevator_applied_rad if meas else val(tel.elevator),
+            "s": st.s if st else nan,
+            "a1": st.a1 if st else nan,
+            "a2": st.a2 if st else nan,
+            "b": st.b if st else nan,
+            "pred_error": st.pred_error if st else nan,
+            "controller": self.controller_name,
+            "mode": mode,
+            "failsafe_reason": self.failsafe.reason if mode == "failsafe" else "",
+            "lateness_s": tick.lateness_s,
+            "fallback": bool(st.fallback) if st else False,
+            "missed": tick.missed,
+        }
+
+    def _announce(self, t: Transition) -> None:
+        if t.kind == "resume":
+            self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, "Failsafe cleared: control resumed")
+            self.log.info("failsafe cleared")
+            if self.cfg.failsafe.reset_on_resume:
+                self.controller.reset()
+            return
+        self.gcs.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Failsafe: {t.reason}")
+        self.log.warning("failsafe", reason=t.reason, code=self.failsafe.code)
+
+    # ------------------------------------------------------ heartbeat, rates
+    @property
+    def controller_name(self) -> str:
+        return self.cfg.control.controller if self.engaged else "off"
+
+    def system_status(self) -> int:
+        """Truthful MAV_STATE for our heartbeat."""
+        if self.stopping:
+            return mavlink.MAV_STATE_POWEROFF
+        if (
+            self.ticks == 0
+            or self.failsafe.code in ("no_data",)
+            or (self.failsafe.code.startswith("missing_"))
+        ):
+            return mavlink.MAV_STATE_BOOT
+        if not self.engaged:
+            return mavlink.MAV_STATE_STANDBY
+        if self.mode == "failsafe":
+            return mavlink.MAV_STATE_CRITICAL
+        return mavlink.MAV_STATE_ACTIVE
+
+    def _send_heartbeat(self) -> None:
+        from autopilot.gcs import CONTROLLER_CHOICES
+
+        self.gcs.heartbeat(self.system_status(), CONTROLLER_CHOICES.index(self.controller_name))
+
+    async def _heartbeat_task(self) -> None:
+        period = 1.0 / self.cfg.gcs.heartbeat_hz
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        while True:
+            deadline += period
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+            self._send_heartbeat()
+            now = time.monotonic()
+            if self.telemetry.check_heartbeat(now):
+                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost")
+                self.log.warning("vehicle heartbeat lost")
+            missing = self.telemetry.missing(self.requests, now, REQUEST_RETRY_S)
+            if missing and now - self._last_request_s >= REQUEST_RETRY_S:
+                self._request_rates("missing " + ",".join(missing))
+
+    def _request_rates(self, why: str) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for every message the tick needs."""
+        self._last_request_s = time.monotonic()
+        self.stats["rate_requests"] += 1
+        for req in self.requests:
+            self.link.send(
+                mavlink.MAVLink_command_long_message(
+                    self.vehicle[0], self.vehicle[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                    float(req.msg_id), float(req.interval_us), 0.0, 0.0, 0.0, 0.0, 0.0,
+                )
+            )  # fmt: skip
+        self.log.info("requested message rates", why=why, n=len(self.requests))
+
+    def _vehicle_restarted(self, why: str) -> None:
+        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
+        self.log.warning("vehicle restart", why=why)
+        self._request_rates("vehicle restart")
+
+    def _period_mismatch(self, step_ms: int, period_ms: float) -> None:
+        text = f"Frame step {step_ms}ms != tick {period_ms:g}ms"
+        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+        self.log.warning("lockstep period mismatch", frame_step_ms=step_ms, tick_ms=period_ms)
+
+    # --------------------------------------------------------------- status
+    async def _status_task(self) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        while True:
+            hz = self.cfg.gcs.status_hz
+            period = min(1.0, 1.0 / hz) if hz > 0 else 1.0
+            deadline = max(deadline + period, loop.time())
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+            if hz > 0:
+                self._publish_internals()
+            if self.record is not None:
+                self.record.maybe_flush()
+            if self.link.tlog is not None:
+                self.link.tlog.maybe_flush(self.cfg.record.flush_s)
+
+    def _publish_internals(self) -> None:
+        st = self.last_status
+        nan = math.nan
+        values = {
+            "s": st.s if st else nan,
+            "a1": st.a1 if st else nan,
+            "a2": st.a2 if st else nan,
+            "b": st.b if st else nan,
+            "pred_err": st.pred_error if st else nan,
+            "ref_depth": st.ref_depth_m if st else nan,
+            "ref_pitch": st.ref_pitch_rad if st else nan,
+            "elev_cmd": self.last_command_rad,
+            "target": self._target_or_nan(),
+            "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
+            "fallback": 1.0 if self.fallback else 0.0,
+        }
+        ms = int((time.monotonic() - self._t0) * 1000)
+        self.gcs.named_values(ms, values)
+
+    # ------------------------------------------------------- targets, params
+    def _target_or_nan(self) -> float:
+        return math.nan if self.target_depth_m is None else self.target_depth_m
+
+    def _check_target(self, depth_m: float) -> str | None:
+        g = self.cfg.gcs
+        if not math.isfinite(depth_m):
+            return f"{depth_m} is not finite"
+        if not g.target_min_m <= depth_m <= g.target_max_m:
+            return f"{depth_m:g}m outside [{g.target_min_m:g}, {g.target_max_m:g}]m"
+        return None
+
+    def _adopt_target(self, depth_m: float, source: str) -> None:
+        self.target_depth_m = depth_m
+        ms = int((time.monotonic() - self._t0) * 1000)
+        self.gcs.position_target(ms, depth_m)
+        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"Depth target {depth_m:.2f} m ({source})")
+        self.log.info("depth target", depth_m=depth_m, source=source)
+
+    def _target_from_gcs(self, depth_m: float, source: str) -> str | None:
+        error = self._check_target(depth_m)
+        if error:
+            return error
+        self._adopt_target(depth_m, source)
+        self.gcs.send_param_named("AP_TARGET_M")
+        return None
+
+    def _param_set(self, d: ParamDef, value: Any) -> str | None:
+        """Apply one PARAM_SET (already decoded and bound-checked); an error text refuses it."""
+        if d.key == KEY_TARGET:
+            error = self._check_target(float(value))
+            if error is None:
+                self._adopt_target(float(value), "param")
+            return error
+        if d.key == KEY_CONTROLLER:
+            return self._select_controller(str(value))
+        if d.index is not None:
+            items = list(config_mod_get(self.cfg, d.key))
+            if d.index >= len(items):
+                return f"{d.key} has only {len(items)} items"
+            items[d.index] = value
+            value = tuple(items)
+        try:
+            new = replace_path(self.cfg, d.key, value, source="PARAM_SET")
+        except ConfigError as exc:
+            return "; ".join(f"{p.key}: {p.message}" for p in exc.problems)
+        problems = config_mod.check(new, "PARAM_SET")
+        if problems:
+            return "; ".join(f"{p.key}: {p.message}" for p in problems)
+        if d.key.startswith("control."):
+            try:
+                self.controller.reconfigure(new.control)  # type: ignore[attr-defined]
+            except ValueError as exc:
+                return str(exc)
+        if d.key.startswith("failsafe."):
+            self.failsafe.cfg = new.failsafe
+        if d.key == "control.law.elevator_limit_rad":
+            limit = new.control.law.elevator_limit_rad
+            self.output.limit_rad = min(limit, new.output.pwm.limit_rad)
+        self.cfg = new
+        self.log.info("parameter set", name=d.name, key=d.key, value=value)
+        return None
+
+    def _select_controller(self, name: str) -> str | None:
+        if name == "off":
+            if self.engaged:
+                self.engaged = False
+                self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Controller off: elevator trim")
+            return None
+        if name != self.cfg.control.controller or not self.engaged:
+            try:
+                new = dataclasses.replace(
+                    self.cfg, control=dataclasses.replace(self.cfg.control, controller=name)
+                )
+                controller = self.factory(new.control, name)
+            except (ValueError, ConfigError) as exc:
+                return str(exc)
+            self.cfg, self.controller, self.engaged = new, controller, True
+            self.last_status = None
+            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, f"Controller {name} engaged")
+            self.log.info("controller", name=name)
+        return None
+
+
+def config_mod_get(cfg: ServiceConfig, key: str) -> Any:
+    """Value at a dotted key (tuple parameters are set element by element)."""
+    from autopilot.settings import get_path
+
+    return get_path(cfg, key)

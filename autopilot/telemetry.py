@@ -1,0 +1,227 @@
+"""Telemetry decoding: vehicle messages -> latest validated, timestamped samples.
+
+Only messages from the configured vehicle (system/component id) are used. Each
+quantity keeps its latest :class:`Sample`: the value in SI units, whether it is
+valid (finite, in its plausible range) and why not, and two timestamps — the
+monotonic arrival time (freshness in ``wall`` clock mode) and the vehicle's
+``time_boot_ms`` it belongs to (freshness in ``vehicle`` clock mode, where wall
+time means nothing). A bad reading replaces the previous good one at once, so it
+can never be used by mistake: the failsafe sees an invalid sample and says why.
+
+Decoding (DESIGN 6.1): ``ATTITUDE.pitch``/``pitchspeed``; depth from
+``SCALED_PRESSURE2.press_abs`` (ArduSub's conversion, :mod:`autopilot.pressure`),
+``-VFR_HUD.alt`` or ``-GLOBAL_POSITION_INT.relative_alt``; the applied elevator
+from ``SERVO_OUTPUT_RAW`` through the configured :class:`~autopilot.pwm.PwmMap`.
+
+A vehicle reboot (``time_boot_ms`` going backwards, or a heartbeat returning
+after a loss) is reported to ``on_restart`` so the service asks for its message
+rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from autopilot.config import TelemetryConfig
+from autopilot.pressure import press_hpa_to_depth
+from autopilot.pwm import PwmMap
+
+# MAVLink message ids used here (ardupilotmega/common).
+MSG_SYSTEM_TIME = 2
+MSG_ATTITUDE = 30
+MSG_GLOBAL_POSITION_INT = 33
+MSG_SERVO_OUTPUT_RAW = 36
+MSG_VFR_HUD = 74
+MSG_SCALED_PRESSURE2 = 137
+
+DEPTH_MESSAGES = {
+    "scaled_pressure2": ("SCALED_PRESSURE2", MSG_SCALED_PRESSURE2),
+    "vfr_hud": ("VFR_HUD", MSG_VFR_HUD),
+    "global_position_int": ("GLOBAL_POSITION_INT", MSG_GLOBAL_POSITION_INT),
+}
+
+PITCH_VALID_RAD = math.pi / 2 + 1e-6
+# time_boot_ms going back by more than this means the vehicle restarted.
+REBOOT_BACKSTEP_MS = 100
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One decoded reading of one quantity."""
+
+    value: float
+    t_rx_s: float
+    vehicle_ms: int
+    valid: bool = True
+    reason: str = ""
+
+    def age_s(self, now_s: float, now_vehicle_ms: int | None, vehicle_clock: bool) -> float:
+        """Age in vehicle time (lockstep) or wall time (real time)."""
+        if vehicle_clock and now_vehicle_ms is not None:
+            return (now_vehicle_ms - self.vehicle_ms) / 1000.0
+        return now_s - self.t_rx_s
+
+
+@dataclass(frozen=True)
+class Request:
+    """One MAV_CMD_SET_MESSAGE_INTERVAL the service sends."""
+
+    name: str
+    msg_id: int
+    interval_us: int
+
+
+class Telemetry:
+    """Latest samples from the vehicle, validated as they arrive."""
+
+    def __init__(
+        self,
+        cfg: TelemetryConfig,
+        pwm: PwmMap,
+        vehicle_system: int,
+        vehicle_component: int,
+        on_restart: Callable[[str], None] | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.pwm = pwm
+        self.vehicle = (vehicle_system, vehicle_component)
+        self.on_restart = on_restart
+        self.depth: Sample | None = None
+        self.pitch: Sample | None = None
+        self.pitch_rate: Sample | None = None
+        self.elevator: Sample | None = None
+        self.speed: Sample | None = None
+        self.vehicle_ms: int | None = None  # latest vehicle time_boot_ms seen
+        self.last_rx_s: dict[str, float] = {}
+        self.heartbeat_rx_s: float | None = None
+        self.heartbeat_lost = False
+        self.rejected: Counter[str] = Counter()
+        self._depth_type = DEPTH_MESSAGES[cfg.depth_source][0]
+        self._last_boot_ms: dict[str, int] = {}
+
+    # ------------------------------------------------------------ requests
+    def requests(self, tick_hz: float, vehicle_clock: bool) -> list[Request]:
+        """The message intervals this configuration needs from the vehicle."""
+        cfg = self.cfg
+
+        def us(hz: float) -> int:
+            return max(1, round(1e6 / hz))
+
+        name, msg_id = DEPTH_MESSAGES[cfg.depth_source]
+        out = [
+            Request("ATTITUDE", MSG_ATTITUDE, us(cfg.attitude_hz)),
+            Request(name, msg_id, us(cfg.depth_hz)),
+        ]
+        if cfg.servo_hz > 0 and cfg.feedback_servo > 0:
+            out.append(Request("SERVO_OUTPUT_RAW", MSG_SERVO_OUTPUT_RAW, us(cfg.servo_hz)))
+        if cfg.speed_source == "vfr_hud" and cfg.depth_source != "vfr_hud":
+            out.append(Request("VFR_HUD", MSG_VFR_HUD, us(cfg.depth_hz)))
+        if vehicle_clock:
+            out.append(Request("SYSTEM_TIME", MSG_SYSTEM_TIME, us(tick_hz)))
+        return out
+
+    def missing(self, requests: list[Request], now_s: float, grace_s: float) -> list[str]:
+        """Requested messages not heard for ``grace_s`` (a reason to ask again)."""
+        out = []
+        for req in requests:
+            t = self.last_rx_s.get(req.name)
+            if t is None or now_s - t > max(grace_s, 3 * req.interval_us * 1e-6):
+                out.append(req.name)
+        return out
+
+    # -------------------------------------------------------------- decode
+    def is_vehicle(self, msg: Any) -> bool:
+        """Whether ``msg`` comes from the configured flight controller."""
+        return (msg.get_srcSystem(), msg.get_srcComponent()) == self.vehicle
+
+    def handle(self, msg: Any, t_rx_s: float) -> None:
+        """Decode one message from the vehicle (others are ignored here)."""
+        if not self.is_vehicle(msg):
+            return
+        kind = msg.get_type()
+        self.last_rx_s[kind] = t_rx_s
+        if kind == "HEARTBEAT":
+            self._heartbeat(t_rx_s)
+            return
+        boot_ms = getattr(msg, "time_boot_ms", None)
+        if boot_ms is not None:
+            self._check_boot_time(kind, int(boot_ms))
+            self.vehicle_ms = int(boot_ms)
+        stamp = int(boot_ms) if boot_ms is not None else (self.vehicle_ms or 0)
+        if kind == "ATTITUDE":
+            self.pitch = self._sample(msg.pitch, t_rx_s, stamp, -PITCH_VALID_RAD, PITCH_VALID_RAD)
+            lim = self.cfg.pitch_rate_valid_radps
+            self.pitch_rate = self._sample(msg.pitchspeed, t_rx_s, stamp, -lim, lim)
+        if kind == self._depth_type:
+            self.depth = self._depth(msg, t_rx_s, stamp)
+        if kind == "VFR_HUD" and self.cfg.speed_source == "vfr_hud":
+            self.speed = self._sample(msg.groundspeed, t_rx_s, stamp, 0.0, 20.0)
+        if kind == "SERVO_OUTPUT_RAW":
+            self._servo(msg, t_rx_s, stamp)
+
+    def _sample(self, value: float, t_rx: float, stamp: int, lo: float, hi: float) -> Sample:
+        v = float(value)
+        if not math.isfinite(v):
+            self.rejected["non_finite"] += 1
+            return Sample(v, t_rx, stamp, False, "non-finite")
+        if not lo <= v <= hi:
+            self.rejected["out_of_range"] += 1
+            return Sample(v, t_rx, stamp, False, f"out of range ({v:.3g})")
+        return Sample(v, t_rx, stamp)
+
+    def _depth(self, msg: Any, t_rx: float, stamp: int) -> Sample:
+        cfg = self.cfg
+        if self._depth_type == "SCALED_PRESSURE2":
+            depth = press_hpa_to_depth(float(msg.press_abs), cfg.surface_pa, cfg.spec_grav)
+        elif self._depth_type == "VFR_HUD":
+            depth = -float(msg.alt)
+        else:
+            depth = -float(msg.relative_alt) / 1000.0
+        return self._sample(depth, t_rx, stamp, cfg.depth_valid_min_m, cfg.depth_valid_max_m)
+
+    def _servo(self, msg: Any, t_rx: float, stamp: int) -> None:
+        n = self.cfg.feedback_servo
+        if n <= 0:
+            return
+        port = int(getattr(msg, "port", 0))
+        index = n - 8 * port
+        if not 1 <= index <= 16:
+            return
+        pwm = getattr(msg, f"servo{index}_raw", 0)
+        if pwm in (0, 65535) or pwm is None:
+            self.rejected["servo_unset"] += 1
+            return
+        angle = self.pwm.pwm_to_angle(float(pwm))
+        self.elevator = Sample(angle, t_rx, stamp)
+
+    def _check_boot_time(self, kind: str, boot_ms: int) -> None:
+        last = self._last_boot_ms.get(kind)
+        self._last_boot_ms[kind] = boot_ms
+        if last is not None and boot_ms < last - REBOOT_BACKSTEP_MS:
+            self._restart(f"vehicle time went back {last} -> {boot_ms} ms")
+
+    def _heartbeat(self, t_rx_s: float) -> None:
+        if self.heartbeat_lost:
+            gap = t_rx_s - (self.heartbeat_rx_s or t_rx_s)
+            self.heartbeat_lost = False
+            self._restart(f"vehicle heartbeat back after {gap:.1f} s")
+        self.heartbeat_rx_s = t_rx_s
+
+    def check_heartbeat(self, now_s: float) -> bool:
+        """Mark the heartbeat lost after ``heartbeat_loss_s``; True when it just got lost."""
+        if self.heartbeat_rx_s is None or self.heartbeat_lost:
+            return False
+        if now_s - self.heartbeat_rx_s > self.cfg.heartbeat_loss_s:
+            self.heartbeat_lost = True
+            return True
+        return False
+
+    def _restart(self, why: str) -> None:
+        self._last_boot_ms.clear()
+        self.rejected["vehicle_restart"] += 1
+        if self.on_restart is not None:
+            self.on_restart(why)

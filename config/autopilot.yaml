@@ -1,0 +1,62 @@
+# Onboard depth autopilot service (autopilot run --config config/autopilot.yaml).
+# Every key is optional: what is not written takes its declared default (see
+# docs/service.md or `autopilot params`); unknown keys and out-of-range values are
+# errors naming this file, the key and the bound (`autopilot check-config FILE`).
+# Angles may be written in degrees with the _deg suffix (pitch_deg for pitch_rad).
+
+tick_hz: 20.0            # control tick; the SITL's frame_hz must match in lockstep
+clock: wall              # wall (real time) | vehicle (SITL lockstep, DESIGN 6.4)
+engaged: true            # false: start "off" (elevator at trim) until a GCS sets AP_CONTROLLER
+target_depth_m: null     # null: hold the first valid depth until a GCS sends a target
+log_level: info
+
+link:
+  connect: udpout:127.0.0.1:14560   # SITL default; on a Pixhawk e.g. /dev/ttyAMA0,921600
+  source_system: 1                  # the vehicle's sysid: we are one of its components
+  source_component: 191             # MAV_COMP_ID_ONBOARD_COMPUTER
+  vehicle_system: 1
+  vehicle_component: 1
+  allowed_sysids: []                # e.g. [255] to obey targets/PARAM_SET only from the GCS
+  signing_key_file: null
+
+telemetry:
+  depth_source: scaled_pressure2    # scaled_pressure2 (Bar30) | vfr_hud | global_position_int
+  spec_grav: 1.0                    # must match ArduSub BARO_SPEC_GRAV (1.0 fresh, ~1.024 sea)
+  attitude_hz: 50.0                 # requested with SET_MESSAGE_INTERVAL; >= tick_hz
+  depth_hz: 50.0
+  servo_hz: 50.0
+  feedback_servo: 9                 # SERVO_OUTPUT_RAW output carrying the elevator
+  speed_source: config
+  speed_mps: 1.5
+
+failsafe:
+  stale_s: 0.5
+  max_depth_m: 100.0
+  max_pitch_deg: 45.0
+  safe_mode: trim                   # trim | nose_up (nose_up_deg of pitch-up fin)
+  nose_up_deg: 5.0
+  resume_ticks: 2
+  reset_on_resume: true
+  link_timeout_s: 1.0
+
+output:
+  form: servo                       # servo (DO_SET_SERVO) | rc_override | actuator (PX4)
+  servo: 9                          # AUX1; SERVO9_FUNCTION on ArduSub, see docs/service.md
+  rc_channel: 9
+  gcs_sysid: 255                    # RC override is obeyed only from ArduSub's SYSID_MYGCS
+  pwm: {trim_us: 1500, min_us: 1100, max_us: 1900, reversed: false, limit_deg: 20.0}
+
+gcs:
+  heartbeat_hz: 1.0
+  status_hz: 5.0                    # NAMED_VALUE_FLOAT internals (0 = off)
+  target_min_m: 0.0
+  target_max_m: 50.0
+
+record:
+  path: null                        # e.g. /var/lib/autopilot/flight.jsonl (systemd StateDirectory)
+  tlog: null
+  flush_s: 1.0
+
+# The control core's settings (autopilot/control/config.py) go here, only what you change,
+# e.g. control: {controller: pid, pid: {depth_kp_radpm: 0.15}}
+control: {}
