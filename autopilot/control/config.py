@@ -224,10 +224,13 @@ class PidConfig:
     depth_kp_radpm: float = param(0.12, lo=0.0, hi=10.0, unit="rad/m", doc="depth P")
     depth_ki_radpms: float = param(0.01, lo=0.0, hi=10.0, unit="rad/(m s)", doc="depth I")
     depth_kd_radspm: float = param(
-        0.0, lo=0.0, hi=10.0, unit="rad s/m", doc="depth D (on measured depth rate)"
+        0.1, lo=0.0, hi=10.0, unit="rad s/m", doc="depth D (on measured depth rate)"
     )
     depth_integral_limit_rad: float = param(
         math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the depth I contribution"
+    )
+    depth_integral_zone_m: float = param(
+        1.0, lo=0.0, hi=1e3, unit="m", doc="integrate depth error only within this band"
     )
     pitch_max_rad: float = param(
         math.radians(30.0),
@@ -236,7 +239,7 @@ class PidConfig:
         unit="rad",
         doc="clamp on the pitch reference",
     )
-    pitch_kp: float = param(1.2, lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
+    pitch_kp: float = param(3.0, lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
     pitch_ki_per_s: float = param(0.1, lo=0.0, hi=50.0, unit="1/s", doc="pitch I")
     pitch_kd_s: float = param(0.6, lo=0.0, hi=50.0, unit="s", doc="pitch D (on pitch rate)")
     pitch_integral_limit_rad: float = param(

@@ -355,7 +355,8 @@ class CascadedPid:
         demand = c.depth_kp_radpm * ez + self._iz - c.depth_kd_radspm * zdot
         th_ref_raw = -demand
         th_ref = _clamp(th_ref_raw, c.pitch_max_rad)
-        if th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0:
+        clamp_ok = th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0
+        if clamp_ok and abs(ez) < c.depth_integral_zone_m:
             # integrate unless the pitch clamp is active and integrating would deepen it
             self._iz = _clamp(self._iz + c.depth_ki_radpms * ez * t, c.depth_integral_limit_rad)
         eth = meas.pitch_rad - th_ref
