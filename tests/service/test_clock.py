@@ -1,0 +1,116 @@
+"""Tick clocks on a fake time base: absolute deadlines, missed ticks, overruns, lockstep."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from autopilot.clock import VehicleClock, WallClock
+
+
+class FakeTime:
+    """A monotonic clock that advances only when a sleep is requested (or work is simulated)."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+        self.coarse: list[float] = []
+        self.fine: list[float] = []
+
+    def now(self) -> float:
+        return self.t
+
+    async def coarse_sleep(self, dt: float) -> None:
+        self.coarse.append(dt)
+        self.t += dt + 0.0004  # asyncio wakes a little late
+
+    def fine_sleep(self, dt: float) -> None:
+        self.fine.append(dt)
+        self.t += dt
+
+
+def _clock(ft: FakeTime, period: float = 0.02) -> WallClock:
+    return WallClock(period, 0.0015, ft.now, ft.coarse_sleep, ft.fine_sleep)
+
+
+def test_deadlines_are_absolute_so_work_does_not_accumulate_drift() -> None:
+    ft = FakeTime()
+    clock = _clock(ft)
+
+    async def main() -> list:
+        ticks = []
+        for _ in range(50):
+            ticks.append(await clock.next_tick())
+            ft.t += 0.007  # 7 ms of work every tick
+        return ticks
+
+    ticks = asyncio.run(main())
+    starts = [t.t_s for t in ticks]
+    assert starts[-1] == pytest.approx(49 * 0.02, abs=1e-9)  # no drift after 49 periods
+    assert all(t.lateness_s == pytest.approx(0.0, abs=1e-9) for t in ticks)
+    assert clock.stats["missed_ticks"] == 0 and clock.stats["overruns"] == 0
+    # the wait is coarse to 1.5 ms before the deadline, then a precise short sleep
+    assert all(dt <= 0.0015 + 1e-9 for dt in ft.fine)
+
+
+def test_a_long_stall_skips_missed_deadlines_and_counts_them() -> None:
+    ft = FakeTime()
+    clock = _clock(ft)
+
+    async def main() -> list:
+        out = [await clock.next_tick()]
+        ft.t += 0.095  # stalled for almost 5 periods
+        out.append(await clock.next_tick())
+        out.append(await clock.next_tick())
+        return out
+
+    t0, t1, t2 = asyncio.run(main())
+    assert t1.missed == 3 and t1.index == 4  # deadlines 1-3 skipped, tick 4 runs late
+    assert t1.dt_s == pytest.approx(4 * 0.02)
+    assert 0.0 <= t1.lateness_s < 0.02
+    assert t2.index == 5 and t2.missed == 0
+    assert clock.stats["missed_ticks"] == 3 and clock.stats["overruns"] == 1
+
+
+def test_vehicle_clock_ticks_once_per_frame_with_vehicle_time() -> None:
+    async def main() -> None:
+        mismatches: list = []
+        clock = VehicleClock(0.05, 1.0, on_mismatch=lambda s, p: mismatches.append((s, p)))
+        for ms in (1000, 1050, 1100):
+            clock.on_frame(ms, 0.0)
+            tick = await clock.next_tick()
+            assert tick.vehicle_ms == ms and tick.t_s == ms / 1000 and tick.dt_s == 0.05
+            assert not tick.timed_out
+        assert mismatches == []
+        clock.on_frame(1200, 0.0)  # a 100 ms step: the SITL's frame rate is not our tick rate
+        await clock.next_tick()
+        assert mismatches == [(100, 50.0)]
+        clock.on_frame(1220, 0.0)  # early frame: not a tick
+        assert clock.stats["frames_early"] == 1
+
+    asyncio.run(main())
+
+
+def test_vehicle_clock_still_ticks_when_frames_stop() -> None:
+    async def main() -> None:
+        clock = VehicleClock(0.05, 0.05)
+        clock.on_frame(500, 0.0)
+        first = await clock.next_tick()
+        silent = await clock.next_tick()  # no frame: times out, so the service can go safe
+        assert not first.timed_out and silent.timed_out
+        assert silent.t_s >= first.t_s
+        assert clock.stats["timeouts"] == 1
+
+    asyncio.run(main())
+
+
+def test_vehicle_clock_reanchors_after_a_vehicle_restart() -> None:
+    async def main() -> None:
+        clock = VehicleClock(0.05, 1.0)
+        clock.on_frame(90_000, 0.0)
+        await clock.next_tick()
+        clock.on_frame(50, 0.0)
+        tick = await clock.next_tick()
+        assert tick.vehicle_ms == 50 and clock.stats["time_backwards"] == 1
+
+    asyncio.run(main())

@@ -1,0 +1,141 @@
+"""The GCS side over loopback UDP: parameter protocol round trip, depth targets, heartbeat,
+NAMED_VALUE_FLOAT and STATUSTEXT — against pymavlink's own mavutil, not our link."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.link import mavlink
+
+SVC = (1, 191)
+GCS = (255, 190)
+
+
+@pytest.fixture
+def running(peer, make_config, service_thread, tiny):
+    made: list = []
+
+    def factory(cfg, name):
+        c = tiny(cfg=cfg, name=name)
+        made.append(c)
+        return c
+
+    cfg = make_config(peer.port, target_depth_m=5.0, gcs={"status_hz": 10.0})
+    with service_thread(cfg, factory) as st:
+        st.made = made
+        hb = peer.recv("HEARTBEAT", cond=lambda m: m.get_srcComponent() == 191)
+        assert hb is not None and hb.type == mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+        yield st
+
+
+def _param_set(peer, name: str, value: float) -> None:
+    peer.send(mavlink.MAVLink_param_set_message(1, 191, name.encode(), value, 9), *GCS)
+
+
+def _pv(peer, name: str):
+    return peer.recv("PARAM_VALUE", cond=lambda m: m.param_id == name)
+
+
+@pytest.mark.timeout(30)
+def test_param_list_read_and_set_round_trip(running, peer) -> None:
+    peer.send(mavlink.MAVLink_param_request_list_message(1, 191), *GCS)
+    seen: dict[int, str] = {}
+    count = None
+    while count is None or len(seen) < count:
+        m = peer.recv("PARAM_VALUE", timeout_s=5)
+        assert m is not None, f"only {len(seen)} of {count} parameters"
+        count = m.param_count
+        assert len(m.param_id) <= 16 and m.param_type == mavlink.MAV_PARAM_TYPE_REAL32
+        seen[m.param_index] = m.param_id
+    names = set(seen.values())
+    assert {"AP_CONTROLLER", "AP_TARGET_M", "LAW_SW_GAIN", "PID_DEPTH_KP", "FS_STALE"} <= names
+    assert sorted(seen) == list(range(count))
+
+    peer.send(mavlink.MAVLink_param_request_read_message(1, 191, b"AP_TARGET_M", -1), *GCS)
+    assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(5.0)
+
+    _param_set(peer, "PID_DEPTH_KP", 0.2)
+    assert _pv(peer, "PID_DEPTH_KP").param_value == pytest.approx(0.2)
+    ctrl = running.made[-1]
+    assert ctrl.reconfigured and ctrl.reconfigured[-1].pid.depth_kp_radpm == pytest.approx(0.2)
+
+    # out of bounds: answered with the unchanged value, and the bound is named
+    _param_set(peer, "PID_DEPTH_KP", 99.0)
+    assert _pv(peer, "PID_DEPTH_KP").param_value == pytest.approx(0.2)
+    txt = peer.recv("STATUSTEXT", cond=lambda m: "PID_DEPTH_KP" in m.text)
+    assert txt is not None and "maximum 10" in txt.text
+
+    # angles travel in degrees
+    _param_set(peer, "FS_MAX_PITCH", 30.0)
+    assert _pv(peer, "FS_MAX_PITCH").param_value == pytest.approx(30.0)
+    assert running.service.cfg.failsafe.max_pitch_rad == pytest.approx(math.radians(30))
+
+
+@pytest.mark.timeout(30)
+def test_controller_choice_switches_and_off_is_standby(running, peer) -> None:
+    _param_set(peer, "AP_CONTROLLER", 3.0)  # pid
+    assert _pv(peer, "AP_CONTROLLER").param_value == 3.0
+    assert running.made[-1].name == "pid" and running.service.cfg.control.controller == "pid"
+    _param_set(peer, "AP_CONTROLLER", 0.0)
+    assert _pv(peer, "AP_CONTROLLER").param_value == 0.0
+    hb = peer.recv(
+        "HEARTBEAT",
+        cond=lambda m: m.get_srcComponent() == 191 and m.system_status == mavlink.MAV_STATE_STANDBY,
+    )
+    assert hb is not None and hb.custom_mode == 0
+    _param_set(peer, "AP_CONTROLLER", 7.0)  # not a controller
+    assert _pv(peer, "AP_CONTROLLER").param_value == 0.0
+
+
+@pytest.mark.timeout(30)
+def test_depth_targets_are_range_checked_and_what_was_adopted_is_published(running, peer) -> None:
+    mask = 0x0FFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    local = mavlink.MAVLink_set_position_target_local_ned_message(
+        0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 8.5, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    peer.send(local, *GCS)
+    echo = peer.recv("POSITION_TARGET_LOCAL_NED")
+    assert echo is not None and echo.z == pytest.approx(8.5)
+    assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(8.5)
+
+    glob = mavlink.MAVLink_set_position_target_global_int_message(
+        0, 1, 191, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, 0, 0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    peer.send(glob, *GCS)
+    echo = peer.recv("POSITION_TARGET_LOCAL_NED", cond=lambda m: abs(m.z - 3.0) < 1e-6)
+    assert echo is not None and running.service.target_depth_m == pytest.approx(3.0)
+
+    too_deep = mavlink.MAVLink_set_position_target_local_ned_message(
+        0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 900.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )
+    peer.send(too_deep, *GCS)
+    txt = peer.recv("STATUSTEXT", cond=lambda m: "refused" in m.text)
+    assert txt is not None and "900" in txt.text
+    assert running.service.target_depth_m == pytest.approx(3.0)
+
+
+@pytest.mark.timeout(30)
+def test_internals_are_published_with_short_names(running, peer) -> None:
+    names = set()
+    for _ in range(30):
+        m = peer.recv("NAMED_VALUE_FLOAT", timeout_s=3)
+        assert m is not None
+        assert len(m.name) <= 10
+        names.add(m.name)
+    assert {"s", "a1", "a2", "b", "pred_err", "elev_cmd", "failsafe"} <= names
+
+
+@pytest.mark.timeout(30)
+def test_commands_from_sysids_outside_the_allow_list_are_ignored_and_counted(
+    peer, make_config, service_thread, tiny
+) -> None:
+    cfg = make_config(peer.port, target_depth_m=5.0, link={"allowed_sysids": [255]})
+    with service_thread(cfg, lambda c, n: tiny(cfg=c, name=n)) as st:
+        assert peer.recv("HEARTBEAT", cond=lambda m: m.get_srcComponent() == 191)
+        peer.send(mavlink.MAVLink_param_set_message(1, 191, b"AP_TARGET_M", 9.0, 9), 42, 1)
+        assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(5.0)
+        assert st.service.gcs.stats["rejected_sysid"] == 1
+        _param_set(peer, "AP_TARGET_M", 9.0)
+        assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(9.0)

@@ -1,0 +1,183 @@
+"""Elevator encodings as they appear on the wire, and what the link does with garbage."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import socket
+
+import pytest
+
+from autopilot.config import OutputConfig
+from autopilot.link import Link, mavlink, parse_url
+from autopilot.output import make_output
+from autopilot.pwm import PwmMap
+
+DEG = math.pi / 180
+
+
+class Capture:
+    """A sender that packs each message as the link would and decodes it back."""
+
+    def __init__(self) -> None:
+        self.msgs: list = []
+        self.parser = mavlink.MAVLink(None, 0, 0)
+
+    def _wire(self, msg, sysid: int, compid: int) -> None:
+        buf = msg.pack(mavlink.MAVLink(None, sysid, compid))
+        self.msgs.append(self.parser.decode(bytearray(buf)))
+
+    def send(self, msg) -> None:
+        self._wire(msg, 1, 191)
+
+    def send_as(self, msg, sysid: int, compid: int) -> None:
+        self._wire(msg, sysid, compid)
+
+
+def test_do_set_servo_carries_servo_number_and_mapped_pwm() -> None:
+    cap = Capture()
+    out = make_output(cap, OutputConfig(), (1, 1), 20 * DEG)
+    sent = out.command(10 * DEG)
+    m = cap.msgs[-1]
+    assert m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_SERVO
+    assert (m.target_system, m.target_component) == (1, 1)
+    assert m.param1 == 9 and m.param2 == 1700
+    assert math.isclose(sent.angle_rad, 10 * DEG)
+
+
+def test_reversed_servo_and_clamp_to_the_tighter_limit() -> None:
+    cap = Capture()
+    cfg = OutputConfig(pwm=PwmMap(reversed=True))
+    out = make_output(cap, cfg, (1, 1), 10 * DEG)  # controller limit tighter than the servo
+    sent = out.command(30 * DEG)
+    assert cap.msgs[-1].param2 == 1300  # clamped to +10 deg, reversed: below trim
+    assert math.isclose(sent.angle_rad, 10 * DEG)
+
+
+def test_rc_override_is_sent_as_the_gcs_sysid_and_ignores_other_channels() -> None:
+    cap = Capture()
+    cfg = OutputConfig(form="rc_override", rc_channel=9, gcs_sysid=255, gcs_compid=190)
+    make_output(cap, cfg, (1, 1), 20 * DEG).command(-20 * DEG)
+    m = cap.msgs[-1]
+    assert m.get_type() == "RC_CHANNELS_OVERRIDE"
+    assert (m.get_srcSystem(), m.get_srcComponent()) == (255, 190)
+    assert m.chan9_raw == 1100
+    others = [getattr(m, f"chan{i}_raw") for i in range(1, 19) if i != 9]
+    assert set(others) == {65535}
+
+
+def test_do_set_actuator_is_normalized_with_nan_elsewhere() -> None:
+    cap = Capture()
+    cfg = OutputConfig(form="actuator", actuator_index=1)
+    sent = make_output(cap, cfg, (1, 1), 20 * DEG).command(5 * DEG)
+    m = cap.msgs[-1]
+    assert m.command == mavlink.MAV_CMD_DO_SET_ACTUATOR
+    assert math.isclose(m.param1, 0.25, rel_tol=1e-6)
+    assert all(math.isnan(getattr(m, f"param{i}")) for i in range(2, 7))
+    assert m.param7 == 0
+    assert math.isclose(sent.angle_rad, 5 * DEG, rel_tol=1e-6)
+
+
+@pytest.mark.parametrize("form", ["servo", "rc_override", "actuator"])
+def test_non_finite_commands_are_refused(form: str) -> None:
+    cap = Capture()
+    out = make_output(cap, OutputConfig(form=form), (1, 1), 20 * DEG)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises(ValueError, match="non-finite"):
+            out.command(bad)
+    assert cap.msgs == []
+
+
+def test_connection_strings_are_parsed_or_refused_clearly() -> None:
+    assert parse_url("udpin:0.0.0.0:14550").kind == "udpin"
+    assert parse_url("udp:127.0.0.1:14550").kind == "udpin"
+    assert parse_url("udpout:127.0.0.1:14560").port == 14560
+    assert parse_url("tcp:localhost:5760").kind == "tcp"
+    ep = parse_url("/dev/ttyAMA0,921600")
+    assert (ep.kind, ep.device, ep.baud) == ("serial", "/dev/ttyAMA0", 921600)
+    assert parse_url("/dev/ttyACM0", baud=57600).baud == 57600
+    for bad in ("udpout:127.0.0.1", "bogus:1:2", "udpin:host:99999"):
+        with pytest.raises(ValueError, match="connection"):
+            parse_url(bad)
+
+
+def _frame(msg, sysid: int = 1, compid: int = 1) -> bytes:
+    return bytes(msg.pack(mavlink.MAVLink(None, sysid, compid)))
+
+
+def test_udp_link_decodes_counts_garbage_and_replies_to_the_sender(tmp_path) -> None:
+    async def main() -> None:
+        got: list = []
+        link = Link("udpin:127.0.0.1:0", on_message=lambda m, t: got.append(m))
+        # bind to an OS-chosen port: reach into the transport for the address
+        await link.open()
+        port = link._transport.get_extra_info("sockname")[1]
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        att = mavlink.MAVLink_attitude_message(1000, 0.0, 0.1, 0.0, 0.0, 0.02, 0.0)
+        loop = asyncio.get_running_loop()
+        good = _frame(att)
+        bad_crc = bytearray(good)
+        bad_crc[-1] ^= 0xFF
+        for data in (b"\x00garbage\xff" * 3, bytes(bad_crc), good + good):
+            await loop.sock_sendto(sock, data, ("127.0.0.1", port))
+        for _ in range(100):
+            if len(got) >= 2:
+                break
+            await asyncio.sleep(0.01)
+        assert [m.get_type() for m in got] == ["ATTITUDE", "ATTITUDE"]
+        assert link.stats["bad_data"] >= 2
+        link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 3, 3))
+        data = await asyncio.wait_for(loop.sock_recv(sock, 1024), 2)
+        hb = mavlink.MAVLink(None, 0, 0).parse_buffer(data)[0]
+        assert hb.get_type() == "HEARTBEAT" and hb.get_srcComponent() == 191
+        sock.close()
+        link.close()
+
+    asyncio.run(main())
+
+
+def test_serial_link_reads_bytes_split_anywhere() -> None:
+    master, slave = os.openpty()
+
+    async def main() -> None:
+        got: list = []
+        link = Link(os.ttyname(slave), on_message=lambda m, t: got.append(m), baud=115200)
+        await link.open()
+        frame = _frame(mavlink.MAVLink_system_time_message(0, 1234))
+        os.write(master, frame[:5])
+        await asyncio.sleep(0.05)
+        os.write(master, frame[5:] + frame)
+        for _ in range(100):
+            if len(got) >= 2:
+                break
+            await asyncio.sleep(0.01)
+        assert [m.time_boot_ms for m in got] == [1234, 1234]
+        link.close()
+
+    try:
+        asyncio.run(main())
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_tlog_is_readable_by_pymavlink(tmp_path) -> None:
+    from pymavlink import mavutil
+
+    path = tmp_path / "x.tlog"
+
+    async def main() -> None:
+        link = Link("udpout:127.0.0.1:9", on_message=lambda m, t: None, tlog_path=str(path))
+        await link.open()
+        link.feed(_frame(mavlink.MAVLink_system_time_message(0, 42)))
+        link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 3, 3))
+        link.close()
+
+    asyncio.run(main())
+    log = mavutil.mavlink_connection(str(path))
+    kinds = []
+    while (m := log.recv_match()) is not None:
+        kinds.append(m.get_type())
+    assert kinds == ["SYSTEM_TIME", "HEARTBEAT"]

@@ -1,0 +1,97 @@
+"""Flight record fields and flushing; sd_notify datagrams; structured log format."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import socket
+
+import pytest
+
+from autopilot import logs
+from autopilot.record import FIELDS, FlightRecord, read
+from autopilot.sdnotify import Notifier
+
+
+def test_contract_fields_are_all_there() -> None:
+    contract = (
+        "t_s depth_m pitch_rad pitch_rate_radps target_depth_m ref_depth_m ref_pitch_rad "
+        "elevator_cmd_rad elevator_applied_rad s a1 a2 b pred_error controller mode "
+        "failsafe_reason lateness_s"
+    ).split()
+    assert set(contract) <= set(FIELDS)
+
+
+def test_rows_have_every_field_nan_as_null_and_flush_within_the_period(tmp_path) -> None:
+    now = [0.0]
+    path = tmp_path / "r.jsonl"
+    rec = FlightRecord(str(path), flush_s=1.0, now=lambda: now[0])
+    rec.write({"t_s": 0.0, "depth_m": math.nan, "mode": "failsafe", "failsafe_reason": "x"})
+    assert path.read_text() == ""  # buffered
+    now[0] = 0.5
+    rec.write({"t_s": 0.5, "depth_m": 1.0, "mode": "control"})
+    assert path.read_text() == ""
+    now[0] = 1.0
+    rec.write({"t_s": 1.0, "depth_m": 1.1, "mode": "control"})
+    lines = path.read_text().splitlines()
+    assert len(lines) == 3  # flushed at 1 s
+    first = json.loads(lines[0])
+    assert list(first) == list(FIELDS) and first["depth_m"] is None
+    assert math.isnan(read(str(path))[0]["depth_m"])
+    with pytest.raises(KeyError):
+        rec.write({"bogus": 1})
+    rec.close()
+
+
+def test_status_task_flush_works_without_ticks(tmp_path) -> None:
+    now = [0.0]
+    path = tmp_path / "r.jsonl"
+    rec = FlightRecord(str(path), flush_s=1.0, now=lambda: now[0])
+    rec.write({"t_s": 0.0})
+    now[0] = 1.2
+    rec.maybe_flush()
+    assert len(path.read_text().splitlines()) == 1
+    rec.close()
+
+
+def test_sd_notify_sends_ready_once_and_rate_limited_watchdog(tmp_path) -> None:
+    addr = str(tmp_path / "notify.sock")
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    listener.bind(addr)
+    listener.settimeout(1.0)
+    env = {"NOTIFY_SOCKET": addr, "WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}
+    n = Notifier(env)
+    assert n.enabled and n.watchdog_s == 2.0 and n.ping_every_s == 0.5
+    n.ready("ok")
+    n.ready("again")
+    n.watchdog(10.0)
+    n.watchdog(10.1)  # too soon: not sent
+    n.watchdog(10.6)
+    got = [listener.recv(256).decode() for _ in range(3)]
+    assert got == ["READY=1\nSTATUS=ok", "WATCHDOG=1", "WATCHDOG=1"]
+    listener.setblocking(False)
+    with pytest.raises(BlockingIOError):
+        listener.recv(256)
+    n.close()
+    listener.close()
+
+
+def test_sd_notify_is_a_no_op_outside_systemd_and_ignores_other_pids() -> None:
+    n = Notifier({})
+    assert not n.enabled and not n.notify("READY=1")
+    other = Notifier({"WATCHDOG_USEC": "1000000", "WATCHDOG_PID": "1"})
+    assert other.watchdog_s is None
+
+
+def test_logs_are_json_lines_when_not_a_tty() -> None:
+    out = io.StringIO()
+    logs.configure("info", stream=out)
+    logs.get("test").info("hello", depth_m=1.5)
+    logs.get("test").debug("hidden")
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 1
+    obj = json.loads(lines[0])
+    assert obj["event"] == "hello" and obj["depth_m"] == 1.5 and obj["level"] == "info"
+    assert "timestamp" in obj

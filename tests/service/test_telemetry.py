@@ -1,0 +1,69 @@
+"""Telemetry decoding of each depth source, source filtering, reboot detection, requests."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.config import TelemetryConfig
+from autopilot.link import mavlink
+from autopilot.pressure import depth_to_press_hpa
+from autopilot.pwm import PwmMap
+from autopilot.telemetry import Telemetry
+
+
+def test_depth_from_each_source(make_decoded) -> None:
+    sp = Telemetry(TelemetryConfig(spec_grav=1.024), PwmMap(), 1, 1)
+    p = depth_to_press_hpa(12.0, 101325.0, 1.024)
+    sp.handle(make_decoded(mavlink.MAVLink_scaled_pressure2_message(10, p, 0, 0)), 0.0)
+    assert sp.depth.value == pytest.approx(12.0, abs=1e-3) and sp.depth.vehicle_ms == 10
+    hud = Telemetry(TelemetryConfig(depth_source="vfr_hud"), PwmMap(), 1, 1)
+    hud.handle(make_decoded(mavlink.MAVLink_vfr_hud_message(0, 1.4, 0, 0, -3.5, 0)), 0.0)
+    assert hud.depth.value == 3.5
+    gpi = Telemetry(TelemetryConfig(depth_source="global_position_int"), PwmMap(), 1, 1)
+    gpi.handle(make_decoded(mavlink.MAVLink_global_position_int_message(5, 0, 0, 0, -7250, 0, 0, 0, 0)), 0.0)
+    assert gpi.depth.value == pytest.approx(7.25)
+
+
+def test_messages_from_other_systems_are_ignored(make_decoded) -> None:
+    t = Telemetry(TelemetryConfig(), PwmMap(), 1, 1)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(1, 0, 0.3, 0, 0, 0, 0), 2, 1), 0.0)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(1, 0, 0.3, 0, 0, 0, 0), 1, 191), 0.0)
+    assert t.pitch is None
+
+
+def test_a_bad_reading_replaces_the_good_one_at_once(make_decoded) -> None:
+    t = Telemetry(TelemetryConfig(), PwmMap(), 1, 1)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(1, 0, 0.1, 0, 0, 0, 0)), 0.0)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(2, 0, math.nan, 0, 0, 0, 0)), 0.0)
+    assert not t.pitch.valid and t.pitch.reason == "non-finite"
+    assert t.rejected["non_finite"] == 1
+
+
+def test_reboot_is_detected_from_time_going_back_and_heartbeat_return(make_decoded) -> None:
+    why: list[str] = []
+    t = Telemetry(TelemetryConfig(heartbeat_loss_s=3.0), PwmMap(), 1, 1, on_restart=why.append)
+    hb = mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3)
+    t.handle(make_decoded(hb), 0.0)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(60_000, 0, 0, 0, 0, 0, 0)), 0.0)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(60_050, 0, 0, 0, 0, 0, 0)), 0.0)
+    assert why == []
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(300, 0, 0, 0, 0, 0, 0)), 0.0)
+    assert len(why) == 1 and "back" in why[0]
+    assert not t.check_heartbeat(2.0)
+    assert t.check_heartbeat(3.5)  # lost
+    t.handle(make_decoded(hb), 10.0)
+    assert len(why) == 2 and "heartbeat" in why[1]
+
+
+def test_requests_cover_what_the_tick_needs() -> None:
+    t = Telemetry(TelemetryConfig(attitude_hz=50, depth_hz=25), PwmMap(), 1, 1)
+    reqs = {r.name: r.interval_us for r in t.requests(20.0, vehicle_clock=True)}
+    assert reqs == {
+        "ATTITUDE": 20_000,
+        "SCALED_PRESSURE2": 40_000,
+        "SERVO_OUTPUT_RAW": 20_000,
+        "SYSTEM_TIME": 50_000,
+    }
+    assert "SYSTEM_TIME" not in {r.name for r in t.requests(20.0, vehicle_clock=False)}
