@@ -321,13 +321,15 @@ class Gcs:
             self.send_param(self.params.index(d))
             return
         try:
-            value = d.from_wire(float(msg.param_value))
+            value = d.from_wire(float(msg.param_value))  # errors start with the name
             error = self.on_param_set(d, value)
+            if error:
+                error = f"{name}: {error}"
         except ValueError as exc:
             error = str(exc)
         if error:
             self.stats["param_rejected"] += 1
-            self.statustext(mavlink.MAV_SEVERITY_WARNING, f"{name} refused: {error}")
+            self.statustext(mavlink.MAV_SEVERITY_WARNING, error)
         else:
             self.stats["param_accepted"] += 1
         self.send_param(self.params.index(d))

@@ -58,7 +58,8 @@ def parse_url(url: str, baud: int = 115200) -> Endpoint:
     ):
         if text.startswith(prefix):
             host, sep, port_text = text[len(prefix) :].rpartition(":")
-            if not sep or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+            lowest = 0 if kind in ("udpin", "tcpin") else 1  # 0: the OS picks a port
+            if not sep or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
                 raise ValueError(f"connection {url!r}: expected {prefix}HOST:PORT")
             return Endpoint(kind, host=host or "0.0.0.0", port=int(port_text))
     if text.startswith("serial:"):

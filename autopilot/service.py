@@ -282,10 +282,10 @@ class Service:
             self.record.write(row)
         if self.on_tick is not None:
             self.on_tick(tick, row)
-        if not tick.timed_out:
-            # Only a tick that really ran on fresh frames/deadlines keeps systemd happy.
-            self.notifier.ready(f"ticking at {self.cfg.tick_hz:g} Hz")
-            self.notifier.watchdog(t_sent)
+        # systemd hears from the tick loop only: if it stalls, the pings stop. A tick in
+        # failsafe (no telemetry, no frames) still pings: the loop is alive and safe.
+        self.notifier.ready(f"ticking at {self.cfg.tick_hz:g} Hz")
+        self.notifier.watchdog(t_sent)
 
     def _latency(self, tick: Tick, t_sent: float) -> None:
         if not self.keep_latencies or tick.timed_out:
@@ -352,14 +352,14 @@ class Service:
         """Truthful MAV_STATE for our heartbeat."""
         if self.stopping:
             return mavlink.MAV_STATE_POWEROFF
+        if not self.engaged:
+            return mavlink.MAV_STATE_STANDBY
         if (
             self.ticks == 0
             or self.failsafe.code in ("no_data",)
             or (self.failsafe.code.startswith("missing_"))
         ):
             return mavlink.MAV_STATE_BOOT
-        if not self.engaged:
-            return mavlink.MAV_STATE_STANDBY
         if self.mode == "failsafe":
             return mavlink.MAV_STATE_CRITICAL
         return mavlink.MAV_STATE_ACTIVE

@@ -1,0 +1,124 @@
+"""The service against auv-sitl in lockstep (DESIGN 6.4, contracts 4), over real UDP."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+pytestmark = pytest.mark.e2e
+
+
+def _summary(rows: list[dict]) -> str:
+    return "\n".join(
+        f"{r['t_s']:.2f} z={r['depth_m']:.3f} tgt={r['target_depth_m']} el={r['elevator_cmd_rad']:.3f} "
+        f"{r['mode']} {r['failsafe_reason']}"
+        for r in rows[:: max(1, len(rows) // 40)]
+    )
+
+
+@pytest.mark.timeout(60)
+def test_holds_a_depth_target_one_command_per_frame(loop, tools) -> None:
+    sitl = loop.sitl("--duration", "20", scenario=tools.scenarios / "hold.yaml")
+    svc = loop.service(config={"target_depth_m": 5.0})
+    assert tools.finish(sitl, svc, 40) == 0, svc.output()[-3000:]
+    stats = tools.sitl_stats(sitl)
+    rows = [r for r in loop.rows() if r["t_s"] <= 20.0 and not math.isnan(r["depth_m"])]
+    # exactly one elevator command per frame, none late
+    assert stats["lockstep_timeouts"] == 0
+    assert stats["cmd_set_servo"] == stats["frames"]
+    assert stats["sim_fin_nonfinite_ignored"] == 0
+    controlled = [r for r in rows if r["mode"] == "control"]
+    assert len(controlled) >= len(rows) - 3, _summary(rows)
+    tail = [r for r in rows if r["t_s"] >= 10.0]
+    assert tail and max(abs(r["depth_m"] - 5.0) for r in tail) < 0.1, _summary(rows)
+    assert all(abs(r["elevator_cmd_rad"]) <= math.radians(20) + 1e-9 for r in rows)
+    # contract fields present in every row
+    assert {"t_s", "s", "a1", "a2", "b", "pred_error", "lateness_s"} <= set(rows[0])
+    assert "stopped" in svc.output()
+
+
+@pytest.mark.timeout(60)
+def test_dropout_goes_safe_within_stale_plus_one_tick_and_resumes(loop, tools) -> None:
+    scen = tools.scenario_file(
+        loop.tmp,
+        "name: dropout-short\nduration_s: 14.0\nnoise: true\n"
+        "initial: {depth_m: 5.0, pitch_deg: 0.0, speed_mps: 1.5}\n"
+        "events:\n"
+        "  - {time_s: 0.0, kind: depth_target, depth_m: 5.0}\n"
+        "  - {time_s: 6.0, kind: sensor_dropout, sensor: all, duration_s: 2.0}\n",
+    )
+    sitl = loop.sitl(scenario=scen)
+    stale_s, period_s = 0.5, 0.05
+    svc = loop.service(
+        config={"target_depth_m": 5.0, "failsafe": {"stale_s": stale_s, "safe_mode": "nose_up"}}
+    )
+    assert tools.finish(sitl, svc, 40) == 0, svc.output()[-3000:]
+    rows = [r for r in loop.rows() if r["t_s"] <= 14.0]
+    first_bad = next(r for r in rows if r["mode"] == "failsafe" and r["t_s"] > 1.0)
+    assert 6.0 < first_bad["t_s"] <= 6.0 + stale_s + period_s + 1e-6, _summary(rows)
+    assert "stale" in first_bad["failsafe_reason"]
+    safe = [r for r in rows if 6.0 + stale_s + period_s < r["t_s"] < 8.0]
+    assert safe and all(r["mode"] == "failsafe" for r in safe)
+    assert all(r["elevator_cmd_rad"] == pytest.approx(-math.radians(5), abs=0.002) for r in safe)
+    back = [r for r in rows if r["t_s"] > 8.5]
+    assert back and all(r["mode"] == "control" for r in back), _summary(rows)
+    assert max(abs(r["depth_m"] - 5.0) for r in rows if r["t_s"] > 12.0) < 0.25
+    out = svc.output()
+    assert "failsafe" in out and "failsafe cleared" in out
+
+
+@pytest.mark.timeout(90)
+def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> None:
+    """A pymavlink GCS next to the service on a router: a depth target is followed, and
+    PARAM_SET LAW_ELEV_LIM (deg) changes what the elevator does."""
+    from pymavlink import mavutil
+
+    from autopilot.link import mavlink
+
+    scen = tools.scenario_file(
+        loop.tmp,
+        "name: free\nduration_s: 400.0\nnoise: false\n"
+        "initial: {depth_m: 2.0, pitch_deg: 0.0, speed_mps: 1.5}\nevents: []\n",
+    )
+    hub = hub_factory(loop.sitl_port)
+    gcs = mavutil.mavlink_connection(
+        f"udpout:127.0.0.1:{hub.port}", source_system=255, source_component=190
+    )
+    try:
+        gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        sitl = loop.sitl(scenario=scen)
+        svc = loop.service(port=hub.port, config={"target_depth_m": 2.0})
+
+        def wait(kind: str, cond, timeout_s: float = 15.0):
+            import time
+
+            end = time.monotonic() + timeout_s
+            while time.monotonic() < end:
+                m = gcs.recv_match(type=kind, blocking=True, timeout=0.5)
+                if m is not None and cond(m):
+                    return m
+            raise AssertionError(f"no {kind}; service log:\n{svc.output()[-2000:]}")
+
+        wait("HEARTBEAT", lambda m: m.get_srcComponent() == 191)
+        gcs.mav.param_set_send(1, 191, b"LAW_ELEV_LIM", 10.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        wait("PARAM_VALUE", lambda m: m.param_id == "LAW_ELEV_LIM" and abs(m.param_value - 10) < 1e-4)
+        mask = 0x0FFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        gcs.mav.set_position_target_local_ned_send(
+            0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 8.0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+        wait("POSITION_TARGET_LOCAL_NED", lambda m: abs(m.z - 8.0) < 1e-6)
+        assert tools.finish(sitl, svc, 60) == 0
+    finally:
+        gcs.close()
+    rows = [r for r in loop.rows() if not math.isnan(r["depth_m"])]
+    after = [r for r in rows if r["target_depth_m"] == 8.0]
+    assert after, _summary(rows)
+    t_adopt = after[0]["t_s"]
+    # PARAM_SET took effect before the step: the elevator never exceeds 10 deg, and the step
+    # demands enough that the new limit is actually reached
+    peak = max(abs(r["elevator_cmd_rad"]) for r in after)
+    assert math.radians(9.9) <= peak <= math.radians(10.0) + 1e-9, _summary(after)
+    # the GCS target is followed: within 0.2 m of 8 m and staying there
+    settled = [r for r in after if r["t_s"] > t_adopt + 150.0]
+    assert settled and max(abs(r["depth_m"] - 8.0) for r in settled) < 0.2, _summary(after)
