@@ -18,7 +18,9 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from autopilot.processes import Child, children, console_script, free_udp_port, start, wait_for  # noqa: E402
+import contextlib
+
+from autopilot.processes import Child, children, console_script, free_udp_port, start, wait_for
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "config" / "scenarios"
@@ -51,17 +53,13 @@ class Hub:
                     if addr not in self.peers:
                         self.peers.append(addr)
                     targets = [p for p in self.peers if p != addr]
-                    try:
+                    with contextlib.suppress(OSError):
                         self.up.send(data)
-                    except OSError:
-                        pass
                 else:
                     targets = list(self.peers)
                 for p in targets:
-                    try:
+                    with contextlib.suppress(OSError):
                         self.local.sendto(data, p)
-                    except OSError:
-                        pass
 
     def close(self) -> None:
         self._stop.set()

@@ -11,8 +11,8 @@ pytestmark = pytest.mark.e2e
 
 def _summary(rows: list[dict]) -> str:
     return "\n".join(
-        f"{r['t_s']:.2f} z={r['depth_m']:.3f} tgt={r['target_depth_m']} el={r['elevator_cmd_rad']:.3f} "
-        f"{r['mode']} {r['failsafe_reason']}"
+        f"{r['t_s']:.2f} z={r['depth_m']:.3f} tgt={r['target_depth_m']} "
+        f"el={r['elevator_cmd_rad']:.3f} {r['mode']} {r['failsafe_reason']}"
         for r in rows[:: max(1, len(rows) // 40)]
     )
 
@@ -102,7 +102,9 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
 
         wait("HEARTBEAT", lambda m: m.get_srcComponent() == 191)
         gcs.mav.param_set_send(1, 191, b"LAW_ELEV_LIM", 10.0, mavlink.MAV_PARAM_TYPE_REAL32)
-        wait("PARAM_VALUE", lambda m: m.param_id == "LAW_ELEV_LIM" and abs(m.param_value - 10) < 1e-4)
+        wait(
+            "PARAM_VALUE", lambda m: m.param_id == "LAW_ELEV_LIM" and abs(m.param_value - 10) < 1e-4
+        )
         mask = 0x0FFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
         gcs.mav.set_position_target_local_ned_send(
             0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 8.0, 0, 0, 0, 0, 0, 0, 0, 0

@@ -11,10 +11,10 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from autopilot.control.types import ControlStatus, Measurement  # noqa: E402
+from autopilot.control.types import ControlStatus, Measurement
 
 
 def decoded(msg: Any, sysid: int = 1, compid: int = 1) -> Any:
@@ -51,7 +51,9 @@ class TinyController:
 
     def status(self) -> ControlStatus:
         cmd = self.steps[-1][1] if self.steps else 0.0
-        return ControlStatus(controller=self.name, elevator_cmd_rad=cmd, s=0.1, fallback=self.fallback)
+        return ControlStatus(
+            controller=self.name, elevator_cmd_rad=cmd, s=0.1, fallback=self.fallback
+        )
 
 
 class Peer:
@@ -62,7 +64,10 @@ class Peer:
 
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{self.port}", source_system=1, source_component=1, dialect="ardupilotmega"
+            f"udpin:127.0.0.1:{self.port}",
+            source_system=1,
+            source_component=1,
+            dialect="ardupilotmega",
         )
         self.received: list[Any] = []
         self.backlog: list[Any] = []

@@ -64,7 +64,7 @@ def test_a_long_stall_skips_missed_deadlines_and_counts_them() -> None:
         out.append(await clock.next_tick())
         return out
 
-    t0, t1, t2 = asyncio.run(main())
+    _t0, t1, t2 = asyncio.run(main())
     assert t1.missed == 3 and t1.index == 4  # deadlines 1-3 skipped, tick 4 runs late
     assert t1.dt_s == pytest.approx(4 * 0.02)
     assert 0.0 <= t1.lateness_s < 0.02

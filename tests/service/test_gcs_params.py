@@ -101,7 +101,22 @@ def test_depth_targets_are_range_checked_and_what_was_adopted_is_published(runni
     assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(8.5)
 
     glob = mavlink.MAVLink_set_position_target_global_int_message(
-        0, 1, 191, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask, 0, 0, -3.0, 0, 0, 0, 0, 0, 0, 0, 0
+        0,
+        1,
+        191,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        mask,
+        0,
+        0,
+        -3.0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
     )
     peer.send(glob, *GCS)
     echo = peer.recv("POSITION_TARGET_LOCAL_NED", cond=lambda m: abs(m.z - 3.0) < 1e-6)

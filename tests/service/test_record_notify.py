@@ -16,11 +16,26 @@ from autopilot.sdnotify import Notifier
 
 
 def test_contract_fields_are_all_there() -> None:
-    contract = (
-        "t_s depth_m pitch_rad pitch_rate_radps target_depth_m ref_depth_m ref_pitch_rad "
-        "elevator_cmd_rad elevator_applied_rad s a1 a2 b pred_error controller mode "
-        "failsafe_reason lateness_s"
-    ).split()
+    contract = [
+        "t_s",
+        "depth_m",
+        "pitch_rad",
+        "pitch_rate_radps",
+        "target_depth_m",
+        "ref_depth_m",
+        "ref_pitch_rad",
+        "elevator_cmd_rad",
+        "elevator_applied_rad",
+        "s",
+        "a1",
+        "a2",
+        "b",
+        "pred_error",
+        "controller",
+        "mode",
+        "failsafe_reason",
+        "lateness_s",
+    ]
     assert set(contract) <= set(FIELDS)
 
 

@@ -22,7 +22,10 @@ def test_depth_from_each_source(make_decoded) -> None:
     hud.handle(make_decoded(mavlink.MAVLink_vfr_hud_message(0, 1.4, 0, 0, -3.5, 0)), 0.0)
     assert hud.depth.value == 3.5
     gpi = Telemetry(TelemetryConfig(depth_source="global_position_int"), PwmMap(), 1, 1)
-    gpi.handle(make_decoded(mavlink.MAVLink_global_position_int_message(5, 0, 0, 0, -7250, 0, 0, 0, 0)), 0.0)
+    gpi.handle(
+        make_decoded(mavlink.MAVLink_global_position_int_message(5, 0, 0, 0, -7250, 0, 0, 0, 0)),
+        0.0,
+    )
     assert gpi.depth.value == pytest.approx(7.25)
 
 
