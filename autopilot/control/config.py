@@ -181,6 +181,30 @@ class GovernorConfig:
     pitch_bandwidth_radps: float = param(
         2.0, lo=0.1, hi=20.0, unit="rad/s", doc="natural frequency of the theta_r follower"
     )
+    fin_authority_fraction: float = param(
+        0.5,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="share of the model's fin authority |beta|*limit the reference may use for pitch "
+        "acceleration (0 = off)",
+    )
+    hold_authority_fraction: float = param(
+        0.0,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="share of the fin authority that may hold pitch against the model's restoring "
+        "moment: caps theta_r where |alpha_th|*sin(theta) exceeds it (0 = off)",
+    )
+    tracking_feedback_per_s: float = param(
+        0.3,
+        lo=0.0,
+        hi=10.0,
+        unit="1/s",
+        doc="closed-loop reference model: depth-rate command gains k*(z - z_r), pulling the "
+        "reference back toward a vehicle that lags it (0 = open-loop reference)",
+    )
     depth_time_constant_s: float = param(
         3.0, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"
     )
@@ -193,12 +217,23 @@ class ObserverConfig:
     ``z_hat`` (filtered depth, no lag: it is predicted by the kinematics) replaces
     the 2 cm-noisy pressure depth in the surface, and ``w_b`` (current, net
     buoyancy drift, angle of attack) is the paper's disturbance ``d`` of the depth
-    row, fed forward in the equivalent control. Critically damped, bandwidth ``w``:
-    ``z_hat += T*(-u0*theta + w_b + 2w*nu)``, ``w_b += T*w^2*nu``, ``nu = z - z_hat``.
+    row, fed forward in the equivalent control and in the reference:
+    ``z_hat += T*(-u0*theta + w_b + 2w*nu)``, ``w_b += T*wb^2*nu``, ``nu = z - z_hat``
+    (error dynamics ``s^2 + 2w s + wb^2``).
     """
 
     enabled: bool = param(True, doc="use the observer (else the raw depth, d = 0)")
-    bandwidth_radps: float = param(1.0, lo=0.01, hi=20.0, unit="rad/s", doc="observer bandwidth w")
+    bandwidth_radps: float = param(
+        2.0, lo=0.01, hi=20.0, unit="rad/s", doc="depth correction rate: gain 2*w on nu"
+    )
+    bias_bandwidth_radps: float = param(
+        0.2,
+        lo=0.0,
+        hi=20.0,
+        unit="rad/s",
+        doc="drift correction: w_b gain wb^2 on nu (w = wb: critically damped; wb < w: "
+        "w_b follows only slow drift such as currents and buoyancy, not manoeuvres)",
+    )
     feedforward: bool = param(True, doc="feed w_b forward in the model's depth row")
     bias_limit_mps: float = param(
         1.0, lo=0.0, hi=5.0, unit="m/s", doc="clamp on the vertical-velocity bias w_b"

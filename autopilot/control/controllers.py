@@ -166,7 +166,8 @@ class SlidingModeController:
             self._z_hat = z_meas
             return z_meas
         self._z_hat = z_pred + 2.0 * w * dt_s * nu
-        self._w_b = _clamp(self._w_b + w * w * dt_s * nu, oc.bias_limit_mps)
+        wb = oc.bias_bandwidth_radps
+        self._w_b = _clamp(self._w_b + wb * wb * dt_s * nu, oc.bias_limit_mps)
         return self._z_hat
 
     def _safe(self, reason_fallback: bool = False) -> float:
@@ -251,7 +252,17 @@ class SlidingModeController:
             gov.start(z, th)
             self._xi = 0.0
         qr, thr, zr = gov.q_radps, gov.theta_rad, gov.z_m
-        nxt = gov.advance(target_depth_m, u0, t, w_b)
+        gc = cfg.governor
+        acc_lim = pitch_lim = math.inf
+        authority = abs(b1) / t * law.elevator_limit_rad  # |beta| * limit, rad/s^2
+        if gc.fin_authority_fraction > 0.0:
+            acc_lim = gc.fin_authority_fraction * authority
+        if gc.hold_authority_fraction > 0.0:
+            hold = gc.hold_authority_fraction * authority
+            restoring = -a12 / t  # -alpha_th > 0 for a bottom-heavy vehicle
+            if restoring > hold:
+                pitch_lim = math.asin(hold / restoring)
+        nxt = gov.advance(target_depth_m, u0, t, w_b, acc_lim, pitch_lim, z - zr)
 
         # 4. the law
         xi = self._xi if use_xi else 0.0

@@ -69,22 +69,41 @@ class ReferenceGovernor:
         return Reference(self.q_radps, self.theta_rad, self.z_m)
 
     def advance(
-        self, target_depth_m: float, speed_mps: float, dt_s: float, depth_bias_mps: float = 0.0
+        self,
+        target_depth_m: float,
+        speed_mps: float,
+        dt_s: float,
+        depth_bias_mps: float = 0.0,
+        pitch_accel_limit_radps2: float = math.inf,
+        pitch_limit_rad: float = math.inf,
+        depth_error_m: float = 0.0,
     ) -> Reference:
         """Move to ``r(k+1)`` toward ``target_depth_m`` and return it.
 
         ``depth_bias_mps`` is the estimated vertical drift ``w_b`` of the model
         ``z_dot = -u0*theta + w_b``: the reference pitch compensates it, so the
         reference stays a trajectory of the (disturbed) model.
+        ``pitch_accel_limit_radps2`` and ``pitch_limit_rad`` tighten the configured
+        limits (the controller passes what the current model's fin authority allows).
+        ``depth_error_m`` (``z - z_r``, vehicle minus reference) pulls the reference back
+        toward a vehicle that cannot keep up (a closed-loop reference model): while the
+        vehicle lags the reference on its way to the target, the commanded depth rate
+        is cut by ``k_pull*|z - z_r|`` (never reversed), so it is not asked to chase a
+        reference that runs away from it. A vehicle pushed past the reference (a
+        disturbance) does not move the reference.
         """
         c = self.cfg
-        lim = math.sin(c.theta_max_rad)
+        lim = math.sin(min(c.theta_max_rad, pitch_limit_rad))
+        acc = min(c.pitch_accel_max_radps2, pitch_accel_limit_radps2)
         v_lim = speed_mps * lim
         v_des = _clamp((target_depth_m - self.z_m) / c.depth_time_constant_s, v_lim)
+        if v_des * depth_error_m < 0.0:  # the vehicle lags the reference on its way
+            slow = abs(v_des) - c.tracking_feedback_per_s * abs(depth_error_m)
+            v_des = math.copysign(max(0.0, slow), v_des)
         theta_cmd = _clamp((depth_bias_mps - v_des) / speed_mps, lim)
         w = c.pitch_bandwidth_radps
         qdot = w * w * (theta_cmd - self.theta_rad) - 2.0 * w * self.q_radps
-        qdot = _clamp(qdot, c.pitch_accel_max_radps2)
+        qdot = _clamp(qdot, acc)
         z_next = self.z_m + dt_s * (depth_bias_mps - speed_mps * self.theta_rad)
         theta_next = self.theta_rad + dt_s * self.q_radps
         q_next = _clamp(self.q_radps + dt_s * qdot, c.pitch_rate_max_radps)
