@@ -105,7 +105,8 @@ class SurfaceConfig:
         lo=-20.0,
         hi=-0.01,
         unit="1/s",
-        doc="continuous sliding poles (theta, depth, integral); discrete = exp(p*T)",
+        doc="continuous sliding poles (theta, depth, integral); discrete = exp(p*T); "
+        "with integral off only the first two are used",
     )
     integral: bool = param(
         True, doc="integral of depth error as a 4th surface state (removes steady offsets)"
@@ -302,7 +303,7 @@ class ControlConfig:
     def __post_init__(self) -> None:
         if self.surface.design == "poles":
             n_need = 3 if self.surface.integral else 2
-            if len(self.surface.sliding_poles_per_s) != n_need:
+            if len(self.surface.sliding_poles_per_s) < n_need:
                 raise ValueError(
                     f"surface.sliding_poles_per_s needs {n_need} poles "
                     f"(integral={self.surface.integral}), got "

@@ -144,7 +144,8 @@ class SlidingModeController:
             if sc.design == "paper":
                 self._g = PAPER_G
             else:
-                poles = tuple(math.exp(p * dt_s) for p in sc.sliding_poles_per_s)
+                n = 3 if sc.integral else 2
+                poles = tuple(math.exp(p * dt_s) for p in sc.sliding_poles_per_s[:n])
                 self._g = design_surface_fast(poles, speed_mps, dt_s)
             self._surface_key = key
         return self._g
