@@ -72,16 +72,20 @@ class SlidingModeController:
         self._w_b = 0.0
         self._obs_theta: float | None = None
         self._surface_key: tuple[float, float] | None = None
+        self._nom_key: tuple[float, float] | None = None
+        self._nom: tuple[float, float, float] = (1.0, 0.0, 0.0)
         self._g: tuple[float, ...] = PAPER_G
-        self._status = ControlStatus(
+        self._status: ControlStatus | None = ControlStatus(
             controller=self.name, elevator_cmd_rad=self.cfg.law.safe_elevator_rad
         )
+        self._raw: tuple = ()
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """Apply new gains and limits live; estimates, covariance and integral are kept."""
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
         self._surface_key = None
+        self._nom_key = None
         if not (cfg.surface.integral and cfg.surface.design == "poles"):
             self._xi = 0.0
         ident = self.identifier
@@ -100,7 +104,29 @@ class SlidingModeController:
 
     def status(self) -> ControlStatus:
         """Internals after the last step."""
-        return self._status
+        st = self._status
+        if st is None:
+            (u, zr, thr, qr, sv, row, t, pe, xi, sat, swsat, frozen, fb) = self._raw
+            a1, a2, b = paper_from_row(row, t)
+            st = self._status = ControlStatus(
+                controller=self.name,
+                elevator_cmd_rad=u,
+                ref_depth_m=zr,
+                ref_pitch_rad=thr,
+                ref_pitch_rate_radps=qr,
+                s=sv,
+                a1=a1,
+                a2=a2,
+                b=b,
+                pred_error=pe,
+                integral=xi,
+                saturated=sat,
+                switching_saturated=swsat,
+                estimator_frozen=frozen,
+                fallback=fb,
+                safe=False,
+            )
+        return st
 
     # -- pieces --------------------------------------------------------------------------------
     def _new_identifier(
@@ -175,7 +201,7 @@ class SlidingModeController:
         self._prev = None
         self._obs_theta = None
         u = self.cfg.law.safe_elevator_rad
-        old = self._status
+        old = self.status()
         self._status = ControlStatus(
             controller=self.name,
             elevator_cmd_rad=u,
@@ -202,7 +228,11 @@ class SlidingModeController:
         t = dt_s
         u0 = model_speed(cfg.vehicle, meas.speed_mps)
         q, th, z = meas.pitch_rate_radps, meas.pitch_rad, meas.depth_m
-        nom = row_from_continuous(nominal_params(cfg.vehicle, u0), t)
+        key = (u0, t)
+        if key != self._nom_key:
+            self._nom = row_from_continuous(nominal_params(cfg.vehicle, u0), t)
+            self._nom_key = key
+        nom = self._nom
 
         # 1. identifier (pitch-rate regression on the input actually applied)
         pred_error = NAN
@@ -298,24 +328,23 @@ class SlidingModeController:
                     self._xi = new_xi
 
         self._prev = (q, th)
-        a1, a2, b = paper_from_row((a11, a12, b1), t)
-        self._status = ControlStatus(
-            controller=self.name,
-            elevator_cmd_rad=u,
-            ref_depth_m=zr,
-            ref_pitch_rad=thr,
-            ref_pitch_rate_radps=qr,
-            s=s,
-            a1=a1,
-            a2=a2,
-            b=b,
-            pred_error=pred_error,
-            integral=self._xi,
-            saturated=saturated,
-            switching_saturated=abs(sw) >= 1.0,
-            estimator_frozen=self.adaptive and not updated,
-            fallback=fallback,
-            safe=False,
+        # The snapshot is built on demand (status()): a frozen dataclass per tick costs
+        # more than the whole law.
+        self._status = None
+        self._raw = (
+            u,
+            zr,
+            thr,
+            qr,
+            s,
+            (a11, a12, b1),
+            t,
+            pred_error,
+            self._xi,
+            saturated,
+            abs(sw) >= 1.0,
+            self.adaptive and not updated,
+            fallback,
         )
         return u
 
