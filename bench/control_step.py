@@ -148,12 +148,15 @@ def run(quick: bool = False) -> list[Row]:
     f_med, f_p99 = _time(FloatStep(), inputs)
     n_med, n_p99 = _time(NumpyStep(), inputs[: max(1000, n // 5)])
     c_med, c_p99 = _controller_step_times(inputs)
+    f_chk, n_chk = FloatStep(), NumpyStep()
+    worst = max(abs(f_chk(*a) - n_chk(*a)) for a in inputs[:500])
     return [
         Row("control step (floats) median", f_med, "us", "<= 25"),
         Row("control step (floats) p99", f_p99, "us"),
         Row("control step (numpy) median", n_med, "us"),
         Row("control step (numpy) p99", n_p99, "us"),
         Row("numpy / floats (median)", n_med / f_med, "x"),
+        Row("numpy vs floats max |u| difference", worst, "rad", "< 1e-9"),
         Row("whole asmc step() median", c_med, "us", "<= 25"),
         Row("whole asmc step() p99", c_p99, "us"),
     ]
