@@ -1,0 +1,288 @@
+"""``auv-experiment``: run a scenario end to end over real MAVLink and write the report.
+
+For each controller it starts ``auv-sitl`` and ``autopilot`` as separate
+processes talking MAVLink over loopback UDP (lockstep by default, so the run is
+deterministic and faster than real time), waits for the scenario to end, stops
+both cleanly, then computes the metrics of DESIGN section 7 from the flight
+record (the one implementation in :mod:`autopilot.metrics`) and draws the
+paper's figures from the records.
+
+Output directory layout::
+
+    DIR/<controller>/flight.jsonl   the service's per-tick flight record
+    DIR/<controller>/truth.jsonl    the SITL's ground truth per physics step
+    DIR/<controller>/*.log          both processes' logs
+    DIR/metrics.json                metrics per controller
+    DIR/*.png, DIR/report.md        the report
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from autopilot import report
+from autopilot.control.model import ContinuousParams, paper_from_continuous
+from autopilot.metrics import compute_metrics
+from autopilot.processes import children, console_script, free_udp_port, start
+from sitl.scenario import Scenario, load_scenario
+
+CONTROLLERS = ("asmc", "smc", "pid")
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_SERVICE_CONFIG = REPO / "config" / "autopilot.yaml"
+DEFAULT_VEHICLE_CONFIG = REPO / "config" / "vehicles" / "remus100.yaml"
+
+
+class ExperimentError(RuntimeError):
+    """A run did not complete; the message says which process and why."""
+
+
+@dataclass(frozen=True)
+class RunPaths:
+    controller: str
+    directory: Path
+    flight: Path
+    truth: Path
+
+
+def _service_config_for(controller: str, base: Path, out: Path) -> Path:
+    """A copy of the service config with the controller chosen, written beside the run."""
+    data = yaml.safe_load(base.read_text(encoding="utf-8")) or {}
+    data.setdefault("control", {})["controller"] = controller
+    out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return out
+
+
+def _last_time_s(path: Path) -> float:
+    """Tick time of the last complete line of a flight record (0 when there is none yet)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            size = f.tell()
+            f.seek(max(0, size - 4096))
+            lines = f.read().splitlines()
+    except OSError:
+        return 0.0
+    for line in reversed(lines):
+        try:
+            return float(json.loads(line)["t_s"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    return 0.0
+
+
+class Progress:
+    """A progress bar on a terminal; a line per quarter of the run otherwise (logs, CI)."""
+
+    def __init__(self, controller: str, total_s: float) -> None:
+        self.controller = controller
+        self.total_s = total_s
+        self.tty = sys.stdout.isatty()
+        self._quarter = -1
+
+    def show(self, done_s: float) -> None:
+        frac = max(0.0, min(1.0, done_s / self.total_s)) if self.total_s > 0 else 1.0
+        text = (
+            f"  {self.controller:<5} [{'#' * int(frac * 30):<30}] {done_s:5.1f}/{self.total_s:g} s"
+        )
+        if self.tty:
+            print("\r" + text, end="", flush=True)
+        elif int(frac * 4) > self._quarter:
+            self._quarter = int(frac * 4)
+            print(text, flush=True)
+
+    def finish(self) -> None:
+        self.show(self.total_s)
+        if self.tty:
+            print()
+
+
+def run_one(
+    controller: str,
+    scenario_path: Path,
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    service_config: Path,
+    vehicle_config: Path,
+    realtime: bool,
+    seed: int,
+) -> RunPaths:
+    """Run ``scenario`` with ``controller`` through the real processes; raise if either fails."""
+    run_dir = out_dir / controller
+    run_dir.mkdir(parents=True, exist_ok=True)
+    paths = RunPaths(controller, run_dir, run_dir / "flight.jsonl", run_dir / "truth.jsonl")
+    for p in (paths.flight, paths.truth):
+        p.unlink(missing_ok=True)
+    port = free_udp_port()
+    cfg = _service_config_for(controller, service_config, run_dir / "autopilot.yaml")
+    sitl_argv = [
+        *console_script("auv-sitl"),
+        "--config", str(vehicle_config),
+        "--scenario", str(scenario_path),
+        "--listen", f"udpin:127.0.0.1:{port}",
+        "--seed", str(seed),
+        "--record", str(paths.truth),
+    ]  # fmt: skip
+    if not realtime:
+        sitl_argv.append("--lockstep")
+    service_argv = [
+        *console_script("autopilot"), "run",
+        "--config", str(cfg),
+        "--connect", f"udpout:127.0.0.1:{port}",
+        "--clock", "wall" if realtime else "vehicle",
+        "--record", str(paths.flight),
+    ]  # fmt: skip
+    total_s = scenario.duration_s
+    # Lockstep runs far faster than real time; allow generously for a loaded machine.
+    timeout_s = (total_s * 1.5 + 30.0) if realtime else (total_s + 120.0)
+    with children(run_dir) as started:
+        sitl = start(started, "sitl", sitl_argv, run_dir)
+        service = start(started, "autopilot", service_argv, run_dir)
+        deadline = time.monotonic() + timeout_s
+        progress = Progress(controller, total_s)
+        while sitl.poll() is None:
+            if service.poll() is not None:
+                raise ExperimentError(
+                    f"{controller}: autopilot exited early with code {service.poll()}; "
+                    f"see {service.log_path}"
+                )
+            if time.monotonic() > deadline:
+                raise ExperimentError(
+                    f"{controller}: scenario did not finish within {timeout_s:.0f} s; "
+                    f"see {sitl.log_path}"
+                )
+            progress.show(_last_time_s(paths.flight))
+            time.sleep(0.2)
+        progress.finish()
+        if sitl.poll() != 0:
+            raise ExperimentError(
+                f"{controller}: auv-sitl exited with code {sitl.poll()}; see {sitl.log_path}"
+            )
+        code = service.stop()
+        if code != 0:
+            raise ExperimentError(
+                f"{controller}: autopilot exited with code {code} on SIGTERM; "
+                f"see {service.log_path}"
+            )
+    return paths
+
+
+def read_columns(path: Path) -> dict[str, np.ndarray]:
+    """A JSON Lines record as numeric columns (``null`` -> NaN); non-numeric fields and
+    summary lines (``{"stats": ...}``) are left out."""
+    rows = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if not line.strip():
+                continue
+            row = json.loads(line)
+            if "t_s" in row:
+                rows.append(row)
+    if not rows:
+        raise ExperimentError(f"{path}: record holds no samples")
+    keys = [k for k, v in rows[0].items() if v is None or isinstance(v, (int, float))]
+    return {
+        k: np.array([math.nan if r.get(k) is None else float(r[k]) for r in rows], dtype=float)
+        for k in keys
+    }
+
+
+def _on_ticks(truth: dict[str, np.ndarray], key: str, t_s: np.ndarray) -> np.ndarray:
+    """Ground-truth column ``key`` sampled at the tick times (last physics step at or before)."""
+    idx = np.searchsorted(truth["t_s"], t_s, side="right") - 1
+    return truth[key][np.clip(idx, 0, len(truth["t_s"]) - 1)]
+
+
+def load_run(paths: RunPaths, tick_period_s: float) -> report.RunData:
+    """Flight record plus ground truth on the tick times, ready for metrics and plots."""
+    rec = read_columns(paths.flight)
+    truth = read_columns(paths.truth)
+    t = rec["t_s"]
+    true_model = ContinuousParams(
+        alpha_q=_on_ticks(truth, "alpha_q", t),  # type: ignore[arg-type]  # vectorized
+        alpha_th=_on_ticks(truth, "alpha_th", t),  # type: ignore[arg-type]
+        beta=_on_ticks(truth, "beta", t),  # type: ignore[arg-type]
+    )
+    true_params = np.column_stack(paper_from_continuous(true_model, tick_period_s))
+    return report.RunData(
+        controller=paths.controller,
+        record=rec,
+        truth_depth_m=_on_ticks(truth, "depth_m", t),
+        true_params=true_params,
+    )
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="auv-experiment", description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "scenario", type=Path, help="scenario YAML (e.g. config/scenarios/paper.yaml)"
+    )
+    parser.add_argument("--controller", choices=(*CONTROLLERS, "all"), default="asmc")
+    parser.add_argument("--out", type=Path, default=None, help="output directory")
+    parser.add_argument("--realtime", action="store_true", help="wall clocks instead of lockstep")
+    parser.add_argument("--config", type=Path, default=DEFAULT_SERVICE_CONFIG)
+    parser.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE_CONFIG)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+
+    scenario = load_scenario(args.scenario)
+    out_dir = args.out or Path("runs") / args.scenario.stem
+    out_dir.mkdir(parents=True, exist_ok=True)
+    controllers = CONTROLLERS if args.controller == "all" else (args.controller,)
+    mode = "real time" if args.realtime else "lockstep"
+    print(f"scenario {args.scenario} ({scenario.duration_s:g} s, {mode}) -> {out_dir}")
+    runs: list[report.RunData] = []
+    metrics: dict[str, dict[str, Any]] = {}
+    for name in controllers:
+        try:
+            paths = run_one(
+                name, args.scenario, scenario, out_dir,
+                service_config=args.config, vehicle_config=args.vehicle,
+                realtime=args.realtime, seed=args.seed,
+            )  # fmt: skip
+        except ExperimentError as exc:
+            print(f"\nerror: {exc}", file=sys.stderr)
+            return 1
+        run = load_run(paths, tick_period_s=_tick_period_s(paths.flight))
+        runs.append(run)
+        found = compute_metrics(run.record, disturbance_times_s(scenario)).as_dict()
+        metrics[name] = _jsonable(found)
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+    keys = list(next(iter(metrics.values())))
+    print()
+    print(report.metrics_table(metrics, keys))
+    plots = report.write_plots(runs, out_dir)
+    page = report.write_markdown(
+        out_dir, f"Scenario {args.scenario.stem}: {', '.join(controllers)}", metrics, keys, plots
+    )
+    print(f"\nreport: {page}")
+    return 0
+
+
+def _tick_period_s(flight: Path) -> float:
+    t = read_columns(flight)["t_s"]
+    return float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+
+
+def disturbance_times_s(scenario: Scenario) -> tuple[float, ...]:
+    """Times of the scenario's events other than depth targets: the metrics' window ends."""
+    return tuple(sorted({e.time_s for e in scenario.events if e.kind != "depth_target"}))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

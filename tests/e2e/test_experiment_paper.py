@@ -1,0 +1,71 @@
+"""The paper's experiment through the real processes (auv-sitl + autopilot over UDP).
+
+Runs ``auv-experiment`` exactly as ``make demo`` does (adaptive SMC only, to keep the
+suite short) and checks the control-core issue's bounds on the service's own flight
+record, and that the report was written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.control.config import ControlConfig
+from autopilot.experiment import read_columns
+from autopilot.metrics import compute_metrics
+from sitl.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "config" / "scenarios" / "paper.yaml"
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("paper")
+    proc = subprocess.run(
+        [sys.executable, "-m", "autopilot.experiment", str(PAPER), "--controller", "asmc",
+         "--out", str(out)],
+        cwd=ROOT, capture_output=True, text=True, timeout=240, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "settling_time_s" in proc.stdout  # the metrics table is printed
+    return out
+
+
+@pytest.mark.e2e
+@pytest.mark.timeout(300)
+def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
+    rec = read_columns(paper_run / "asmc" / "flight.jsonl")
+    scenario = load_scenario(PAPER)
+    events = [e.time_s for e in scenario.events if e.kind != "depth_target"]
+    m = compute_metrics(rec, events)
+    speed_mps = scenario.initial.speed_mps
+    bound_s = 10.0 / (speed_mps * math.sin(ControlConfig().governor.theta_max_rad))
+    assert m.settling_time_s <= 1.35 * bound_s
+    assert m.overshoot_m <= 0.2
+    assert m.steady_rms_before_m <= 0.05
+    assert m.steady_rms_final_m <= 0.05
+    assert m.recovery_time_s <= 8.0
+    # The whole 50 s ran at the 20 Hz tick, one record line per tick.
+    assert len(rec["t_s"]) >= 0.98 * scenario.duration_s * 20
+    limit = ControlConfig().law.elevator_limit_rad
+    u = rec["elevator_cmd_rad"]
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= limit + 1e-9)
+
+
+@pytest.mark.e2e
+@pytest.mark.timeout(300)
+def test_report_holds_metrics_and_every_figure(paper_run: Path) -> None:
+    metrics = json.loads((paper_run / "metrics.json").read_text())
+    assert set(metrics) == {"asmc"}
+    assert metrics["asmc"]["settling_time_s"] > 0
+    for name in ("depth", "pitch", "elevator", "estimation_error", "sliding"):
+        png = paper_run / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert f"({name}.png)" in (paper_run / "report.md").read_text()
