@@ -117,6 +117,8 @@ class Service:
         self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
         self._rx: asyncio.Queue[tuple[Any, float]] = asyncio.Queue(RX_QUEUE_MAX)
         self._last_request_s = -1e9
+        self._interval_acks = 0  # SET_MESSAGE_INTERVAL accepted since the last batch
+        self._unacked_batches = 0
         self._t0 = time.monotonic()
         self.last_command_rad = self.failsafe.safe_elevator_rad
         self.last_status: ControlStatus | None = None
@@ -210,13 +212,20 @@ class Service:
         """Route one decoded message."""
         kind = msg.get_type()
         if self.telemetry.is_vehicle(msg):
+            first = kind == "HEARTBEAT" and self.telemetry.heartbeat_rx_s is None
             self.telemetry.handle(msg, t_rx)
+            if first:
+                self.log.info("vehicle found", sysid=msg.get_srcSystem(), type=msg.type)
+                self._unacked_batches = 0
+                self._request_rates("vehicle found")
             if kind == "SYSTEM_TIME" and self.vehicle_clock:
                 assert isinstance(self.clock, VehicleClock)
                 self.clock.on_frame(int(msg.time_boot_ms), t_rx)
             elif kind == "COMMAND_ACK":
                 ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
                 self.stats["vehicle_ack_ok" if ok else "vehicle_ack_refused"] += 1
+                if ok and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    self._interval_acks += 1
             return
         if not self.gcs.handle(msg):
             self.stats["ignored_msgs"] += 1
@@ -381,13 +390,21 @@ class Service:
             if self.telemetry.check_heartbeat(now):
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost")
                 self.log.warning("vehicle heartbeat lost")
+            if now - self._last_request_s < REQUEST_RETRY_S:
+                continue
             missing = self.telemetry.missing(self.requests, now, REQUEST_RETRY_S)
-            if missing and now - self._last_request_s >= REQUEST_RETRY_S:
+            if missing:
                 self._request_rates("missing " + ",".join(missing))
+            elif self._interval_acks < len(self.requests) and self._unacked_batches < 5:
+                # A request may have been lost (a router not yet up): ask again until the
+                # vehicle has accepted every one (a vehicle that never acks: 5 tries).
+                self._unacked_batches += 1
+                self._request_rates(f"{self._interval_acks}/{len(self.requests)} acknowledged")
 
     def _request_rates(self, why: str) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL for every message the tick needs."""
         self._last_request_s = time.monotonic()
+        self._interval_acks = 0
         self.stats["rate_requests"] += 1
         for req in self.requests:
             self.link.send(
@@ -399,6 +416,7 @@ class Service:
         self.log.info("requested message rates", why=why, n=len(self.requests))
 
     def _vehicle_restarted(self, why: str) -> None:
+        self._unacked_batches = 0
         self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
         self.log.warning("vehicle restart", why=why)
         self._request_rates("vehicle restart")

@@ -97,6 +97,8 @@ class Telemetry:
         self.speed: Sample | None = None
         self.vehicle_ms: int | None = None  # latest vehicle time_boot_ms seen
         self.last_rx_s: dict[str, float] = {}
+        self.step_ms: dict[str, int] = {}  # last vehicle-time step between two of each kind
+        self._stamp_ms: dict[str, int] = {}
         self.heartbeat_rx_s: float | None = None
         self.heartbeat_lost = False
         self.rejected: Counter[str] = Counter()
@@ -125,12 +127,16 @@ class Telemetry:
         return out
 
     def missing(self, requests: list[Request], now_s: float, grace_s: float) -> list[str]:
-        """Requested messages not heard for ``grace_s`` (a reason to ask again)."""
+        """Requested messages not heard for ``grace_s``, or arriving at well under the
+        requested rate in vehicle time (the request was lost or forgotten): ask again."""
         out = []
         for req in requests:
             t = self.last_rx_s.get(req.name)
+            step_ms = self.step_ms.get(req.name)
             if t is None or now_s - t > max(grace_s, 3 * req.interval_us * 1e-6):
                 out.append(req.name)
+            elif step_ms is not None and step_ms > 2.5 * req.interval_us / 1000.0:
+                out.append(f"{req.name}(slow)")
         return out
 
     # -------------------------------------------------------------- decode
@@ -152,6 +158,10 @@ class Telemetry:
             self._check_boot_time(kind, int(boot_ms))
             self.vehicle_ms = int(boot_ms)
         stamp = int(boot_ms) if boot_ms is not None else (self.vehicle_ms or 0)
+        prev = self._stamp_ms.get(kind)
+        if prev is not None and stamp > prev:
+            self.step_ms[kind] = stamp - prev
+        self._stamp_ms[kind] = stamp
         if kind == "ATTITUDE":
             self.pitch = self._sample(msg.pitch, t_rx_s, stamp, -PITCH_VALID_RAD, PITCH_VALID_RAD)
             lim = self.cfg.pitch_rate_valid_radps
