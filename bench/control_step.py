@@ -165,7 +165,7 @@ def run(quick: bool = False) -> list[Row]:
 def main() -> None:
     """Print the rows."""
     for r in run():
-        print(f"{r.name:34s} {r.value:10.2f} {r.unit:3s} {r.target}")
+        print(f"{r.name:36s} {r.value:10.3g} {r.unit:3s} {r.target}")
 
 
 if __name__ == "__main__":
