@@ -191,8 +191,12 @@ class GcsConfig:
 class RecordConfig:
     """Per-tick flight record and optional raw traffic log."""
 
-    path: str | None = param(None, doc="JSON Lines flight record file (none = no record)")
-    tlog: str | None = param(None, doc=".tlog of all MAVLink traffic (mavlogdump.py reads it)")
+    path: str | None = param(
+        None, doc="JSON Lines flight record file (none = no record); {start} = UTC start time"
+    )
+    tlog: str | None = param(
+        None, doc=".tlog of all MAVLink traffic (mavlogdump.py reads it); {start} as for path"
+    )
     flush_s: float = param(1.0, lo=0.05, hi=1.0, unit="s", doc="flush at least this often")
 
 

@@ -55,6 +55,13 @@ def default_factory(cfg: Any, name: str) -> Controller:
     return make_controller(cfg, name)
 
 
+def expand_path(path: str | None) -> str | None:
+    """``{start}`` in a record/tlog path becomes the UTC start time (one file per run)."""
+    if path is None:
+        return None
+    return path.replace("{start}", time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
+
+
 class _Stop(Exception):
     """Raised by the ``stop`` task to end the TaskGroup."""
 
@@ -85,7 +92,7 @@ class Service:
             source_system=cfg.link.source_system,
             source_component=cfg.link.source_component,
             baud=cfg.link.baud,
-            tlog_path=cfg.record.tlog,
+            tlog_path=expand_path(cfg.record.tlog),
         )
         if cfg.link.signing_key_file:
             self.link.setup_signing(
@@ -113,7 +120,8 @@ class Service:
             )
         else:
             self.clock = WallClock(cfg.period_s, cfg.fine_wait_s)
-        self.record = FlightRecord(cfg.record.path, cfg.record.flush_s) if cfg.record.path else None
+        record_path = expand_path(cfg.record.path)
+        self.record = FlightRecord(record_path, cfg.record.flush_s) if record_path else None
         self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
         self._rx: asyncio.Queue[tuple[Any, float]] = asyncio.Queue(RX_QUEUE_MAX)
         self._last_request_s = -1e9
