@@ -5,9 +5,12 @@ next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (DESIGN 3, 6.4):
 
 - :class:`WallClock` — real time. Tick ``k`` is due at the absolute deadline
   ``t0 + k*T`` (never ``sleep(T)`` after the work, which drifts by the work's
-  duration). asyncio timers wake with millisecond granularity (epoll), so the
-  wait is coarse up to ``fine_wait_s`` before the deadline and a short precise
-  sleep after it. A tick that starts a whole period or more late skips the
+  duration). asyncio timers wake with millisecond granularity (epoll rounds up)
+  and the loop first runs whatever I/O is ready, so the wait is an asyncio sleep
+  to ``fine_wait_s`` (2.5 ms) before the deadline, then a precise blocking sleep
+  for the rest: the loop is blocked for at most that long per tick (datagrams
+  wait in the socket buffer), never busy-waits, and p99 lateness stays well
+  under a millisecond (``bench/service_tick.py``). A tick that starts a whole period or more late skips the
   deadlines it missed (counted) instead of bursting to catch up; a tick whose
   work runs past the next deadline is an overrun (counted).
 - :class:`VehicleClock` — lockstep with the SITL (contracts section 4). Each
@@ -57,7 +60,7 @@ class WallClock:
     def __init__(
         self,
         period_s: float,
-        fine_wait_s: float = 0.0015,
+        fine_wait_s: float = 0.0025,
         now: Callable[[], float] = time.monotonic,
         coarse_sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
         fine_sleep: Callable[[float], None] = time.sleep,

@@ -209,7 +209,7 @@ class ServiceConfig:
         "wall", choices=("wall", "vehicle"), doc="wall: real time; vehicle: SITL lockstep"
     )
     fine_wait_s: float = param(
-        0.0015,
+        0.0025,
         lo=0.0,
         hi=0.005,
         unit="s",

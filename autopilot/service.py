@@ -135,6 +135,7 @@ class Service:
         self.ticks = 0
         self.stopping = False
         self.latencies_s: list[float] = []  # telemetry arrival -> command sent (bench)
+        self.work_s: list[float] = []  # tick start -> command sent (bench)
         self.keep_latencies = False
         self.on_tick: Callable[[Tick, dict[str, Any]], None] | None = None
 
@@ -294,6 +295,8 @@ class Service:
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
                 self.log.warning("identifier", fallback=status.fallback)
         self._latency(tick, t_sent)
+        if self.keep_latencies:
+            self.work_s.append(t_sent - now)
         row = self._row(tick, a, sent.angle_rad, status, mode)
         if self.record is not None:
             self.record.write(row)

@@ -30,7 +30,7 @@ class FakeTime:
 
 
 def _clock(ft: FakeTime, period: float = 0.02) -> WallClock:
-    return WallClock(period, 0.0015, ft.now, ft.coarse_sleep, ft.fine_sleep)
+    return WallClock(period, 0.0025, ft.now, ft.coarse_sleep, ft.fine_sleep)
 
 
 def test_deadlines_are_absolute_so_work_does_not_accumulate_drift() -> None:
@@ -49,8 +49,8 @@ def test_deadlines_are_absolute_so_work_does_not_accumulate_drift() -> None:
     assert starts[-1] == pytest.approx(49 * 0.02, abs=1e-9)  # no drift after 49 periods
     assert all(t.lateness_s == pytest.approx(0.0, abs=1e-9) for t in ticks)
     assert clock.stats["missed_ticks"] == 0 and clock.stats["overruns"] == 0
-    # the wait is coarse to 1.5 ms before the deadline, then a precise short sleep
-    assert all(dt <= 0.0015 + 1e-9 for dt in ft.fine)
+    # the wait is coarse to 2.5 ms before the deadline, then a precise short sleep
+    assert ft.fine and all(dt <= 0.0025 + 1e-9 for dt in ft.fine)
 
 
 def test_a_long_stall_skips_missed_deadlines_and_counts_them() -> None:
