@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from types import FrameType
 
 from autopilot.settings import ConfigError
-from sitl.config import DEFAULT_CONFIG_PATH, load_sitl_config
+from sitl.config import DEFAULT_CONFIG_PATH, EndpointConfig, load_sitl_config
 from sitl.endpoint import Endpoint, Options
 from sitl.links import LinkUrlError, UdpLink, parse_url
 from sitl.record import TruthRecorder
@@ -76,12 +76,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _open_links(args: argparse.Namespace, max_peers: int) -> tuple[UdpLink, list[UdpLink]]:
-    listen = UdpLink(parse_url(args.listen), max_peers, primary=True)
+def _open_links(args: argparse.Namespace, cfg: EndpointConfig) -> tuple[UdpLink, list[UdpLink]]:
+    peers, size = cfg.max_peers, cfg.max_datagram_bytes
+    listen = UdpLink(parse_url(args.listen), peers, primary=True, max_datagram_bytes=size)
     outs: list[UdpLink] = []
     try:
         for url in args.out:
-            outs.append(UdpLink(parse_url(url), max_peers, primary=False))
+            outs.append(UdpLink(parse_url(url), peers, primary=False, max_datagram_bytes=size))
     except LinkUrlError:
         listen.close()
         for link in outs:
@@ -108,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"auv-sitl: configuration error:\n{exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        listen, outs = _open_links(args, cfg.mavlink.max_peers)
+        listen, outs = _open_links(args, cfg.mavlink)
     except LinkUrlError as exc:
         print(f"auv-sitl: {exc}", file=sys.stderr)
         return EXIT_USAGE

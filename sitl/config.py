@@ -92,10 +92,25 @@ class EndpointConfig:
     lockstep_timeout_s: float = param(
         1.0, lo=0.001, hi=60.0, unit="s", doc="lockstep wall wait for a command (counted)"
     )
+    lockstep_spin_s: float = param(
+        0.0002,
+        lo=0.0,
+        hi=0.01,
+        unit="s",
+        doc="lockstep: poll this long for the command before blocking (0 = block at once)",
+    )
     idle_heartbeat_s: float = param(
         1.0, lo=0.05, hi=60.0, unit="s", doc="wall period of HEARTBEAT to --out before the start"
     )
     max_peers: int = param(4, lo=1, hi=64, doc="remembered peers per udpin link (oldest dropped)")
+    max_datagram_bytes: int = param(
+        1400,
+        lo=1,
+        hi=65507,
+        unit="B",
+        doc="messages of one burst share UDP datagrams up to this size, as ArduPilot's UDP "
+        "driver sends them (1 = one message per datagram)",
+    )
     battery_v: float = param(29.6, lo=0.0, hi=100.0, unit="V", doc="SYS_STATUS voltage (fixed)")
     water_temperature_degc: float = param(
         15.0, lo=-5.0, hi=40.0, unit="degC", doc="SCALED_PRESSURE2 temperature (fixed)"

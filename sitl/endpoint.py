@@ -48,6 +48,7 @@ from sitl.config import SitlConfig
 from sitl.links import UdpLink
 from sitl.scenario import Event
 from sitl.sensors import Sensed
+from sitl.wire import Encoder, decode_datagram
 
 log = logging.getLogger("sitl.endpoint")
 
@@ -182,8 +183,8 @@ class Endpoint:
         self.links: list[UdpLink] = [listen, *outs]
         self.opt = options or Options()
         m = self.mcfg
-        self._mav = mavlink.MAVLink(None, m.sysid, m.compid)
-        self._gcs = mavlink.MAVLink(None, m.gcs_sysid, m.gcs_compid)
+        self._enc = Encoder(m.sysid, m.compid)
+        self._gcs_enc = Encoder(m.gcs_sysid, m.gcs_compid)
         self._parser = self._new_parser()
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -196,6 +197,7 @@ class Endpoint:
         self._fin_source = "none"  # which command form set the fin last
         self._servo_pwm = [0] * _SERVO_OUTPUTS
         self._pending_targets: list[Event] = []
+        self._burst_depth_rate: float | None = None
         self._unix_start_us = 0
         self._logged: set[str] = set()
         self.stats: dict[str, int] = dict.fromkeys(
@@ -252,7 +254,7 @@ class Endpoint:
         ]
         self._by_id = {s.msg_id: s for s in self._streams}
         self._system_time = self._streams[-1]
-        self._builders: dict[int, Callable[[Sensed | None, int], Any]] = {
+        self._builders: dict[int, Callable[[Sensed | None, int], bytes | None]] = {
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             mavlink.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
@@ -287,6 +289,7 @@ class Endpoint:
                 self._run_lockstep()
             else:
                 self._run_realtime()
+            self._flush()
         return self.final_stats()
 
     def final_stats(self) -> dict[str, int]:
@@ -314,6 +317,7 @@ class Endpoint:
             now = clock()
             if now >= next_hb:
                 self._emit(self._heartbeat(None, 0))
+                self._flush()
                 next_hb = now + self.mcfg.idle_heartbeat_s
             self._select(max(0.0, next_hb - clock()))
         return self.started and not self._stop
@@ -323,6 +327,7 @@ class Endpoint:
         sim = self.sim
         period_s = self.mcfg.frame_period_s
         timeout_s = self.mcfg.lockstep_timeout_s
+        spin_s = self.mcfg.lockstep_spin_s
         clock = self.opt.clock
         record = self.opt.record
         stats = self.stats
@@ -336,13 +341,18 @@ class Endpoint:
                 self._send_targets(now_s)
                 self._send_due(now_s, lockstep=True)
                 self._got_command = False
-                deadline = clock() + timeout_s
+                start = clock()
+                deadline = start + timeout_s
+                spin_until = start + spin_s
                 while not self._got_command and not self._stop:
-                    remaining = deadline - clock()
+                    now = clock()
+                    remaining = deadline - now
                     if remaining <= 0.0:
                         stats["lockstep_timeouts"] += 1
                         break
-                    self._select(remaining)
+                    # Poll briefly before blocking: the answer usually comes within tens of
+                    # microseconds, and waking a blocked process costs about as much again.
+                    self._select(0.0 if now < spin_until else remaining)
             else:
                 self._drain_discard()
             stats["frames"] += 1
@@ -395,6 +405,10 @@ class Endpoint:
                 self._drain_link_discard(r)
             else:
                 self._drain(r)
+        # Replies (acks) go out before the loop blocks again; the ack of the command that
+        # ends a lockstep wait rides in the next frame's datagram instead.
+        if not (self.opt.lockstep and self._got_command):
+            self._flush()
 
     def _drain(self, link: UdpLink) -> None:
         on_datagram = self._on_datagram
@@ -416,21 +430,29 @@ class Endpoint:
             self._wake_r.recv(64)
 
     # ------------------------------------------------------------------ telemetry out
-    def _emit(self, msg: Any, only: UdpLink | None = None, mav: Any = None) -> None:
-        """Pack ``msg`` once (own ids unless ``mav``) and send it to every link (or ``only``)."""
-        mav = mav or self._mav
-        buf = msg.pack(mav)
-        mav.seq = (mav.seq + 1) & 0xFF
+    def _emit(self, frame: bytes | None, only: UdpLink | None = None) -> None:
+        """Queue one packed frame on every link (or ``only``); None (nothing to send) is skipped.
+
+        Queued frames leave in one datagram at the next :meth:`_flush` (end of a
+        telemetry burst, or before the loop blocks again).
+        """
+        if frame is None:
+            return
         if only is not None:
-            only.send(buf)
+            only.queue(frame)
         else:
             for link in self.links:
-                link.send(buf)
+                link.queue(frame)
         self.stats["tx_messages"] += 1
+
+    def _flush(self) -> None:
+        for link in self.links:
+            link.flush()
 
     def _send_due(self, now_s: float, lockstep: bool) -> None:
         """Every message whose interval is due at ``now_s`` (served at most once per call)."""
         sensed: Sensed | None = None
+        self._burst_depth_rate = None
         boot_ms = round(now_s * 1000.0)
         due_limit = now_s + _TIME_EPS_S
         last = self._system_time
@@ -444,9 +466,8 @@ class Endpoint:
                 continue
             if s.needs_sense and sensed is None:
                 sensed = self.sim.sense()
-            msg = self._builders[s.msg_id](sensed, boot_ms)
-            if msg is not None:
-                self._emit(msg)
+            self._emit(self._builders[s.msg_id](sensed, boot_ms))
+        self._flush()
 
     def _send_targets(self, now_s: float) -> None:
         """Scenario depth targets, sent as a ground station would (contracts.md 3)."""
@@ -455,7 +476,8 @@ class Endpoint:
         m = self.mcfg
         boot_ms = round(now_s * 1000.0)
         for ev in self._pending_targets:
-            msg = mavlink.MAVLink_set_position_target_local_ned_message(
+            frame = self._gcs_enc.pack(
+                mavlink.MAVLink_set_position_target_local_ned_message,
                 boot_ms,
                 m.service_sysid,
                 m.service_compid,
@@ -473,7 +495,9 @@ class Endpoint:
                 0.0,
                 0.0,
             )
-            self._emit(msg, mav=self._gcs)
+            self._flush()
+            self._emit(frame)
+            self._flush()
             self.stats["depth_targets_sent"] += 1
             log.info("t=%.3f s: depth target %.3f m sent", now_s, ev.params["depth_m"])
         self._pending_targets.clear()
@@ -485,8 +509,9 @@ class Endpoint:
             else:
                 log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
 
-    def _heartbeat(self, _sensed: Sensed | None, _boot_ms: int) -> Any:
-        return mavlink.MAVLink_heartbeat_message(
+    def _heartbeat(self, _sensed: Sensed | None, _boot_ms: int) -> bytes | None:
+        return self._enc.pack(
+            mavlink.MAVLink_heartbeat_message,
             mavlink.MAV_TYPE_SUBMARINE,
             mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
             mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -501,7 +526,7 @@ class Endpoint:
         stats = self.stats
         return sum(stats[k] for k in BAD_INPUT_KINDS)
 
-    def _sys_status(self, sensed: Sensed | None, _boot_ms: int) -> Any:
+    def _sys_status(self, sensed: Sensed | None, _boot_ms: int) -> bytes | None:
         assert sensed is not None
         present = _SENSOR_DEPTH | _SENSOR_ATTITUDE
         health = present
@@ -510,16 +535,31 @@ class Endpoint:
         if sensed.pitch_rad is None or sensed.pitch_rate_radps is None:
             health &= ~_SENSOR_ATTITUDE
         errors = min(_UINT16_MAX, self._bad_input_total())
-        return mavlink.MAVLink_sys_status_message(
-            present, present, health, 0, self._battery_mv, -1, -1, 0, errors, 0, 0, 0, 0
+        return self._enc.pack(
+            mavlink.MAVLink_sys_status_message,
+            present,
+            present,
+            health,
+            0,
+            self._battery_mv,
+            -1,
+            -1,
+            0,
+            errors,
+            0,
+            0,
+            0,
+            0,
         )
 
-    def _attitude(self, sensed: Sensed | None, boot_ms: int) -> Any:
+    def _attitude(self, sensed: Sensed | None, boot_ms: int) -> bytes | None:
         assert sensed is not None
         pitch, rate = sensed.pitch_rad, sensed.pitch_rate_radps
         if pitch is None or rate is None:
             return None
-        return mavlink.MAVLink_attitude_message(boot_ms, 0.0, pitch, 0.0, 0.0, rate, 0.0)
+        return self._enc.pack(
+            mavlink.MAVLink_attitude_message, boot_ms, 0.0, pitch, 0.0, 0.0, rate, 0.0
+        )
 
     def _depth(self, sensed: Sensed | None) -> float | None:
         assert sensed is not None
@@ -531,29 +571,44 @@ class Endpoint:
             return None
         return d
 
-    def _scaled_pressure2(self, sensed: Sensed | None, boot_ms: int) -> Any:
+    def _scaled_pressure2(self, sensed: Sensed | None, boot_ms: int) -> bytes | None:
         d = self._depth(sensed)
         if d is None:
             return None
         s = self.cfg.sensors
         press_hpa = depth_to_press_hpa(d, s.surface_pa, s.spec_grav)
-        return mavlink.MAVLink_scaled_pressure2_message(
-            boot_ms, press_hpa, 0.0, self._temperature_cdeg, 0
+        return self._enc.pack(
+            mavlink.MAVLink_scaled_pressure2_message,
+            boot_ms,
+            press_hpa,
+            0.0,
+            self._temperature_cdeg,
+            0,
         )
 
     def _depth_rate(self) -> float:
-        rate = self.sim.truth().get("depth_rate_mps", 0.0)
-        return rate if math.isfinite(rate) else 0.0
+        """Depth rate for VFR_HUD.climb and GLOBAL_POSITION_INT.vz (an EKF would estimate it).
 
-    def _vfr_hud(self, sensed: Sensed | None, _boot_ms: int) -> Any:
+        Taken from the truth once per telemetry burst (``truth()`` builds a whole dict).
+        """
+        rate = self._burst_depth_rate
+        if rate is None:
+            rate = self.sim.truth().get("depth_rate_mps", 0.0)
+            rate = rate if math.isfinite(rate) else 0.0
+            self._burst_depth_rate = rate
+        return rate
+
+    def _vfr_hud(self, sensed: Sensed | None, _boot_ms: int) -> bytes | None:
         d = self._depth(sensed)
         if d is None:
             return None
         assert sensed is not None
         speed = sensed.speed_mps
-        return mavlink.MAVLink_vfr_hud_message(speed, speed, 0, 0, -d, -self._depth_rate())
+        return self._enc.pack(
+            mavlink.MAVLink_vfr_hud_message, speed, speed, 0, 0, -d, -self._depth_rate()
+        )
 
-    def _global_position_int(self, sensed: Sensed | None, boot_ms: int) -> Any:
+    def _global_position_int(self, sensed: Sensed | None, boot_ms: int) -> bytes | None:
         d = self._depth(sensed)
         if d is None:
             return None
@@ -562,19 +617,30 @@ class Endpoint:
         alt_mm = _clamp_int(-d * 1000.0, -i32, i32)
         vx = _clamp_int(sensed.speed_mps * 100.0, -32767, 32767)
         vz = _clamp_int(self._depth_rate() * 100.0, -32767, 32767)
-        return mavlink.MAVLink_global_position_int_message(
-            boot_ms, self._lat_e7, self._lon_e7, alt_mm, alt_mm, vx, 0, vz, 0
+        return self._enc.pack(
+            mavlink.MAVLink_global_position_int_message,
+            boot_ms,
+            self._lat_e7,
+            self._lon_e7,
+            alt_mm,
+            alt_mm,
+            vx,
+            0,
+            vz,
+            0,
         )
 
-    def _servo_output_raw(self, sensed: Sensed | None, _boot_ms: int) -> Any:
+    def _servo_output_raw(self, sensed: Sensed | None, _boot_ms: int) -> bytes | None:
         assert sensed is not None
         pwm = list(self._servo_pwm)
         pwm[self.mcfg.servo_number - 1] = self.mcfg.pwm.angle_to_pwm(sensed.fin_cmd_rad)
         time_us = round(sensed.time_s * 1e6) & 0xFFFFFFFF
-        return mavlink.MAVLink_servo_output_raw_message(time_us, 0, *pwm)
+        return self._enc.pack(mavlink.MAVLink_servo_output_raw_message, time_us, 0, *pwm)
 
-    def _system_time_msg(self, _sensed: Sensed | None, boot_ms: int) -> Any:
-        return mavlink.MAVLink_system_time_message(self._unix_start_us + boot_ms * 1000, boot_ms)
+    def _system_time_msg(self, _sensed: Sensed | None, boot_ms: int) -> bytes | None:
+        return self._enc.pack(
+            mavlink.MAVLink_system_time_message, self._unix_start_us + boot_ms * 1000, boot_ms
+        )
 
     # ------------------------------------------------------------------ input
     def _new_parser(self) -> Any:
@@ -597,7 +663,7 @@ class Endpoint:
             return
         parser = self._parser
         try:
-            msgs = parser.parse_buffer(data)
+            msgs = decode_datagram(parser, data)
         except Exception as exc:  # pymavlink may still raise on exotic garbage
             self._bad("rx_bad_data", f"{len(data)} bytes from {addr}: {exc}")
             self._parser = self._new_parser()
@@ -650,8 +716,14 @@ class Endpoint:
         return target_component is None or target_component in (0, m.compid)
 
     def _ack(self, msg: Any, result: int, link: UdpLink) -> None:
-        ack = mavlink.MAVLink_command_ack_message(
-            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        ack = self._enc.pack(
+            mavlink.MAVLink_command_ack_message,
+            msg.command,
+            result,
+            0,
+            0,
+            msg.get_srcSystem(),
+            msg.get_srcComponent(),
         )
         self._emit(ack, only=link)
 
@@ -808,7 +880,10 @@ class Endpoint:
             self._bad("bad_message_interval", f"GET_MESSAGE_INTERVAL({msg.param1})")
             return mavlink.MAV_RESULT_DENIED
         interval_us = -1 if stream.interval_s is None else round(stream.interval_s * 1e6)
-        self._emit(mavlink.MAVLink_message_interval_message(stream.msg_id, interval_us), only=link)
+        self._emit(
+            self._enc.pack(mavlink.MAVLink_message_interval_message, stream.msg_id, interval_us),
+            only=link,
+        )
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _request_message(self, msg: Any, link: UdpLink) -> int:
@@ -817,6 +892,7 @@ class Endpoint:
             self._bad("bad_message_interval", f"REQUEST_MESSAGE({msg.param1})")
             return mavlink.MAV_RESULT_DENIED
         sensed = self.sim.sense() if stream.needs_sense else None
+        self._burst_depth_rate = None
         out = self._builders[stream.msg_id](sensed, round(self.sim.time_s * 1000.0))
         if out is None:
             return mavlink.MAV_RESULT_FAILED  # that sensor is dropped out

@@ -68,13 +68,20 @@ def parse_url(text: str) -> LinkUrl:
 class UdpLink:
     """One non-blocking UDP socket and the peers it sends telemetry to."""
 
-    def __init__(self, url: LinkUrl, max_peers: int, primary: bool) -> None:
+    def __init__(
+        self, url: LinkUrl, max_peers: int, primary: bool, max_datagram_bytes: int = 1
+    ) -> None:
         self.url = url
         self.primary = primary
         self.max_peers = max_peers
+        # Queued frames are joined into datagrams of at most this size (1 = one per datagram).
+        self.max_datagram_bytes = max_datagram_bytes
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peers: list[Address] = []
         self.send_errors = 0
+        self.datagrams_sent = 0
+        self._queue: list[bytes] = []
+        self._queued_bytes = 0
         try:
             if url.mode == "in":
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -97,8 +104,27 @@ class UdpLink:
         if len(self.peers) > self.max_peers:
             del self.peers[0]
 
+    def queue(self, frame: bytes) -> None:
+        """Add one packed MAVLink frame to the next datagram (sent by :meth:`flush`)."""
+        if self._queued_bytes + len(frame) > self.max_datagram_bytes and self._queue:
+            self.flush()
+        self._queue.append(frame)
+        self._queued_bytes += len(frame)
+
+    def flush(self) -> None:
+        """Send the queued frames as one datagram (ArduPilot's UDP driver batches them too)."""
+        if not self._queue:
+            return
+        data = self._queue[0] if len(self._queue) == 1 else b"".join(self._queue)
+        self._queue.clear()
+        self._queued_bytes = 0
+        self.send(data)
+
     def send(self, data: bytes) -> None:
         """Send ``data`` to every peer; a full or refused socket loses it (counted), as UDP does."""
+        if not self.peers:
+            return
+        self.datagrams_sent += 1
         sendto = self.sock.sendto
         for peer in self.peers:
             try:
