@@ -166,3 +166,15 @@ def test_reconfigure_keeps_the_estimator_state() -> None:
     assert ctl.identifier is ident
     assert (list(ident.p), ident.updates, ctl._xi) == before
     assert ident.dead_zone == 0.01 and ctl.cfg.law.switching_gain_radps == 0.06
+
+
+def test_divergent_estimates_fall_back_to_the_nominal_model() -> None:
+    ctl = make_controller(ControlConfig(), "asmc")
+    ctl.step(meas(), 6.0, T)
+    ctl.identifier.set_estimate((5.0, 3.0, -0.08))  # |alpha_q| = 80 1/s: not a vehicle
+    u = ctl.step(meas(), 6.0, T)
+    st = ctl.status()
+    assert st.fallback and math.isfinite(u)
+    smc = make_controller(ControlConfig(), "smc")
+    smc.step(meas(), 6.0, T)
+    assert u == pytest.approx(smc.step(meas(), 6.0, T), abs=0.05)
