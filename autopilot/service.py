@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import gc
 import math
 import time
 from collections import Counter
@@ -155,6 +156,10 @@ class Service:
         )
         self._send_heartbeat()
         self._request_rates("start")
+        # Everything built so far lives for the whole run: keep the collector from walking
+        # it during ticks (a full collection of the import-time heap is a multi-ms pause).
+        gc.collect()
+        gc.freeze()
         try:
             async with asyncio.TaskGroup() as tg:
                 tg.create_task(self._receive_task(), name="receive")
