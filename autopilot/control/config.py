@@ -85,6 +85,15 @@ class IdentifierConfig:
         unit="1/s^2",
         doc="estimates with |alpha_q|, |alpha_th| or |beta| above this fall back to nominal",
     )
+    fin_tau_s: float = param(
+        0.1,
+        lo=0.0,
+        hi=2.0,
+        unit="s",
+        doc="servo time constant: the regressor uses the mean lagged fin angle over the "
+        "period rebuilt from the applied commands (0 = the applied value is already the "
+        "measured fin position, or the servo is instantaneous)",
+    )
     estimate_bias: bool = param(
         False, doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)"
     )
@@ -136,6 +145,14 @@ class LawConfig:
     )
     boundary_layer_radps: float = param(
         0.16, lo=1e-6, hi=10.0, unit="rad/s", doc="Delta: boundary-layer half width on s"
+    )
+    gain_reference_hz: float = param(
+        20.0,
+        lo=0.0,
+        hi=1000.0,
+        unit="Hz",
+        doc="tick rate at which K is specified; at other rates K is rescaled to keep the "
+        "same in-layer contraction per second (0 = K is per tick at any rate)",
     )
     elevator_limit_rad: float = param(
         math.radians(20.0), lo=0.0, hi=math.radians(45.0), unit="rad", doc="stern-plane clamp"

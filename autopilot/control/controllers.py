@@ -67,6 +67,7 @@ class SlidingModeController:
         self.identifier = None
         self._id_dt_s = NAN
         self._prev: tuple[float, float] | None = None
+        self._fin_hat = NAN
         self._xi = 0.0
         self._z_hat = NAN
         self._w_b = 0.0
@@ -197,8 +198,23 @@ class SlidingModeController:
         self._w_b = _clamp(self._w_b + wb * wb * dt_s * nu, oc.bias_limit_mps)
         return self._z_hat
 
+    def _switching_gain(self, dt_s: float) -> float:
+        """``K`` for this period: the configured ``K`` holds at ``gain_reference_hz``.
+
+        At another rate the in-layer contraction per second is kept:
+        ``1 - K_T/Delta = (1 - K/Delta)^(T*f_ref)`` (for ``K/Delta < 1``), so 10, 20 and
+        50 Hz see the same reaching dynamics and the same noise gain.
+        """
+        law = self.cfg.law
+        k, delta, f_ref = law.switching_gain_radps, law.boundary_layer_radps, law.gain_reference_hz
+        ratio = k / delta
+        if f_ref <= 0.0 or ratio >= 1.0:
+            return k
+        return delta * (1.0 - (1.0 - ratio) ** (dt_s * f_ref))
+
     def _safe(self, reason_fallback: bool = False) -> float:
         self._prev = None
+        self._fin_hat = NAN
         self._obs_theta = None
         u = self.cfg.law.safe_elevator_rad
         old = self.status()
@@ -245,11 +261,23 @@ class SlidingModeController:
             elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
                 self._rescale_identifier(ident, t)
             prev = self._prev
+            # Mean stern-plane angle over the last period, through the servo's first-order
+            # lag (fin_tau_s; 0 = the command acts at once): u_eff = a*f + (1 - a)*u_cmd.
+            u_cmd = meas.elevator_applied_rad
+            tau = cfg.identifier.fin_tau_s
+            if tau > 0.0:
+                f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
+                decay = math.exp(-t / tau)
+                share = tau / t * (1.0 - decay)
+                u_eff = share * f + (1.0 - share) * u_cmd
+                self._fin_hat = decay * f + (1.0 - decay) * u_cmd
+            else:
+                u_eff = u_cmd
             if prev is not None:
                 if ident.n == 4:
-                    phi: tuple[float, ...] = (prev[0], prev[1], meas.elevator_applied_rad, 1.0)
+                    phi: tuple[float, ...] = (prev[0], prev[1], u_eff, 1.0)
                 else:
-                    phi = (prev[0], prev[1], meas.elevator_applied_rad)
+                    phi = (prev[0], prev[1], u_eff)
                 updated = ident.update(phi, q)
                 pred_error = ident.pred_error
             p = ident.p
@@ -305,7 +333,7 @@ class SlidingModeController:
             (q, th, z, xi),
             (qr, thr, zr),
             (nxt.q_radps, nxt.theta_rad, nxt.z_m),
-            law.switching_gain_radps,
+            self._switching_gain(t),
             law.boundary_layer_radps,
             t * w_b,
         )

@@ -112,7 +112,7 @@ def test_design_degrades_gracefully_from_10_to_50_hz(tick_hz: float) -> None:
     assert m.settling_time_s <= 1.35 * bound_s(1.5)
     assert m.overshoot_m <= 0.2
     assert m.steady_rms_final_m <= 0.05
-    assert m.recovery_time_s <= 9.0
+    assert m.recovery_time_s <= 8.0
 
 
 def test_offset_from_buoyancy_and_current_is_removed_by_the_integral() -> None:
