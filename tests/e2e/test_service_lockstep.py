@@ -17,16 +17,23 @@ def _summary(rows: list[dict]) -> str:
     )
 
 
+FORM_STAT = {"servo": "cmd_set_servo", "rc_override": "cmd_rc_override"}
+FORM_STAT["actuator"] = "cmd_set_actuator"
+
+
 @pytest.mark.timeout(60)
-def test_holds_a_depth_target_one_command_per_frame(loop, tools) -> None:
+@pytest.mark.parametrize("form", ["servo", "rc_override", "actuator"])
+def test_holds_a_depth_target_one_command_per_frame(loop, tools, form: str) -> None:
     sitl = loop.sitl("--duration", "20", scenario=tools.scenarios / "hold.yaml")
-    svc = loop.service(config={"target_depth_m": 5.0})
+    svc = loop.service(config={"target_depth_m": 5.0, "output": {"form": form}})
     assert tools.finish(sitl, svc, 40) == 0, svc.output()[-3000:]
     stats = tools.sitl_stats(sitl)
     rows = [r for r in loop.rows() if r["t_s"] <= 20.0 and not math.isnan(r["depth_m"])]
-    # exactly one elevator command per frame, none late
+    # exactly one elevator command per frame, in the configured form, none late; the SITL
+    # (an independent decoder) accepted them: RC override only from the GCS sysid 255
     assert stats["lockstep_timeouts"] == 0
-    assert stats["cmd_set_servo"] == stats["frames"]
+    assert stats[FORM_STAT[form]] == stats["frames"], stats
+    assert stats["rc_override_foreign"] == 0
     assert stats["sim_fin_nonfinite_ignored"] == 0
     controlled = [r for r in rows if r["mode"] == "control"]
     assert len(controlled) >= len(rows) - 3, _summary(rows)

@@ -181,3 +181,31 @@ def test_tlog_is_readable_by_pymavlink(tmp_path) -> None:
     while (m := log.recv_match()) is not None:
         kinds.append(m.get_type())
     assert kinds == ["SYSTEM_TIME", "HEARTBEAT"]
+
+
+def test_signing_signs_outgoing_and_rejects_unsigned_when_asked(tmp_path) -> None:
+    from autopilot.link import load_signing_key
+
+    key_file = tmp_path / "key"
+    key_file.write_text("ab" * 32)
+    key = load_signing_key(str(key_file))
+    got: list = []
+    wire: list[bytes] = []
+    link = Link("udpout:127.0.0.1:9", on_message=lambda m, t: got.append(m))
+    link._write = wire.append  # type: ignore[method-assign]
+    link.setup_signing(key, accept_unsigned=False)
+    link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 3, 3))
+    checker = mavlink.MAVLink(None, 0, 0)
+    checker.signing.secret_key = key
+    checker.signing.allow_unsigned_callback = lambda *_: False
+    hb = checker.parse_buffer(wire[-1])[0]
+    assert hb.get_type() == "HEARTBEAT" and hb.get_signed()
+    # an unsigned frame is dropped and counted; a signed one is accepted
+    link.feed(_frame(mavlink.MAVLink_system_time_message(0, 1)))
+    assert got == [] and link.stats["bad_signature"] == 1
+    signer = mavlink.MAVLink(None, 1, 1)
+    signer.signing.secret_key = key
+    signer.signing.sign_outgoing = True
+    signer.signing.timestamp = link.parser.signing.timestamp + 1
+    link.feed(bytes(mavlink.MAVLink_system_time_message(0, 2).pack(signer)))
+    assert [m.time_boot_ms for m in got] == [2]
