@@ -1,7 +1,8 @@
 """The controllers behind :class:`autopilot.control.types.Controller`.
 
 * :class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with
-  the reference governor and the depth-error integral; ``adaptive=True`` ("asmc")
+  the reference governor, the depth-error integral and a kinematic depth observer
+  (:class:`~autopilot.control.config.ObserverConfig`); ``adaptive=True`` ("asmc")
   rebuilds ``A0, B`` each tick from the online identifier, ``adaptive=False`` ("smc")
   uses the fixed nominal REMUS model (scheduled with the measured speed).
 * :class:`CascadedPid` -- the baseline field teams run: depth PID -> pitch reference
@@ -80,6 +81,11 @@ class SlidingModeController:
             controller=self.name, elevator_cmd_rad=self.cfg.law.safe_elevator_rad
         )
         self._raw: tuple = ()
+
+    def reset_identifier(self) -> None:
+        """Restart the identifier from the nominal prior (the rest of the state is kept)."""
+        self.identifier = None
+        self._prev = None
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """Apply new gains and limits live; estimates, covariance and integral are kept."""

@@ -2,7 +2,7 @@
 
 A 10 m step fed raw to the sliding law would saturate it for seconds. The governor
 turns the target depth into a trajectory of the model's own kinematics (forward
-Euler, as the discrete model): ``z_r(k+1) = z_r - u0*T*theta_r``,
+Euler, as the discrete model): ``z_r(k+1) = z_r + T*(w_b - u0*theta_r)``,
 ``theta_r(k+1) = theta_r + T*q_r``, ``q_r(k+1) = q_r + T*qdot_r``, so
 ``Delta r(k+1)`` in eq. (18) is exactly what the model can follow.
 
@@ -12,9 +12,12 @@ Euler, as the discrete model): ``z_r(k+1) = z_r - u0*T*theta_r``,
   :mod:`autopilot.control.controllers`) is zero;
 * inner: ``theta_r`` follows ``theta_cmd`` as a critically damped second-order system
   (natural frequency ``w``) with ``|q_r| <= q_max`` and ``|qdot_r| <= qdot_max``, so the
-  feed-forward pitch acceleration never asks for more fin than the vehicle has.
+  feed-forward pitch acceleration never asks for more fin than the vehicle has (the
+  controller tightens ``qdot_max`` to a share of the current model's fin authority);
+* closed-loop reference: while the vehicle lags the reference on its way to the target,
+  the depth-rate command is cut in proportion to the lag.
 
-It never reads the clock: ``step`` is given ``u0`` and ``T``.
+It never reads the clock: :meth:`ReferenceGovernor.advance` is given ``u0`` and ``T``.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ def _clamp(x: float, lim: float) -> float:
 
 
 class ReferenceGovernor:
-    """Stateful reference generator; :meth:`step` returns ``(r(k), r(k+1))``."""
+    """Stateful reference generator: :meth:`current` is ``r(k)``, :meth:`advance` ``r(k+1)``."""
 
     def __init__(self, cfg: GovernorConfig) -> None:
         self.cfg = cfg

@@ -151,3 +151,20 @@ def test_pitch_rate_regression_is_far_better_conditioned_than_the_papers(tick_hz
     cond_q, cond_theta = condition_numbers(tick_hz)
     print(f"{tick_hz:.0f} Hz: cond pitch-rate {cond_q:.3g}, pitch (paper) {cond_theta:.3g}")
     assert cond_theta > 50.0 * cond_q
+
+
+def test_controller_can_restart_its_identifier_alone() -> None:
+    from autopilot.control.config import ControlConfig, make_controller
+    from autopilot.control.types import Measurement
+
+    ctl = make_controller(ControlConfig(), "asmc")
+    rng = random.Random(9)
+    for _ in range(100):
+        m = Measurement(5.0, 0.0, rng.gauss(0, 0.05), rng.gauss(0, 0.1), 1.5)
+        ctl.step(m, 6.0, T)
+    assert ctl.identifier.updates > 0
+    xi = ctl._xi
+    ctl.reset_identifier()
+    ctl.step(Measurement(5.0, 0.0, 0.0, 0.0, 1.5), 6.0, T)
+    assert ctl.identifier.updates == 0 and ctl.governor.started and ctl._xi != 0.0
+    assert abs(ctl._xi - xi) < 0.01
