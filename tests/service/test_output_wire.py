@@ -209,3 +209,40 @@ def test_signing_signs_outgoing_and_rejects_unsigned_when_asked(tmp_path) -> Non
     signer.signing.timestamp = link.parser.signing.timestamp + 1
     link.feed(bytes(mavlink.MAVLink_system_time_message(0, 2).pack(signer)))
     assert [m.time_boot_ms for m in got] == [2]
+
+
+def test_tcp_link_streams_both_ways() -> None:
+    async def main() -> None:
+        frames: list[bytes] = []
+        writers: list[asyncio.StreamWriter] = []
+
+        async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            writers.append(writer)
+            writer.write(_frame(mavlink.MAVLink_system_time_message(0, 77)))
+            await writer.drain()
+            frames.append(await reader.read(1024))
+
+        server = await asyncio.start_server(handle, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        got: list = []
+        link = Link(f"tcp:127.0.0.1:{port}", on_message=lambda m, t: got.append(m))
+        await link.open()
+        for _ in range(200):
+            if got:
+                break
+            await asyncio.sleep(0.01)
+        assert got and got[0].time_boot_ms == 77
+        link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 3, 3))
+        for _ in range(200):
+            if frames:
+                break
+            await asyncio.sleep(0.01)
+        hb = mavlink.MAVLink(None, 0, 0).parse_buffer(frames[0])[0]
+        assert hb.get_type() == "HEARTBEAT"
+        link.close()
+        for w in writers:
+            w.close()
+        server.close()
+        await server.wait_closed()
+
+    asyncio.run(main())
