@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from autopilot.control.types import Controller
 from autopilot.settings import param, section
 
 CONTROLLERS = ("asmc", "smc", "pid")
@@ -330,10 +331,10 @@ class ControlConfig:
             raise ValueError("vehicle.min_speed_mps must be below vehicle.max_speed_mps")
 
 
-def make_controller(cfg: ControlConfig, name: str | None = None):
+def make_controller(cfg: ControlConfig, name: str | None = None) -> Controller:
     """The controller ``name`` (default ``cfg.controller``) built from ``cfg``.
 
-    Returns an object satisfying :class:`autopilot.control.types.Controller`.
+    Every one also has ``reconfigure(cfg)`` (live gains/limits, state kept).
     """
     from autopilot.control.controllers import CascadedPid, SlidingModeController
 
