@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -25,7 +28,10 @@ FORM_STAT["actuator"] = "cmd_set_actuator"
 @pytest.mark.parametrize("form", ["servo", "rc_override", "actuator"])
 def test_holds_a_depth_target_one_command_per_frame(loop, tools, form: str) -> None:
     sitl = loop.sitl("--duration", "20", scenario=tools.scenarios / "hold.yaml")
-    svc = loop.service(config={"target_depth_m": 5.0, "output": {"form": form}})
+    tlog = loop.tmp / "traffic.tlog"
+    svc = loop.service(
+        config={"target_depth_m": 5.0, "output": {"form": form}, "record": {"tlog": str(tlog)}}
+    )
     assert tools.finish(sitl, svc, 40) == 0, svc.output()[-3000:]
     stats = tools.sitl_stats(sitl)
     rows = [r for r in loop.rows() if r["t_s"] <= 20.0 and not math.isnan(r["depth_m"])]
@@ -43,6 +49,16 @@ def test_holds_a_depth_target_one_command_per_frame(loop, tools, form: str) -> N
     # contract fields present in every row
     assert {"t_s", "s", "a1", "a2", "b", "pred_error", "lateness_s"} <= set(rows[0])
     assert "stopped" in svc.output()
+    # the .tlog holds both directions and mavlogdump.py reads it
+    dump = subprocess.run(
+        [sys.executable, str(Path(sys.executable).with_name("mavlogdump.py")), "--types",
+         "SYSTEM_TIME,COMMAND_LONG,RC_CHANNELS_OVERRIDE", str(tlog)],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert dump.returncode == 0, dump.stderr
+    assert dump.stdout.count("SYSTEM_TIME {") >= stats["frames"]
+    sent = "RC_CHANNELS_OVERRIDE {" if form == "rc_override" else "COMMAND_LONG {"
+    assert dump.stdout.count(sent) >= stats["frames"]
 
 
 @pytest.mark.timeout(60)
