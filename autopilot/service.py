@@ -36,12 +36,12 @@ from autopilot.clock import Clock, Tick, VehicleClock, WallClock
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
-from autopilot.gcs import KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
+from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
 from autopilot.link import Link, load_signing_key, mavlink
 from autopilot.output import make_output
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
-from autopilot.settings import ConfigError, replace_path
+from autopilot.settings import ConfigError, get_path, replace_path
 from autopilot.telemetry import Request, Telemetry
 
 ControllerFactory = Callable[[Any, str], Controller]
@@ -390,8 +390,6 @@ class Service:
         return mavlink.MAV_STATE_ACTIVE
 
     def _send_heartbeat(self) -> None:
-        from autopilot.gcs import CONTROLLER_CHOICES
-
         self.gcs.heartbeat(self.system_status(), CONTROLLER_CHOICES.index(self.controller_name))
 
     async def _heartbeat_task(self) -> None:
@@ -514,7 +512,7 @@ class Service:
         if d.key == KEY_CONTROLLER:
             return self._select_controller(str(value))
         if d.index is not None:
-            items = list(config_mod_get(self.cfg, d.key))
+            items = list(get_path(self.cfg, d.key))  # tuples are set item by item
             if d.index >= len(items):
                 return f"{d.key} has only {len(items)} items"
             items[d.index] = value
@@ -559,10 +557,3 @@ class Service:
             self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, f"Controller {name} engaged")
             self.log.info("controller", name=name)
         return None
-
-
-def config_mod_get(cfg: ServiceConfig, key: str) -> Any:
-    """Value at a dotted key (tuple parameters are set element by element)."""
-    from autopilot.settings import get_path
-
-    return get_path(cfg, key)

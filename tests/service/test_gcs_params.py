@@ -67,6 +67,11 @@ def test_param_list_read_and_set_round_trip(running, peer) -> None:
     txt = peer.recv("STATUSTEXT", cond=lambda m: "PID_DEPTH_KP" in m.text)
     assert txt is not None and "maximum 10" in txt.text
 
+    # a tuple setting is tuned item by item
+    _param_set(peer, "SURF_POLE2", -0.7)
+    assert _pv(peer, "SURF_POLE2").param_value == pytest.approx(-0.7)
+    assert ctrl.reconfigured[-1].surface.sliding_poles_per_s[1] == pytest.approx(-0.7)
+
     # angles travel in degrees
     _param_set(peer, "FS_MAX_PITCH", 30.0)
     assert _pv(peer, "FS_MAX_PITCH").param_value == pytest.approx(30.0)
