@@ -459,7 +459,10 @@ class Service:
     def _publish_internals(self) -> None:
         st = self.last_status
         nan = math.nan
+        tel = self.telemetry
         values = {
+            "depth": tel.depth.value if tel.depth is not None and tel.depth.valid else nan,
+            "pitch": tel.pitch.value if tel.pitch is not None and tel.pitch.valid else nan,
             "s": st.s if st else nan,
             "a1": st.a1 if st else nan,
             "a2": st.a2 if st else nan,
