@@ -10,9 +10,10 @@ next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (DESIGN 3, 6.4):
   to ``fine_wait_s`` (2.5 ms) before the deadline, then a precise blocking sleep
   for the rest: the loop is blocked for at most that long per tick (datagrams
   wait in the socket buffer), never busy-waits, and p99 lateness stays well
-  under a millisecond (``bench/service_tick.py``). A tick that starts a whole period or more late skips the
-  deadlines it missed (counted) instead of bursting to catch up; a tick whose
-  work runs past the next deadline is an overrun (counted).
+  under a millisecond (``bench/service_tick.py``). A tick that starts a whole
+  period or more late skips the deadlines it missed (counted) instead of bursting
+  to catch up; a tick whose work runs past the next deadline is an overrun
+  (counted).
 - :class:`VehicleClock` — lockstep with the SITL (contracts section 4). Each
   ``SYSTEM_TIME`` from the vehicle ends a frame; the tick runs on each frame whose
   ``time_boot_ms`` reaches the next deadline. A frame step that differs from the

@@ -144,4 +144,3 @@ def make_output(
 ) -> ElevatorOutput:
     """The configured output form, clamping to ``min(limit_rad, cfg.pwm.limit_rad)``."""
     return FORMS[cfg.form](link, cfg, target, limit_rad)
-
