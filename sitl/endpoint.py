@@ -353,6 +353,8 @@ class Endpoint:
                     # Poll briefly before blocking: the answer usually comes within tens of
                     # microseconds, and waking a blocked process costs about as much again.
                     self._select(0.0 if now < spin_until else remaining)
+                if self._stop:
+                    break
             else:
                 self._drain_discard()
             stats["frames"] += 1

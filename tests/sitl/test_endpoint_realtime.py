@@ -1,0 +1,128 @@
+"""auv-sitl in real-time mode over real UDP: identity, message rates, commands, --out mirrors."""
+
+from __future__ import annotations
+
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from autopilot.processes import Child, children, free_udp_port
+from sitl.testing import Client, mavlink, start_sitl, write_scenario
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(30)]
+
+ID = mavlink
+HOLD = {
+    "name": "rt",
+    "duration_s": 120.0,
+    "noise": True,
+    "initial": {"depth_m": 5.0, "pitch_deg": 0.0, "speed_mps": 1.5},
+    "events": [],
+}
+TOLERANCE = 0.10  # the issue: rates within 10 % of what was asked
+
+
+RT = tuple[Child, Client, socket.socket]
+
+
+@pytest.fixture
+def rt(tmp_path: Path) -> Iterator[RT]:
+    """A real-time SITL, a client on --listen, and a socket that is its ``--out`` peer."""
+    out_port = free_udp_port()
+    scen = write_scenario(tmp_path / "rt.yaml", HOLD)
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as out_sock,
+        children(tmp_path / "logs") as kids,
+    ):
+        out_sock.bind(("127.0.0.1", out_port))
+        args = ["--scenario", str(scen), "--out", f"udpout:127.0.0.1:{out_port}"]
+        child, port = start_sitl(kids, tmp_path / "logs", args)
+        with Client(port) as client:
+            yield child, client, out_sock
+
+
+def _rates(msgs: list[tuple[float, Any]]) -> dict[str, float]:
+    """Messages per second by type, from first to last arrival of each type."""
+    times: dict[str, list[float]] = {}
+    for t, m in msgs:
+        times.setdefault(m.get_type(), []).append(t)
+    return {k: (len(v) - 1) / (v[-1] - v[0]) for k, v in times.items() if len(v) > 2}
+
+
+def test_heartbeat_is_an_ardusub_submarine_from_1_1(rt: RT) -> None:
+    _, client, _ = rt
+    client.connect()
+    hb = client.wait_for("HEARTBEAT", 3.0)
+    assert hb is not None
+    assert hb.type == ID.MAV_TYPE_SUBMARINE
+    assert hb.autopilot == ID.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
+    assert hb.base_mode & ID.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb.custom_mode == 19  # ArduSub MANUAL
+
+
+def test_message_intervals_are_honoured_within_ten_percent(rt: RT) -> None:
+    _, client, _ = rt
+    client.connect()
+    asked = {ID.MAVLINK_MSG_ID_ATTITUDE: 50.0, ID.MAVLINK_MSG_ID_SCALED_PRESSURE2: 25.0}
+    for msg_id, hz in asked.items():
+        client.set_interval(msg_id, 1e6 / hz)
+    client.set_interval(ID.MAVLINK_MSG_ID_VFR_HUD, -1)  # disabled
+    client.set_interval(12345, 100_000)  # not a message this vehicle streams
+    acks = [m for _, m in client.collect(0.3) if m.get_type() == "COMMAND_ACK"]
+    assert [a.result for a in acks] == [ID.MAV_RESULT_ACCEPTED] * 3 + [ID.MAV_RESULT_DENIED]
+    rates = _rates(client.collect(3.0))
+    assert rates["ATTITUDE"] == pytest.approx(50.0, rel=TOLERANCE)
+    assert rates["SCALED_PRESSURE2"] == pytest.approx(25.0, rel=TOLERANCE)
+    assert rates["GLOBAL_POSITION_INT"] == pytest.approx(4.0, rel=TOLERANCE)  # ArduSub default
+    assert rates["SERVO_OUTPUT_RAW"] == pytest.approx(2.0, rel=TOLERANCE)
+    assert "VFR_HUD" not in rates
+    # 0 returns a message to its default rate.
+    client.set_interval(ID.MAVLINK_MSG_ID_ATTITUDE, 0)
+    client.collect(0.2)
+    assert _rates(client.collect(2.0))["ATTITUDE"] == pytest.approx(10.0, rel=TOLERANCE)
+
+
+def test_time_boot_ms_follows_the_wall_clock(rt: RT) -> None:
+    _, client, _ = rt
+    client.connect()
+    client.set_interval(ID.MAVLINK_MSG_ID_SYSTEM_TIME, 100_000)
+    client.collect(0.2)
+    stamps = [(t, m.time_boot_ms) for t, m in client.collect(2.0) if m.get_type() == "SYSTEM_TIME"]
+    assert len(stamps) >= 15
+    wall_ms = (stamps[-1][0] - stamps[0][0]) * 1000.0
+    assert stamps[-1][1] - stamps[0][1] == pytest.approx(wall_ms, rel=TOLERANCE)
+
+
+def test_do_set_servo_acked_and_reported_and_out_link_mirrors_and_commands(
+    rt: RT,
+) -> None:
+    _, client, out_sock = rt
+    out_sock.settimeout(3.0)
+    # Before any peer on --listen, the vehicle heartbeats to its --out links.
+    parser = ID.MAVLink(None, 255, 190)
+    data, sitl_addr = out_sock.recvfrom(65535)
+    assert [m.get_type() for m in parser.parse_buffer(data) or []] == ["HEARTBEAT"]
+    client.connect()
+    client.set_interval(ID.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 50_000)
+    client.set_servo(1650)
+    ack = client.wait_for("COMMAND_ACK", 2.0, lambda m: m.command == ID.MAV_CMD_DO_SET_SERVO)
+    assert ack is not None and ack.result == ID.MAV_RESULT_ACCEPTED
+    servo = client.wait_for("SERVO_OUTPUT_RAW", 2.0, lambda m: m.servo9_raw == 1650)
+    assert servo is not None
+    # The --out peer sees the same telemetry and may command too (as a GCS would).
+    got = set()
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end and not {"ATTITUDE", "SERVO_OUTPUT_RAW"} <= got:
+        data = out_sock.recv(65535)
+        got |= {m.get_type() for m in parser.parse_buffer(data) or []}
+    assert {"ATTITUDE", "SERVO_OUTPUT_RAW"} <= got
+    gcs = ID.MAVLink(None, 255, 190)
+    cmd = ID.MAVLink_command_long_message(1, 1, ID.MAV_CMD_DO_SET_SERVO, 0, 9, 1350, 0, 0, 0, 0, 0)
+    out_sock.sendto(cmd.pack(gcs), sitl_addr)
+    servo = client.wait_for("SERVO_OUTPUT_RAW", 2.0, lambda m: m.servo9_raw == 1350)
+    assert servo is not None
