@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    from autopilot.control.config import ControlConfig
 
 NAN = math.nan
 
@@ -63,3 +66,6 @@ class Controller(Protocol):
 
     def status(self) -> ControlStatus:
         """Internals after the last step."""
+
+    def reconfigure(self, cfg: ControlConfig) -> None:
+        """Apply new gains and limits live (a GCS PARAM_SET), keeping estimator state."""
