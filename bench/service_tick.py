@@ -74,7 +74,7 @@ def _run_service(tmp: Path, port: int, clock: str, tick_hz: float, **kw: float |
             "link": {"connect": f"udpout:127.0.0.1:{port}"},
             "telemetry": {"attitude_hz": 50.0, "depth_hz": 50.0, "servo_hz": 50.0},
             "record": {"path": str(tmp / f"{clock}.jsonl")},
-            "log_level": "warning",
+            "log_level": "error",
         },
         "bench",
     )
@@ -151,7 +151,7 @@ def lockstep(tmp: Path, frames: int) -> list[Row]:
 
 def run(quick: bool = False) -> list[Row]:
     """Real-time 50 Hz run (60 s, quick 10 s) and a lockstep reaction-time run."""
-    logs.configure("warning", stream=sys.stderr)
+    logs.configure("error", stream=sys.stderr)
     with tempfile.TemporaryDirectory(prefix="bench-service-") as d:
         tmp = Path(d)
         out = realtime(tmp, 10.0 if quick else 60.0)
