@@ -159,3 +159,24 @@ def test_commands_from_sysids_outside_the_allow_list_are_ignored_and_counted(
         assert st.service.gcs.stats["rejected_sysid"] == 1
         _param_set(peer, "AP_TARGET_M", 9.0)
         assert _pv(peer, "AP_TARGET_M").param_value == pytest.approx(9.0)
+
+
+def test_parameter_table_covers_the_control_core_with_short_unique_names() -> None:
+    from autopilot.config import load
+    from autopilot.control.config import ControlConfig
+    from autopilot.gcs import build_params
+    from autopilot.settings import iter_params
+
+    table = build_params(load(None))
+    names = [d.name for d in table]
+    assert len(names) == len(set(names)) and all(len(n) <= 16 for n in names)
+    keys = {d.key for d in table}
+    for info in iter_params(ControlConfig, prefix="control."):
+        if info.key != "control.controller":
+            assert info.key in keys, info.key
+    for d in table:  # every wire value round-trips to the stored value
+        if d.choices is None and d.kind is float and d.lo is not None and d.hi is not None:
+            mid = (d.lo + d.hi) / 2
+            assert d.to_wire(d.from_wire(mid)) == pytest.approx(mid)
+    with pytest.raises(ValueError, match="above the maximum"):
+        next(d for d in table if d.name == "AP_TARGET_M").from_wire(1e6)
