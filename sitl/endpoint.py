@@ -99,7 +99,6 @@ BAD_INPUT_KINDS: tuple[str, ...] = (
     "nonfinite_param",
     "bad_servo_number",
     "bad_message_interval",
-    "cmd_unsupported",
 )
 
 
@@ -218,6 +217,7 @@ class Endpoint:
                 "cmd_set_actuator",
                 "cmd_set_message_interval",
                 "rc_override_released",
+                "cmd_unsupported",
                 *BAD_INPUT_KINDS,
             ),
             0,
@@ -531,7 +531,8 @@ class Endpoint:
     def _sys_status(self, sensed: Sensed | None, _boot_ms: int) -> bytes | None:
         assert sensed is not None
         present = _SENSOR_DEPTH | _SENSOR_ATTITUDE
-        health = present
+        # ArduPilot reports the geofence healthy whenever it is not breached (also when absent).
+        health = present | mavlink.MAV_SYS_STATUS_GEOFENCE
         if sensed.depth_m is None:
             health &= ~_SENSOR_DEPTH
         if sensed.pitch_rad is None or sensed.pitch_rate_radps is None:
@@ -745,7 +746,11 @@ class Endpoint:
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             result = self._request_message(msg, link)
         else:
-            self._bad("cmd_unsupported", f"MAV_CMD {cmd} from {msg.get_srcSystem()}")
+            # Ground stations probe for many commands; ArduSub answers UNSUPPORTED quietly.
+            self.stats["cmd_unsupported"] += 1
+            if "cmd_unsupported" not in self._logged:
+                self._logged.add("cmd_unsupported")
+                log.info("MAV_CMD %d not supported (acked UNSUPPORTED; further ones counted)", cmd)
             result = mavlink.MAV_RESULT_UNSUPPORTED
         self._ack(msg, result, link)
 

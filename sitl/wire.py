@@ -24,6 +24,18 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 _HEADER = struct.Struct("<BBBBBBBHB")
+_CRC_SEED = 0xFFFF
+
+
+def _crc_slow(data: bytes, seed: int) -> int:
+    crc = mavlink.x25crc()
+    crc.crc = seed
+    crc.accumulate(data)
+    return int(crc.crc)
+
+
+# pymavlink's own CRC-16/MCRF4XX: the fastcrc function it imports when installed.
+_crc = getattr(mavlink, "mcrf4xx", None) or _crc_slow
 _V2_OVERHEAD = 12  # 10 header bytes + 2 CRC bytes
 
 
@@ -78,7 +90,7 @@ class Encoder:
         )
         self.seq = (self.seq + 1) & 0xFF
         body = header[1:] + payload
-        crc = mavlink.x25crc(body + bytes((layout.crc_extra,))).crc
+        crc = _crc(body + bytes((layout.crc_extra,)), _CRC_SEED)
         return header[:1] + body + crc.to_bytes(2, "little")
 
 

@@ -121,3 +121,10 @@ def test_parse_url_accepts_pymavlink_udp_forms(text: str, mode: str, host: str, 
 def test_parse_url_rejects_what_it_cannot_open(text: str) -> None:
     with pytest.raises(LinkUrlError):
         parse_url(text)
+
+
+def test_crc_without_fastcrc_gives_the_same_checksum() -> None:
+    from sitl.wire import _crc, _crc_slow
+
+    data = bytes(range(200))
+    assert _crc_slow(data, 0xFFFF) == _crc(data, 0xFFFF) == mavlink.x25crc(data).crc
