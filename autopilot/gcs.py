@@ -23,6 +23,7 @@ is at most 16 characters and unique, checked when the table is built.
 from __future__ import annotations
 
 import math
+import time
 import typing
 from collections import Counter
 from collections.abc import Callable
@@ -38,6 +39,9 @@ CONTROLLER_CHOICES = ("off", *CONTROLLERS)  # AP_CONTROLLER: 0 off, 1 asmc, 2 sm
 PARAM_NAME_MAX = 16
 NVF_NAME_MAX = 10
 STATUSTEXT_LEN = 50
+STATUSTEXT_RATE_HZ = 5.0
+STATUSTEXT_BURST = 10
+PARAM_LIST_MIN_S = 1.0  # a repeated PARAM_REQUEST_LIST within this is ignored (counted)
 
 # Live-tunable service settings (the rest of the service config needs a restart).
 SERVICE_LIVE = (
@@ -268,6 +272,11 @@ class Gcs:
         self.log = log
         self.stats: Counter[str] = Counter()
         self._statustext_id = 0
+        # STATUSTEXT token bucket (a flapping sensor must not flood the link) and the time
+        # of the last full parameter list (a list is 60+ messages: no amplification).
+        self._tokens = float(STATUSTEXT_BURST)
+        self._tokens_t = time.monotonic()
+        self._last_list_s = -1e9
 
     # --------------------------------------------------------------- receive
     def _for_us(self, msg: Any) -> bool:
@@ -292,6 +301,11 @@ class Gcs:
         return True
 
     def _param_request_list(self, msg: Any) -> None:
+        now = time.monotonic()
+        if now - self._last_list_s < PARAM_LIST_MIN_S:
+            self.stats["param_list_throttled"] += 1
+            return
+        self._last_list_s = now
         self.stats["param_list"] += 1
         for i in range(len(self.params)):
             self.send_param(i)
@@ -408,7 +422,20 @@ class Gcs:
         )
 
     def statustext(self, severity: int, text: str) -> None:
-        """STATUSTEXT, chunked (MAVLink 2 id/chunk_seq) when longer than 50 characters."""
+        """STATUSTEXT, chunked (MAVLink 2 id/chunk_seq) when longer than 50 characters.
+
+        At most ``STATUSTEXT_RATE_HZ`` on average (bursts of ``STATUSTEXT_BURST``); the
+        rest are dropped and counted (the log still has every event).
+        """
+        now = time.monotonic()
+        self._tokens = min(
+            float(STATUSTEXT_BURST), self._tokens + (now - self._tokens_t) * STATUSTEXT_RATE_HZ
+        )
+        self._tokens_t = now
+        if self._tokens < 1.0:
+            self.stats["statustext_suppressed"] += 1
+            return
+        self._tokens -= 1.0
         data = text.encode("utf-8", errors="replace")
         if len(data) <= STATUSTEXT_LEN:
             self.link.send(mavlink.MAVLink_statustext_message(severity, data, 0, 0))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 import struct
 import time
 from collections import Counter
@@ -33,6 +34,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 MessageHandler = Callable[[Any, float], None]
+SERIAL_TX_MAX = 16384  # bytes queued for a slow serial port before frames are dropped
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,7 @@ class Link:
         self._transport: Any = None
         self._peer: tuple[str, int] | None = None
         self._serial: Any = None
+        self._serial_tx = bytearray()  # bytes the serial port could not take yet
         self._server: asyncio.AbstractServer | None = None
         self._closed = False
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -213,6 +216,36 @@ class Link:
         self._serial = serial.Serial(self.endpoint.device, self.endpoint.baud, timeout=0)
         self._loop.add_reader(self._serial.fileno(), self._serial_readable)
 
+    def _serial_write(self, buf: bytes) -> None:
+        """Non-blocking serial write: what the port cannot take now waits in a bounded buffer
+        flushed by ``loop.add_writer``, so a slow link never blocks the tick."""
+        if self._serial_tx:
+            if len(self._serial_tx) + len(buf) > SERIAL_TX_MAX:
+                self.stats["tx_overflow"] += 1
+                return
+            self._serial_tx += buf
+            return
+        try:
+            n = os.write(self._serial.fileno(), buf)
+        except BlockingIOError:
+            n = 0
+        if n < len(buf):
+            self._serial_tx += buf[n:]
+            assert self._loop is not None
+            self._loop.add_writer(self._serial.fileno(), self._serial_flush)
+
+    def _serial_flush(self) -> None:
+        try:
+            n = os.write(self._serial.fileno(), self._serial_tx)
+        except BlockingIOError:
+            return
+        except OSError:
+            self.stats["tx_error"] += 1
+            n = len(self._serial_tx)
+        del self._serial_tx[:n]
+        if not self._serial_tx and self._loop is not None:
+            self._loop.remove_writer(self._serial.fileno())
+
     def _serial_readable(self) -> None:
         try:
             data = self._serial.read(self._serial.in_waiting or 1)
@@ -229,6 +262,7 @@ class Link:
             if self._loop is not None:
                 with contextlib.suppress(Exception):
                     self._loop.remove_reader(self._serial.fileno())
+                    self._loop.remove_writer(self._serial.fileno())
             self._serial.close()
             self._serial = None
         if self._transport is not None:
@@ -293,7 +327,7 @@ class Link:
             self.tlog.write(buf)
         try:
             if self._serial is not None:
-                self._serial.write(buf)
+                self._serial_write(buf)
             elif self._transport is None:
                 self.stats["tx_no_transport"] += 1
                 return

@@ -180,3 +180,24 @@ def test_parameter_table_covers_the_control_core_with_short_unique_names() -> No
             assert d.to_wire(d.from_wire(mid)) == pytest.approx(mid)
     with pytest.raises(ValueError, match="above the maximum"):
         next(d for d in table if d.name == "AP_TARGET_M").from_wire(1e6)
+
+
+def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
+    from autopilot.config import load
+    from autopilot.gcs import STATUSTEXT_BURST, Gcs
+
+    sent: list = []
+
+    class Sink:
+        def send(self, msg) -> None:
+            sent.append(msg)
+
+    gcs = Gcs(Sink(), load(None), on_param_set=None, on_target=None, param_state=None)
+    gcs.statustext(mavlink.MAV_SEVERITY_INFO, "x" * 120)  # 3 chunks, one id
+    assert [len(m.text) for m in sent] == [50, 50, 20]
+    assert len({m.id for m in sent}) == 1 and [m.chunk_seq for m in sent] == [0, 1, 2]
+    sent.clear()
+    for i in range(50):
+        gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"event {i}")
+    assert STATUSTEXT_BURST - 2 <= len(sent) <= STATUSTEXT_BURST + 1
+    assert gcs.stats["statustext_suppressed"] >= 50 - STATUSTEXT_BURST - 1

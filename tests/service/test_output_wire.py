@@ -154,6 +154,10 @@ def test_serial_link_reads_bytes_split_anywhere() -> None:
                 break
             await asyncio.sleep(0.01)
         assert [m.time_boot_ms for m in got] == [1234, 1234]
+        link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 3, 3))
+        await asyncio.sleep(0.05)
+        out = mavlink.MAVLink(None, 0, 0).parse_buffer(os.read(master, 1024))
+        assert out and out[0].get_type() == "HEARTBEAT"
         link.close()
 
     try:
