@@ -47,6 +47,7 @@ from autopilot.telemetry import Request, Telemetry
 ControllerFactory = Callable[[Any, str], Controller]
 RX_QUEUE_MAX = 2000
 REQUEST_RETRY_S = 2.0
+STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
 
 
 def default_factory(cfg: Any, name: str) -> Controller:
@@ -193,16 +194,7 @@ class Service:
             self.log.error("safe command on exit failed", error=repr(exc))
         if self.record is not None:
             self.record.close()
-        self.log.info(
-            "stopped",
-            ticks=self.ticks,
-            clock=dict(self.clock.stats),
-            link=dict(self.link.stats),
-            failsafes=dict(self.failsafe.counts),
-            telemetry_rejected=dict(self.telemetry.rejected),
-            gcs=dict(self.gcs.stats),
-            service=dict(self.stats),
-        )
+        self.log.info("stopped", **self.counters())
         self.link.close()
         self.notifier.close()
 
@@ -441,9 +433,22 @@ class Service:
         self.log.warning("lockstep period mismatch", frame_step_ms=step_ms, tick_ms=period_ms)
 
     # --------------------------------------------------------------- status
+    def counters(self) -> dict[str, Any]:
+        """Every counter of every part (each rejection, failsafe, timing event), by part."""
+        return {
+            "ticks": self.ticks,
+            "clock": dict(self.clock.stats),
+            "link": dict(self.link.stats),
+            "failsafes": dict(self.failsafe.counts),
+            "telemetry_rejected": dict(self.telemetry.rejected),
+            "gcs": dict(self.gcs.stats),
+            "service": dict(self.stats),
+        }
+
     async def _status_task(self) -> None:
         loop = asyncio.get_running_loop()
         deadline = loop.time()
+        next_stats = loop.time() + STATS_LOG_S
         while True:
             hz = self.cfg.gcs.status_hz
             period = min(1.0, 1.0 / hz) if hz > 0 else 1.0
@@ -455,6 +460,9 @@ class Service:
                 self.record.maybe_flush()
             if self.link.tlog is not None:
                 self.link.tlog.maybe_flush(self.cfg.record.flush_s)
+            if loop.time() >= next_stats:
+                next_stats += STATS_LOG_S
+                self.log.info("stats", **self.counters())
 
     def _publish_internals(self) -> None:
         st = self.last_status
