@@ -264,12 +264,18 @@ class Service:
         if not self.engaged:
             mode, cmd = "off", 0.0
         elif control and a.meas is not None and self.target_depth_m is not None:
-            out = self.controller.step(a.meas, self.target_depth_m, tick.dt_s)
-            status = self.controller.status()
-            if math.isfinite(out):
+            try:
+                out = self.controller.step(a.meas, self.target_depth_m, tick.dt_s)
+                status = self.controller.status()
+                problem = "" if math.isfinite(out) else "controller output non-finite"
+            except Exception as exc:  # a core bug must not take the elevator with it
+                self.stats["controller_error"] += 1
+                self.log.error("controller step failed", error=repr(exc), exc_info=exc)
+                out, problem = math.nan, f"controller error {type(exc).__name__}"
+            if not problem:
                 mode, cmd = "control", out
             else:
-                t = self.failsafe.force("controller", "controller output non-finite")
+                t = self.failsafe.force("controller", problem)
                 if t is not None:
                     self._announce(t)
                 mode = "failsafe"

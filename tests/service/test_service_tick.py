@@ -130,3 +130,17 @@ def test_rates_are_requested_again_after_a_vehicle_reboot(svc, make_decoded) -> 
     assert len(reqs) == 2 * n
     assert {int(m.param1) for m in reqs} == {30, 137, 36, 2}
     assert any("Vehicle restart" in t for t in svc.texts)
+
+
+def test_a_controller_exception_keeps_the_service_alive_and_safe(svc, make_decoded) -> None:
+    for ms in (0, 50, 100):
+        svc.tick(_frame(svc, make_decoded, ms))
+
+    def boom(*_args):
+        raise ZeroDivisionError("bug in the core")
+
+    svc.made[-1].step = boom
+    svc.tick(_frame(svc, make_decoded, 150))
+    assert svc.mode == "failsafe" and svc.output.angles[-1] == -math.radians(5)
+    assert svc.stats["controller_error"] == 1
+    assert "ZeroDivisionError" in svc.failsafe.reason
