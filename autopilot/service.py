@@ -302,7 +302,13 @@ class Service:
             self.work_s.append(t_sent - now)
         row = self._row(tick, a, sent.angle_rad, status, mode)
         if self.record is not None:
-            self.record.write(row)
+            try:
+                self.record.write(row)
+            except OSError as exc:  # disk full or gone: keep flying, say it once
+                if not self.stats["record_error"]:
+                    self.log.error("flight record write failed", error=str(exc))
+                    self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing")
+                self.stats["record_error"] += 1
         if self.on_tick is not None:
             self.on_tick(tick, row)
         # systemd hears from the tick loop only: if it stalls, the pings stop. A tick in
