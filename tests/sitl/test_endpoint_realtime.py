@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,8 +11,8 @@ from typing import Any
 
 import pytest
 
-from autopilot.processes import Child, children, free_udp_port
-from sitl.testing import Client, mavlink, start_sitl, write_scenario
+from autopilot.processes import Child, children, free_udp_port, start, wait_for
+from sitl.testing import Client, mavlink, output, start_sitl, write_scenario
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(30)]
 
@@ -126,3 +127,25 @@ def test_do_set_servo_acked_and_reported_and_out_link_mirrors_and_commands(
     out_sock.sendto(cmd.pack(gcs), sitl_addr)
     servo = client.wait_for("SERVO_OUTPUT_RAW", 2.0, lambda m: m.servo9_raw == 1350)
     assert servo is not None
+
+
+def test_mavproxy_on_an_out_link_detects_an_armed_ardusub_in_manual(tmp_path: Path) -> None:
+    mavproxy = Path(sys.executable).with_name("mavproxy.py")
+    if not mavproxy.exists():
+        pytest.skip("mavproxy.py is not installed in this environment")
+    out_port = free_udp_port()
+    with children(tmp_path / "logs") as kids:
+        start_sitl(kids, tmp_path / "logs", ["--out", f"udpout:127.0.0.1:{out_port}"])
+        argv = [
+            str(mavproxy),
+            "--master",
+            f"udpin:127.0.0.1:{out_port}",
+            "--non-interactive",
+            "--state-basedir",
+            str(tmp_path),
+        ]
+        mp = start(kids, "mavproxy", argv, tmp_path / "logs")
+        seen = wait_for(
+            lambda: all(s in output(mp) for s in ("Detected vehicle 1:1", "Mode MANUAL")), 20.0
+        )
+        assert seen, output(mp)
