@@ -193,7 +193,10 @@ class Service:
         except Exception as exc:
             self.log.error("safe command on exit failed", error=repr(exc))
         if self.record is not None:
-            self.record.close()
+            try:
+                self.record.close()
+            except OSError as exc:
+                self.log.error("flight record close failed", error=str(exc))
         self.log.info("stopped", **self.counters())
         self.link.close()
         self.notifier.close()
@@ -468,10 +471,13 @@ class Service:
             await asyncio.sleep(max(0.0, deadline - loop.time()))
             if hz > 0:
                 self._publish_internals()
-            if self.record is not None:
-                self.record.maybe_flush()
-            if self.link.tlog is not None:
-                self.link.tlog.maybe_flush(self.cfg.record.flush_s)
+            try:
+                if self.record is not None:
+                    self.record.maybe_flush()
+                if self.link.tlog is not None:
+                    self.link.tlog.maybe_flush(self.cfg.record.flush_s)
+            except OSError:
+                self.stats["record_error"] += 1
             if loop.time() >= next_stats:
                 next_stats += STATS_LOG_S
                 self.log.info("stats", **self.counters())
