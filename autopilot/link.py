@@ -86,9 +86,13 @@ class TlogWriter:
     def __init__(self, path: str) -> None:
         self._file = open(path, "ab")  # noqa: SIM115 - closed in close()
         self._last_flush = time.monotonic()
+        self.errors = 0
 
     def write(self, frame: bytes) -> None:
-        self._file.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(frame))
+        try:
+            self._file.write(struct.pack(">Q", int(time.time() * 1e6)) + bytes(frame))
+        except (OSError, ValueError):  # disk full / closed: the link must go on
+            self.errors += 1
 
     def maybe_flush(self, every_s: float = 1.0) -> None:
         now = time.monotonic()
