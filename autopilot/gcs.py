@@ -73,6 +73,7 @@ ABBREVIATIONS = {
     "NOMINAL": "NOM", "SLIDING": "", "SWITCHING": "SW", "BOUNDARY": "BND", "ELEVATOR": "ELEV",
     "BANDWIDTH": "BW", "INTEGRAL": "INT", "ACCEL": "ACC", "PITCH": "PIT", "DEPTH": "DEP",
     "CONSTANT": "C", "TIME": "T", "LIMIT": "LIM", "ESTIMATE": "EST", "MAX": "MAX",
+    "REFERENCE": "REF",
 }  # fmt: skip
 
 # Special (non-config) parameter keys.
