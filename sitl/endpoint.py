@@ -197,6 +197,7 @@ class Endpoint:
         self._servo_pwm = [0] * _SERVO_OUTPUTS
         self._pending_targets: list[Event] = []
         self._burst_depth_rate: float | None = None
+        self._wall_t0: float | None = None  # real-time mode: wall time of the scenario start
         self._unix_start_us = 0
         self._logged: set[str] = set()
         self.stats: dict[str, int] = dict.fromkeys(
@@ -364,15 +365,10 @@ class Endpoint:
         """The simulation follows the wall clock; each message goes out when it is due."""
         sim = self.sim
         clock = self.opt.clock
-        record = self.opt.record
-        t0 = clock()
-        phys_dt_s = 1.0 / self.cfg.plant.physics_hz
+        t0 = self._wall_t0 = clock()
         max_sleep_s = self.mcfg.frame_period_s
         while not self._stop:
-            lag_s = (clock() - t0) - sim.time_s
-            steps = int(lag_s / phys_dt_s + _TIME_EPS_S)
-            if steps > 0:
-                sim.advance(steps * phys_dt_s, record)
+            self._advance_to_wall()
             now_s = sim.time_s
             self._collect_events()
             if self._finished(now_s):
@@ -388,6 +384,17 @@ class Endpoint:
             next_s = min(next_s, now_s + max_sleep_s)
             self._select(max(0.0, t0 + next_s - clock()))
 
+    def _advance_to_wall(self) -> None:
+        """Real time: integrate whole physics steps up to the wall clock (no-op in lockstep)."""
+        if self._wall_t0 is None:
+            return
+        sim = self.sim
+        phys_dt_s = 1.0 / self.cfg.plant.physics_hz
+        lag_s = (self.opt.clock() - self._wall_t0) - sim.time_s
+        steps = int(lag_s / phys_dt_s + _TIME_EPS_S)
+        if steps > 0:
+            sim.advance(steps * phys_dt_s, self.opt.record)
+
     def _finished(self, now_s: float) -> bool:
         d = self.opt.duration_s
         return self.sim.done or (d is not None and now_s >= d - _TIME_EPS_S)
@@ -398,6 +405,8 @@ class Endpoint:
             ready, _, _ = select.select(self._readers, [], [], timeout_s)
         except InterruptedError:  # pragma: no cover - PEP 475 retries, kept for safety
             return
+        if ready and self.started:
+            self._advance_to_wall()  # real time: a command acts at its arrival time
         for r in ready:
             if r is self._wake_r:
                 with contextlib.suppress(OSError):

@@ -303,3 +303,33 @@ def test_malformed_and_out_of_range_input_is_counted_and_survived(sitl: Start) -
     assert stats["lockstep_timeouts"] == 0, "bad input never stalls a frame"
     log = output(child)
     assert log.count("bad input rx_bad_prefix") == 1, "logged once per kind"
+
+
+def test_a_dropped_out_sensor_means_its_messages_are_not_sent(sitl: Start) -> None:
+    scenario = dict(
+        DEEP,
+        events=[{"time_s": 0.2, "kind": "sensor_dropout", "sensor": "depth", "duration_s": 0.3}],
+    )
+    rates = {
+        ID.MAVLINK_MSG_ID_ATTITUDE: 20,
+        ID.MAVLINK_MSG_ID_SCALED_PRESSURE2: 20,
+        ID.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 20,
+        ID.MAVLINK_MSG_ID_VFR_HUD: 20,
+        ID.MAVLINK_MSG_ID_SYS_STATUS: 20,
+    }
+    child, client = sitl(scenario=scenario, rates=rates)
+    frames = _run(client, 14, lambda: client.set_servo(1500))
+    depth_msgs = {"SCALED_PRESSURE2", "GLOBAL_POSITION_INT", "VFR_HUD"}
+    for f in frames[1:]:
+        t_ms = f[-1].time_boot_ms
+        types = {m.get_type() for m in f}
+        health = _first(f, "SYS_STATUS").onboard_control_sensors_health
+        pressure_ok = bool(health & ID.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+        assert "ATTITUDE" in types
+        if 200 <= t_ms < 500:
+            assert not types & depth_msgs, t_ms
+            assert not pressure_ok
+        else:
+            assert depth_msgs <= types, t_ms
+            assert pressure_ok
+    _stop(child)
