@@ -176,8 +176,8 @@ def _one_run(sim_seconds: float, service_rates: bool, full_parse: bool) -> dict[
             if line.startswith("auv-sitl stats "):
                 stats = json.loads(line[len("auv-sitl stats ") :])
                 out["lockstep_timeouts"] = stats["lockstep_timeouts"]
-                out["tx_messages"] = stats["tx_messages"]
-                out["sitl_frames"] = stats["frames"]
+                out["msgs_per_frame"] = stats["tx_messages"] / max(1, stats["frames"])
+                out["steps_per_frame"] = stats["sim_physics_steps"] / max(1, stats["frames"])
         if "frames" not in out:
             raise RuntimeError(f"no result; SITL said:\n{sitl.output()}\n{resp.output()}")
         return out
@@ -217,8 +217,13 @@ def run(quick: bool = False) -> list[Row]:
         rows += [
             Row(f"lockstep real-time factor ({label})", r["sim_s"] / wall, "x", target),
             Row(f"lockstep frames per second ({label})", frames_per_s, "frames/s"),
+            Row(
+                f"physics steps per second, full loop ({label})",
+                frames_per_s * r["steps_per_frame"],
+                "steps/s",
+            ),
             Row(f"lockstep wall per frame ({label})", 1e6 / frames_per_s, "us"),
-            Row(f"messages per frame ({label})", r["tx_messages"] / r["sitl_frames"], ""),
+            Row(f"messages sent per frame, acks included ({label})", r["msgs_per_frame"], ""),
             Row(f"lockstep timeouts ({label})", r.get("lockstep_timeouts", -1), "count", "0"),
         ]
         if service_rates and not full_parse:
