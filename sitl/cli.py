@@ -114,7 +114,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"auv-sitl: {exc}", file=sys.stderr)
         return EXIT_USAGE
 
-    recorder = TruthRecorder(args.record) if args.record else None
+    try:
+        recorder = TruthRecorder(args.record) if args.record else None
+    except OSError as exc:
+        print(f"auv-sitl: --record {args.record}: {exc.strerror}", file=sys.stderr)
+        for link in (listen, *outs):
+            link.close()
+        return EXIT_USAGE
     sim = Simulation(cfg.plant, cfg.sensors, scenario, seed=args.seed)
     options = Options(lockstep=args.lockstep, duration_s=args.duration, record=recorder)
     endpoint = Endpoint(cfg, sim, listen, outs, options)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from autopilot.processes import children, console_script
+from autopilot.processes import children, console_script, free_udp_port
 from sitl.config import DEFAULT_CONFIG_PATH
 from sitl.simulation import TRUTH_FIELDS
 from sitl.testing import Client, final_stats, output, start_sitl, write_config, write_scenario
@@ -29,7 +29,7 @@ SHORT = {
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [*console_script("auv-sitl"), "--listen", "udpin:127.0.0.1:1", *args],
+        [*console_script("auv-sitl"), "--listen", f"udpin:127.0.0.1:{free_udp_port()}", *args],
         capture_output=True,
         text=True,
         timeout=20,
@@ -79,6 +79,8 @@ def test_bad_url_and_missing_file_exit_2() -> None:
     assert got.returncode == 2 and "udpin:HOST:PORT" in got.stderr
     got = _run("--scenario", "/nonexistent/scenario.yaml")
     assert got.returncode == 2 and "cannot read" in got.stderr
+    got = _run("--record", "/nonexistent/dir/truth.jsonl")
+    assert got.returncode == 2 and "--record" in got.stderr
 
 
 def test_runs_as_a_module() -> None:
