@@ -84,7 +84,7 @@ mavlink:
   max_message_hz: 200.0
   frame_hz: 20.0               # lockstep frame = the service's tick
   lockstep_timeout_s: 1.0
-  lockstep_spin_s: 0.0002       # poll for the command this long before blocking
+  lockstep_spin_s: 0.0002      # poll for the command this long before blocking
   idle_heartbeat_s: 1.0
   max_peers: 4
   max_datagram_bytes: 1400     # one burst shares datagrams, as ArduPilot sends them
