@@ -92,8 +92,9 @@ class Child:
         return int(self.proc.returncode)
 
     def output(self) -> str:
-        """Everything the child printed so far."""
-        self._log.flush()
+        """Everything the child printed so far (also after :meth:`stop`)."""
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(encoding="utf-8", errors="replace")
 
 
