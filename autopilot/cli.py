@@ -71,6 +71,7 @@ def _with_overrides(cfg: config_mod.ServiceConfig, args: argparse.Namespace) -> 
 def _run(args: argparse.Namespace) -> int:
     from autopilot.link import parse_url
     from autopilot.service import Service
+    from autopilot.service import run as run_loop
 
     try:
         cfg = config_mod.load(args.config)
@@ -94,7 +95,7 @@ def _run(args: argparse.Namespace) -> int:
         return await service.run(stop)
 
     try:
-        return asyncio.run(main())
+        return run_loop(main())  # asyncio.run on a select() loop (microsecond timers)
     except OSError as exc:
         logs.get("cli").error("cannot start", error=str(exc))
         return EXIT_BAD

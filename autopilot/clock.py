@@ -43,6 +43,23 @@ class Tick:
     missed: int = 0  # deadlines skipped just before this tick
     vehicle_ms: int | None = None
     timed_out: bool = False  # vehicle clock: no frame within the timeout
+    deadline_s: float | None = None  # wall clock: the monotonic deadline this tick served
+
+
+def align_step(
+    age_at_deadline_s: float, period_s: float, margin_s: float, gain: float, max_step_s: float
+) -> float:
+    """Phase correction (s, add to the deadlines) so they fall ``margin_s`` after telemetry.
+
+    ``age_at_deadline_s`` is how old the newest sample was at the last deadline. Too old:
+    move earlier; arrived within the margin (or just after the previous deadline, i.e. the
+    age is close to a period): move later. Low gain and a per-tick limit filter arrival
+    jitter and keep every tick interval within ``max_step_s`` of the period.
+    """
+    err = age_at_deadline_s - margin_s
+    if err > period_s / 2:
+        err -= period_s
+    return -max(-max_step_s, min(max_step_s, gain * err))
 
 
 class Clock(Protocol):
@@ -61,7 +78,7 @@ class WallClock:
     def __init__(
         self,
         period_s: float,
-        fine_wait_s: float = 0.0025,
+        fine_wait_s: float = 0.0005,
         now: Callable[[], float] = time.monotonic,
         coarse_sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
         fine_sleep: Callable[[float], None] = time.sleep,
@@ -75,12 +92,17 @@ class WallClock:
         self._fine_sleep = fine_sleep
         self._t0: float | None = None
         self._k = 0
+        self._offset_s = 0.0  # phase slewed so far (telemetry alignment)
         self.stats: Counter[str] = Counter()
 
     def deadline(self, k: int) -> float:
         """Monotonic time at which tick ``k`` is due."""
         assert self._t0 is not None
-        return self._t0 + k * self.period_s
+        return self._t0 + k * self.period_s + self._offset_s
+
+    def slew(self, delta_s: float) -> None:
+        """Shift every later deadline by ``delta_s`` (small: a phase adjustment)."""
+        self._offset_s += delta_s
 
     async def next_tick(self) -> Tick:
         if self._t0 is None:
@@ -108,6 +130,7 @@ class WallClock:
             dt_s=self.period_s * (1 + missed),
             lateness_s=lateness,
             missed=missed,
+            deadline_s=self.deadline(self._k),
         )
         self._k += 1
         self.stats["ticks"] += 1

@@ -209,12 +209,24 @@ class ServiceConfig:
         "wall", choices=("wall", "vehicle"), doc="wall: real time; vehicle: SITL lockstep"
     )
     fine_wait_s: float = param(
-        0.0025,
+        0.0005,
         lo=0.0,
         hi=0.005,
         unit="s",
-        doc="wall clock: the last part of the wait to a deadline is a precise sleep "
-        "(asyncio timers have millisecond granularity)",
+        doc="wall clock: the last part of the wait to a deadline is a precise blocking sleep "
+        "(absorbs timer slack; keep it below align_margin_s)",
+    )
+    align_to_telemetry: bool = param(
+        True,
+        doc="wall clock: slew the tick phase so each deadline falls align_margin_s after "
+        "the vehicle's ATTITUDE arrives (fresh data every tick instead of up to a period old)",
+    )
+    align_margin_s: float = param(
+        0.002,
+        lo=0.0003,
+        hi=0.02,
+        unit="s",
+        doc="wall clock: target time from ATTITUDE arrival to the tick deadline",
     )
     engaged: bool = param(
         True,
@@ -255,6 +267,15 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
                     f"{rate:g} is below the minimum {cfg.tick_hz:g} (tick_hz: needed every tick)",
                 )
             )
+    if cfg.clock == "wall" and cfg.align_to_telemetry and cfg.fine_wait_s >= cfg.align_margin_s:
+        problems.append(
+            Problem(
+                source,
+                "fine_wait_s",
+                f"{cfg.fine_wait_s:g} is above the maximum {cfg.align_margin_s:g} "
+                "(align_margin_s: telemetry must be read before the blocking part of the wait)",
+            )
+        )
     limit = cfg.output.pwm.limit_rad
     if cfg.failsafe.nose_up_rad > limit:
         problems.append(

@@ -25,6 +25,7 @@ import asyncio
 import dataclasses
 import gc
 import math
+import selectors
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -32,7 +33,7 @@ from typing import Any
 
 from autopilot import config as config_mod
 from autopilot import logs
-from autopilot.clock import Clock, Tick, VehicleClock, WallClock
+from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
@@ -47,6 +48,8 @@ from autopilot.telemetry import Request, Telemetry
 ControllerFactory = Callable[[Any, str], Controller]
 RX_QUEUE_MAX = 2000
 REQUEST_RETRY_S = 2.0
+ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
+ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
 STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
 
 
@@ -55,6 +58,22 @@ def default_factory(cfg: Any, name: str) -> Controller:
     from autopilot.control.config import make_controller
 
     return make_controller(cfg, name)
+
+
+def event_loop() -> asyncio.AbstractEventLoop:
+    """The service's event loop: a selector loop on ``select()``.
+
+    asyncio's default epoll selector rounds every timeout *up* to a whole millisecond,
+    so a timer wakes up to 1 ms late; ``select()`` takes microseconds. With a handful
+    of descriptors its cost is the same, and the tick deadline needs no blocking sleep.
+    """
+    return asyncio.SelectorEventLoop(selectors.SelectSelector())
+
+
+def run(coro: Any) -> Any:
+    """Run ``coro`` to completion on :func:`event_loop` (``asyncio.run`` equivalent)."""
+    with asyncio.Runner(loop_factory=event_loop) as runner:
+        return runner.run(coro)
 
 
 def expand_path(path: str | None) -> str | None:
@@ -300,6 +319,7 @@ class Service:
                 )
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
                 self.log.warning("identifier", fallback=status.fallback)
+        self._align(tick)
         self._latency(tick, t_sent)
         if self.keep_latencies:
             self.work_s.append(t_sent - now)
@@ -318,6 +338,25 @@ class Service:
         # failsafe (no telemetry, no frames) still pings: the loop is alive and safe.
         self.notifier.ready(f"ticking at {self.cfg.tick_hz:g} Hz")
         self.notifier.watchdog(t_sent)
+
+    def _align(self, tick: Tick) -> None:
+        """Wall clock: slew the tick phase towards just after the ATTITUDE arrivals."""
+        if (
+            self.vehicle_clock
+            or not self.cfg.align_to_telemetry
+            or tick.deadline_s is None
+            or not isinstance(self.clock, WallClock)
+        ):
+            return
+        p = self.telemetry.pitch
+        if p is None:
+            return
+        age = tick.deadline_s - p.t_rx_s
+        period = self.cfg.period_s
+        if not 0.0 <= age < 1.5 * period:
+            return  # no periodic attitude stream to align to right now
+        step = align_step(age, period, self.cfg.align_margin_s, ALIGN_GAIN, ALIGN_MAX_STEP * period)
+        self.clock.slew(step)
 
     def _latency(self, tick: Tick, t_sent: float) -> None:
         if not self.keep_latencies or tick.timed_out:

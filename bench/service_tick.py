@@ -29,6 +29,7 @@ from autopilot import logs
 from autopilot.config import from_mapping
 from autopilot.processes import children, console_script, free_udp_port, start
 from autopilot.service import Service
+from autopilot.service import run as service_run
 from bench import Row
 
 
@@ -80,7 +81,7 @@ def _run_service(tmp: Path, port: int, clock: str, tick_hz: float, **kw: float |
     )
     service = Service(cfg)
     service.keep_latencies = True
-    asyncio.run(_serve(service, kw.get("until_s"), kw.get("frames")))  # type: ignore[arg-type]
+    service_run(_serve(service, kw.get("until_s"), kw.get("frames")))  # type: ignore[arg-type]
     return service
 
 

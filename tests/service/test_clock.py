@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import itertools
 
 import pytest
 
@@ -114,3 +115,40 @@ def test_vehicle_clock_reanchors_after_a_vehicle_restart() -> None:
         assert tick.vehicle_ms == 50 and clock.stats["time_backwards"] == 1
 
     asyncio.run(main())
+
+
+def test_align_step_directions() -> None:
+    from autopilot.clock import align_step
+
+    t, m = 0.02, 0.002
+    assert align_step(0.010, t, m, 0.1, 0.0002) == pytest.approx(-0.0002)  # too old: earlier
+    assert align_step(0.0025, t, m, 0.1, 0.0002) == pytest.approx(-0.00005)
+    assert align_step(0.0015, t, m, 0.1, 0.0002) == pytest.approx(0.00005)  # too close: later
+    assert align_step(0.0195, t, m, 0.1, 0.0002) == pytest.approx(0.0002)  # just missed: later
+
+
+def test_deadlines_converge_to_just_after_periodic_telemetry() -> None:
+    from autopilot.clock import align_step
+
+    ft = FakeTime()
+    period, margin = 0.02, 0.002
+    clock = WallClock(period, 0.0005, ft.now, ft.coarse_sleep, ft.fine_sleep)
+    first_arrival = ft.t + 0.0137  # telemetry on its own 50 Hz clock, unknown phase
+
+    async def main() -> tuple[list[float], list[float]]:
+        ages, starts = [], []
+        for _ in range(200):
+            tick = await clock.next_tick()
+            starts.append(ft.t)
+            k = (tick.deadline_s - first_arrival) // period
+            last_arrival = first_arrival + k * period
+            age = tick.deadline_s - last_arrival if k >= 0 else 1.0
+            ages.append(age)
+            if 0 <= age < 1.5 * period:
+                clock.slew(align_step(age, period, margin, 0.1, 0.01 * period))
+        return ages, starts
+
+    ages, starts = asyncio.run(main())
+    assert ages[-1] == pytest.approx(margin, abs=1e-4)
+    intervals = [b - a for a, b in itertools.pairwise(starts)]
+    assert all(abs(dt - period) <= 0.01 * period + 1e-3 for dt in intervals)
