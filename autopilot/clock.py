@@ -5,15 +5,17 @@ next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (DESIGN 3, 6.4):
 
 - :class:`WallClock` — real time. Tick ``k`` is due at the absolute deadline
   ``t0 + k*T`` (never ``sleep(T)`` after the work, which drifts by the work's
-  duration). asyncio timers wake with millisecond granularity (epoll rounds up)
-  and the loop first runs whatever I/O is ready, so the wait is an asyncio sleep
-  to ``fine_wait_s`` (2.5 ms) before the deadline, then a precise blocking sleep
-  for the rest: the loop is blocked for at most that long per tick (datagrams
-  wait in the socket buffer), never busy-waits, and p99 lateness stays well
-  under a millisecond (``bench/service_tick.py``). A tick that starts a whole
-  period or more late skips the deadlines it missed (counted) instead of bursting
-  to catch up; a tick whose work runs past the next deadline is an overrun
-  (counted).
+  duration). The wait is an asyncio sleep to ``fine_wait_s`` (0.5 ms) before the
+  deadline, then a precise blocking sleep for the rest (timer slack); the service
+  runs on a ``select()`` loop (:func:`autopilot.service.event_loop`) because
+  epoll rounds timeouts up to whole milliseconds. The deadlines can be slewed
+  (:meth:`WallClock.slew`, :func:`align_step`) so they fall just after the
+  vehicle's telemetry arrives: the tick then always uses a sample about 2 ms old
+  instead of anything up to a period, and telemetry processing never collides
+  with a deadline. p99 lateness stays well under a millisecond
+  (``bench/service_tick.py``). A tick that starts a whole period or more late
+  skips the deadlines it missed (counted) instead of bursting to catch up; a tick
+  whose work runs past the next deadline is an overrun (counted).
 - :class:`VehicleClock` — lockstep with the SITL (contracts section 4). Each
   ``SYSTEM_TIME`` from the vehicle ends a frame; the tick runs on each frame whose
   ``time_boot_ms`` reaches the next deadline. A frame step that differs from the
