@@ -91,13 +91,19 @@ class Loop:
         self.sitl_port = free_udp_port()
         self.record = tmp / "flight.jsonl"
 
-    def sitl(self, *args: str, scenario: str | Path | None = None, lockstep: bool = True) -> Child:
+    def sitl(
+        self,
+        *args: str,
+        scenario: str | Path | None = None,
+        lockstep: bool = True,
+        name: str = "sitl",
+    ) -> Child:
         argv = [*console_script("auv-sitl"), "--listen", f"udpin:127.0.0.1:{self.sitl_port}"]
         if scenario is not None:
             argv += ["--scenario", str(scenario)]
         if lockstep:
             argv.append("--lockstep")
-        return start(self.started, "sitl", [*argv, *args], self.tmp)
+        return start(self.started, name, [*argv, *args], self.tmp)
 
     def service(
         self,

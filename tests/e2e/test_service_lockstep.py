@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -147,3 +148,32 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
     # the GCS target is followed: within 0.2 m of 8 m and staying there
     settled = [r for r in after if r["t_s"] > t_adopt + 150.0]
     assert settled and max(abs(r["depth_m"] - 8.0) for r in settled) < 0.2, _summary(after)
+
+
+@pytest.mark.timeout(90)
+def test_vehicle_reboot_rates_are_requested_again_and_control_resumes(loop, tools) -> None:
+    scen = tools.scenario_file(
+        loop.tmp,
+        "name: reboot\nduration_s: 10.0\nnoise: false\n"
+        "initial: {depth_m: 5.0, pitch_deg: 0.0, speed_mps: 1.5}\nevents: []\n",
+    )
+    first = loop.sitl(scenario=scen, name="sitl-1")
+    svc = loop.service(config={"target_depth_m": 5.0})
+    first.wait(40)
+    # the "flight controller" reboots: a new one on the same port, time_boot_ms from 0 again
+    second = loop.sitl(scenario=scen, name="sitl-2")
+    second.wait(40)
+    svc.signal(signal.SIGTERM)
+    assert svc.wait(10) == 0
+    again = tools.sitl_stats(second)
+    assert again["cmd_set_message_interval"] >= 3, again  # asked for its rates again
+    assert again["lockstep_timeouts"] <= 2, again
+    out = svc.output()
+    assert "vehicle restart" in out or "vehicle heartbeat lost" in out
+    rows = loop.rows()
+    # both flights are in the record (vehicle time starts again) and both were controlled
+    back = next(i for i in range(1, len(rows)) if rows[i]["t_s"] < rows[i - 1]["t_s"] - 1.0)
+    second_flight = [r for r in rows[back:] if r["t_s"] > 2.0 and not math.isnan(r["depth_m"])]
+    assert second_flight and all(r["mode"] == "control" for r in second_flight), _summary(
+        rows[back:]
+    )
