@@ -36,6 +36,10 @@ class Hub:
         self.local.bind(("127.0.0.1", self.port))
         self.up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.up.connect(("127.0.0.1", upstream_port))
+        # Non-blocking: an ICMP error can make select() report the upstream socket readable
+        # and then be consumed by a send(); a blocking recvfrom() would then hang the hub.
+        self.local.setblocking(False)
+        self.up.setblocking(False)
         self.peers: list[tuple[str, int]] = []
         self._stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)

@@ -102,7 +102,7 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
 
     scen = tools.scenario_file(
         loop.tmp,
-        "name: free\nduration_s: 400.0\nnoise: false\n"
+        "name: free\nduration_s: 240.0\nnoise: false\n"
         "initial: {depth_m: 2.0, pitch_deg: 0.0, speed_mps: 1.5}\nevents: []\n",
     )
     hub = hub_factory(loop.sitl_port)
@@ -111,7 +111,8 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
     )
     try:
         gcs.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        sitl = loop.sitl(scenario=scen)
+        # The GCS talks to the service first; the vehicle joins afterwards, so the lockstep
+        # run (~100x real time) does not race the GCS.
         svc = loop.service(port=hub.port, config={"target_depth_m": 2.0})
 
         def wait(kind: str, cond, timeout_s: float = 15.0):
@@ -134,11 +135,12 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
             0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 8.0, 0, 0, 0, 0, 0, 0, 0, 0
         )
         wait("POSITION_TARGET_LOCAL_NED", lambda m: abs(m.z - 8.0) < 1e-6)
+        sitl = loop.sitl(scenario=scen)
         assert tools.finish(sitl, svc, 60) == 0
     finally:
         gcs.close()
     rows = [r for r in loop.rows() if not math.isnan(r["depth_m"])]
-    after = [r for r in rows if r["target_depth_m"] == 8.0]
+    after = [r for r in rows if r["target_depth_m"] == 8.0 and r["mode"] == "control"]
     assert after, _summary(rows)
     t_adopt = after[0]["t_s"]
     # PARAM_SET took effect before the step: the elevator never exceeds 10 deg, and the step
@@ -146,6 +148,7 @@ def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> 
     peak = max(abs(r["elevator_cmd_rad"]) for r in after)
     assert math.radians(9.9) <= peak <= math.radians(10.0) + 1e-9, _summary(after)
     # the GCS target is followed: within 0.2 m of 8 m and staying there
+    assert after[0]["depth_m"] < 2.5  # the step starts from the initial 2 m
     settled = [r for r in after if r["t_s"] > t_adopt + 150.0]
     assert settled and max(abs(r["depth_m"] - 8.0) for r in settled) < 0.2, _summary(after)
 
