@@ -25,6 +25,9 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+reliability: $(STAMP)
+	$(BIN)/python -m pytest tests/reliability
+
 bench: $(STAMP)
 	$(BIN)/python -m bench
 
