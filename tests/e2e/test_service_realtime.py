@@ -68,7 +68,8 @@ def test_realtime_dropout_goes_safe_and_resumes_with_sd_notify(loop, tools, tmp_
     # (+ the tick's own lateness: up to ~20 ms seen on the loaded machine, 50 ms margin)
     first = next(r for r in rows if r["mode"] == "failsafe" and "stale" in r["failsafe_reason"])
     age = float(re.search(r"stale ([0-9.]+)s", first["failsafe_reason"]).group(1))
-    assert 0.5 < age <= 0.5 + 0.05 + 0.05, first
+    # the reason prints the age with 2 decimals: 0.5003 s reads "0.50"
+    assert 0.5 <= age <= 0.5 + 0.05 + 0.05, first
     assert 3.0 < first["t_s"] < 4.0  # service clock ~ scenario clock (both start together)
     safe = [r for r in rows if first["t_s"] <= r["t_s"] < first["t_s"] + 0.8]
     assert safe and all(r["mode"] == "failsafe" and r["elevator_cmd_rad"] == 0.0 for r in safe)
