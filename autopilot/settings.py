@@ -218,18 +218,22 @@ def build(cls: type[T], data: Mapping[str, Any] | None, source: str, prefix: str
     return obj
 
 
-def load_yaml(path: str | Path, cls: type[T]) -> T:
-    """Load ``path`` (YAML) into ``cls``; unreadable or unparsable files are ConfigErrors too."""
+def read_yaml(path: str | Path) -> Any:
+    """The parsed content of a YAML file; unreadable or unparsable files are ConfigErrors."""
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError([Problem(source, "<file>", f"cannot read: {exc.strerror}")]) from exc
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError([Problem(source, "<file>", f"not valid YAML: {exc}")]) from exc
-    return build(cls, data, source)
+
+
+def load_yaml(path: str | Path, cls: type[T]) -> T:
+    """Load ``path`` (YAML) into ``cls``; unreadable or unparsable files are ConfigErrors too."""
+    return build(cls, read_yaml(path), str(path))
 
 
 def iter_params(cls: type, prefix: str = "") -> Iterator[ParamInfo]:

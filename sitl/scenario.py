@@ -26,9 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from autopilot.settings import ConfigError, Problem, build, param, section
+from autopilot.settings import ConfigError, Problem, build, param, read_yaml, section
 from sitl.sensors import SENSOR_CHOICES
 
 _DEG = math.pi / 180.0
@@ -226,13 +224,4 @@ def scenario_from_mapping(data: Mapping[str, Any] | None, source: str) -> Scenar
 
 def load_scenario(path: str | Path) -> Scenario:
     """Load a scenario YAML file (errors name the file, the key and the bound)."""
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError([Problem(source, "<file>", f"cannot read: {exc.strerror}")]) from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError([Problem(source, "<file>", f"not valid YAML: {exc}")]) from exc
-    return scenario_from_mapping(data, source)
+    return scenario_from_mapping(read_yaml(path), str(path))

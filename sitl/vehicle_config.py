@@ -23,9 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from autopilot.settings import ConfigError, Problem, build, param, section
+from autopilot.settings import ConfigError, Problem, build, param, read_yaml, section
 
 _DEG = math.pi / 180.0
 
@@ -194,16 +192,7 @@ def load_vehicle(
     path: str | Path, other_sections: tuple[str, ...] = OTHER_SECTIONS
 ) -> VehicleConfig:
     """Load ``plant:`` and ``sensors:`` of a vehicle YAML file (other known sections skipped)."""
-    source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError([Problem(source, "<file>", f"cannot read: {exc.strerror}")]) from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError([Problem(source, "<file>", f"not valid YAML: {exc}")]) from exc
-    return vehicle_from_mapping(data, source, other_sections)
+    return vehicle_from_mapping(read_yaml(path), str(path), other_sections)
 
 
 DEFAULT_VEHICLE_PATH = (
