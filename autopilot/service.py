@@ -142,7 +142,14 @@ class Service:
         else:
             self.clock = WallClock(cfg.period_s, cfg.fine_wait_s)
         record_path = expand_path(cfg.record.path)
-        self.record = FlightRecord(record_path, cfg.record.flush_s) if record_path else None
+        self.record: FlightRecord | None = None
+        self._record_problem = ""  # why the record could not be opened (reported in run())
+        if record_path:
+            try:
+                self.record = FlightRecord(record_path, cfg.record.flush_s)
+            except OSError as exc:  # unwritable path: fly without a record, and say so
+                self.stats["record_error"] += 1
+                self._record_problem = f"{record_path}: {exc.strerror or exc}"
         self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
         self._rx: asyncio.Queue[tuple[Any, float]] = asyncio.Queue(RX_QUEUE_MAX)
         self._last_request_s = -1e9
@@ -174,6 +181,9 @@ class Service:
             output=self.cfg.output.form,
             record=self.cfg.record.path,
         )
+        if self._record_problem:
+            self.log.error("flight record cannot be opened", error=self._record_problem)
+            self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record")
         self._send_heartbeat()
         self._request_rates("start")
         # Everything built so far lives for the whole run: keep the collector from walking

@@ -8,11 +8,24 @@ figures it *measured* (and asserts on them itself). The rows are also written to
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import json
+import os
+import select
+import signal
+import socket
+import textwrap
+import threading
+import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
+
+from autopilot.processes import Child, children, console_script, free_udp_port, start
 
 ROOT = Path(__file__).resolve().parents[2]
 _ROWS: list[Row] = []
@@ -73,3 +86,229 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     out = ROOT / "runs" / "reliability.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps([asdict(r) for r in _ROWS], indent=2) + "\n", encoding="utf-8")
+
+
+# --------------------------------------------------------------------------------------
+# Process rig for the fault/fuzz/envelope/durability tests: auv-sitl and autopilot
+# children on free loopback ports, an optional UDP tap between them (sees every datagram
+# on the wire and can inject its own), and readers for the flight and truth records.
+
+os.environ.setdefault("MAVLINK20", "1")
+
+SCENARIO_HEAD = "name: {name}\nduration_s: {duration}\nnoise: {noise}\n"
+
+
+class Tap:
+    """A UDP proxy between the service (``udpout`` to :attr:`port`) and the SITL (listening
+    on ``upstream_port``). Every datagram from the service is kept with its wall time
+    (:attr:`from_service`); :meth:`inject` sends a datagram to the service from the address
+    it is connected to, so the service cannot tell it from the vehicle's traffic."""
+
+    def __init__(self, upstream_port: int) -> None:
+        self.port = free_udp_port()
+        self.local = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.local.bind(("127.0.0.1", self.port))
+        self.local.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+        self.up = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.up.connect(("127.0.0.1", upstream_port))
+        self.local.setblocking(False)
+        self.up.setblocking(False)
+        self.service_addr: tuple[str, int] | None = None
+        self.from_service: list[tuple[float, bytes]] = []
+        self.from_vehicle: collections.deque[bytes] = collections.deque(maxlen=64)
+        self.vehicle_datagrams = 0
+        self.forward_up = True  # False: the service's datagrams are dropped (link cut)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.local, self.up], [], [], 0.05)
+            for sock in ready:
+                while True:
+                    try:
+                        data, addr = sock.recvfrom(65535)
+                    except OSError:
+                        break
+                    if sock is self.local:
+                        self.service_addr = addr
+                        self.from_service.append((time.monotonic(), data))
+                        if self.forward_up:
+                            with contextlib.suppress(OSError):
+                                self.up.send(data)
+                    else:
+                        self.vehicle_datagrams += 1
+                        self.from_vehicle.append(data)
+                        if self.service_addr is not None:
+                            self._send(data)
+
+    def _send(self, data: bytes) -> bool:
+        assert self.service_addr is not None
+        try:
+            self.local.sendto(data, self.service_addr)
+        except BlockingIOError:
+            return False
+        except OSError:
+            return False
+        return True
+
+    def inject(self, data: bytes) -> bool:
+        """Send ``data`` to the service as if it came from the vehicle side."""
+        if self.service_addr is None:
+            return False
+        return self._send(data)
+
+    def service_messages(self) -> list[tuple[float, Any]]:
+        """Every message the service sent, decoded datagram by datagram (time, message)."""
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+        out = []
+        for t, data in self.from_service:
+            parser = mavlink.MAVLink(None, 0, 0)
+            parser.robust_parsing = True
+            for m in parser.parse_buffer(data) or []:
+                out.append((t, m))
+        return out
+
+    def close(self) -> None:
+        self._stop.set()
+        self.thread.join(timeout=2)
+        self.local.close()
+        self.up.close()
+
+
+class Rig:
+    """Starts auv-sitl / autopilot children (stopped by process group on the way out)."""
+
+    def __init__(self, tmp: Path, started: list[Child]) -> None:
+        self.tmp = tmp
+        self.started = started
+        self.sitl_port = free_udp_port()
+        self.record = tmp / "flight.jsonl"
+        self.taps: list[Tap] = []
+
+    def scenario(self, body: str, *, duration: float, noise: bool = True, name: str = "s") -> Path:
+        path = self.tmp / f"{name}.yaml"
+        head = SCENARIO_HEAD.format(name=name, duration=duration, noise=str(noise).lower())
+        path.write_text(head + textwrap.dedent(body))
+        return path
+
+    def sitl(
+        self,
+        scenario: Path,
+        *args: str,
+        lockstep: bool = True,
+        name: str = "sitl",
+        truth: Path | None = None,
+    ) -> Child:
+        argv = [*console_script("auv-sitl"), "--listen", f"udpin:127.0.0.1:{self.sitl_port}"]
+        argv += ["--scenario", str(scenario)]
+        if lockstep:
+            argv.append("--lockstep")
+        if truth is not None:
+            argv += ["--record", str(truth)]
+        return start(self.started, name, [*argv, *args], self.tmp)
+
+    def tap(self) -> Tap:
+        t = Tap(self.sitl_port)
+        self.taps.append(t)
+        return t
+
+    def service(
+        self,
+        config: dict[str, Any] | None = None,
+        *,
+        port: int | None = None,
+        clock: str = "vehicle",
+        name: str = "autopilot",
+        record: Path | str | None = None,
+    ) -> Child:
+        import yaml
+
+        cfg_path = self.tmp / f"{name}.yaml"
+        cfg_path.write_text(yaml.safe_dump(config or {}))
+        argv = [
+            *console_script("autopilot"), "run", "--config", str(cfg_path),
+            "--connect", f"udpout:127.0.0.1:{port or self.sitl_port}", "--clock", clock,
+            "--record", str(record if record is not None else self.record),
+        ]  # fmt: skip
+        return start(self.started, name, argv, self.tmp)
+
+    def rows(self, path: Path | None = None) -> list[dict[str, Any]]:
+        """Flight-record rows (null -> NaN); a truncated last line is skipped."""
+        return read_rows(path or self.record)[0]
+
+    def close(self) -> None:
+        for t in self.taps:
+            t.close()
+
+
+def read_rows(path: Path) -> tuple[list[dict[str, Any]], int]:
+    """(rows, number of lines that are not valid JSON) of a JSON Lines file."""
+    nan = float("nan")
+    rows, bad = [], 0
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError:
+            bad += 1
+            continue
+        rows.append({k: (nan if v is None else v) for k, v in obj.items()})
+    return rows, bad
+
+
+def truth_rows(path: Path) -> list[dict[str, Any]]:
+    """SITL ground truth per physics step (the final stats line dropped)."""
+    return [r for r in read_rows(path)[0] if "stats" not in r]
+
+
+def sitl_stats(child: Child) -> dict[str, Any]:
+    """The final ``auv-sitl stats {...}`` line."""
+    for line in reversed(child.output().splitlines()):
+        if line.startswith("auv-sitl stats "):
+            return json.loads(line[len("auv-sitl stats ") :])
+    raise AssertionError("no stats line from auv-sitl:\n" + child.output()[-3000:])
+
+
+def service_log(child: Child) -> list[dict[str, Any]]:
+    """The service's structured log lines (JSON, stdout is not a TTY)."""
+    out = []
+    for line in child.output().splitlines():
+        if line.startswith("{"):
+            with contextlib.suppress(json.JSONDecodeError):
+                out.append(json.loads(line))
+    return out
+
+
+def service_counters(child: Child) -> dict[str, Any]:
+    """The counters of the ``stopped`` log line (every part's stats at exit)."""
+    for ev in reversed(service_log(child)):
+        if ev.get("event") == "stopped":
+            return ev
+    raise AssertionError("no 'stopped' line from the service:\n" + child.output()[-3000:])
+
+
+def stop(child: Child, timeout_s: float = 10.0) -> int:
+    """SIGTERM one child and wait for its exit code."""
+    child.signal(signal.SIGTERM)
+    return child.wait(timeout_s)
+
+
+# The readers, reachable from tests as ``rig.sitl_stats(child)`` etc.
+Rig.read_rows = staticmethod(read_rows)  # type: ignore[attr-defined]
+Rig.truth_rows = staticmethod(truth_rows)  # type: ignore[attr-defined]
+Rig.sitl_stats = staticmethod(sitl_stats)  # type: ignore[attr-defined]
+Rig.service_log = staticmethod(service_log)  # type: ignore[attr-defined]
+Rig.service_counters = staticmethod(service_counters)  # type: ignore[attr-defined]
+Rig.stop = staticmethod(stop)  # type: ignore[attr-defined]
+
+
+@pytest.fixture
+def rig(tmp_path: Path) -> Iterator[Rig]:
+    with children(tmp_path / "logs") as started:
+        r = Rig(tmp_path, started)
+        try:
+            yield r
+        finally:
+            r.close()
