@@ -8,8 +8,9 @@ The same math twice on the same inputs, timed per call with ``perf_counter_ns``:
   Ackermann with ``matrix_power`` and ``inv`` of the controllability matrix, the law
   as vector products).
 
-Also the whole ``SlidingModeController.step`` (adds the observer, the governor and the
-guards). Target: median <= 25 us for the float step. Run: ``python -m bench.control_step``.
+Also the whole ``SlidingModeController.step`` (adds the depth and pitch observers, the
+governor and the guards). Target: median <= 25 us for the float step.
+Run: ``python -m bench.control_step``.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from bench import Row
 T = 0.05
 U0 = 1.5
 POLES = tuple(math.exp(p * T) for p in (-1.5, -1.0, -0.5))
-K, DELTA = 0.04, 0.16
+K, DELTA = ControlConfig().law.switching_gain_radps, ControlConfig().law.boundary_layer_radps
 
 
 def _inputs(n: int, seed: int = 1) -> list[tuple[float, float, float, float]]:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from autopilot.control.model import ContinuousParams, paper_from_continuous
 from autopilot.control.types import Controller, Measurement
 from sitl.scenario import Scenario, scenario_from_mapping
 from sitl.simulation import Simulation
@@ -127,10 +128,8 @@ def run_closed_loop(
             "true_depth_m": truth["depth_m"],
             "true_pitch_rad": truth["pitch_rad"],
         }
-        a_q, a_th, beta = truth["alpha_q"], truth["alpha_th"], truth["beta"]
-        row["true_a1"] = -(2.0 + dt * a_q)
-        row["true_a2"] = 1.0 + dt * a_q - dt * dt * a_th
-        row["true_b"] = dt * dt * beta
+        true_cont = ContinuousParams(truth["alpha_q"], truth["alpha_th"], truth["beta"])
+        row["true_a1"], row["true_a2"], row["true_b"] = paper_from_continuous(true_cont, dt)
         for k, v in row.items():
             cols[k].append(v)
         sim.command_fin(u)

@@ -145,7 +145,7 @@ class LawConfig:
         0.04, lo=1e-6, hi=10.0, unit="rad/s", doc="K: per-tick reaching decrement of s"
     )
     boundary_layer_radps: float = param(
-        0.16, lo=1e-6, hi=10.0, unit="rad/s", doc="Delta: boundary-layer half width on s"
+        0.28, lo=1e-6, hi=10.0, unit="rad/s", doc="Delta: boundary-layer half width on s"
     )
     gain_reference_hz: float = param(
         20.0,
@@ -225,25 +225,33 @@ class GovernorConfig:
         "reference back toward a vehicle that lags it (0 = open-loop reference)",
     )
     depth_time_constant_s: float = param(
-        3.0, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"
+        3.2, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"
     )
 
 
 @dataclass(frozen=True)
 class ObserverConfig:
-    """Depth observer with a vertical-velocity bias: ``z_dot = -u0*theta + w_b``.
+    """State observer of the SMC: depth with a vertical-velocity bias, and pitch.
 
-    ``z_hat`` (filtered depth, no lag: it is predicted by the kinematics) replaces
-    the 2 cm-noisy pressure depth in the surface, and ``w_b`` (current, net
-    buoyancy drift, angle of attack) is the paper's disturbance ``d`` of the depth
-    row, fed forward in the equivalent control and in the reference:
-    ``z_hat += T*(-u0*theta + w_b + 2w*nu)``, ``w_b += T*wb^2*nu``, ``nu = z - z_hat``
-    (error dynamics ``s^2 + 2w s + wb^2``).
+    Depth: ``z_dot = -u0*theta + w_b``. ``z_hat`` (filtered depth, no lag: it is
+    predicted by the kinematics) replaces the 2 cm-noisy pressure depth in the
+    surface, and ``w_b`` (current, net buoyancy drift, angle of attack) is the paper's
+    disturbance ``d`` of the depth row, fed forward in the equivalent control and in
+    the reference: ``z_hat += T*(-u0*theta_hat + w_b + 2w*nu)``, ``w_b += T*wb^2*nu``,
+    ``nu = z - z_hat`` (error dynamics ``s^2 + 2w s + wb^2``).
+
+    Pitch (``pitch_enabled``): ``q_hat`` is predicted by the current model's first row
+    (``A11 q_hat + A12 theta_hat + B1 u_fin + d_q``, the identified one for asmc) and
+    corrected toward the gyro with gain ``1 - exp(-w_q T)``; ``d_q`` (model error as a
+    per-tick pitch-rate bias) integrates the same innovation with gain ``(w_d T)^2``;
+    ``theta_hat`` integrates the measured rate (trapezoid) and is corrected toward the
+    attitude sample with gain ``1 - exp(-w_th T)`` (a complementary filter: no model,
+    no lag for an unbiased gyro). The law then sees ``(q_hat, theta_hat, z_hat)``.
     """
 
     enabled: bool = param(True, doc="use the observer (else the raw depth, d = 0)")
     bandwidth_radps: float = param(
-        2.0, lo=0.01, hi=20.0, unit="rad/s", doc="depth correction rate: gain 2*w on nu"
+        1.5, lo=0.01, hi=20.0, unit="rad/s", doc="depth correction rate: gain 2*w on nu"
     )
     bias_bandwidth_radps: float = param(
         0.2,
@@ -264,6 +272,32 @@ class ObserverConfig:
         unit="m",
         doc="an innovation above this is a depth jump (displacement): z_hat re-seeded to "
         "the measurement, w_b left alone, so a jump is not read as drift (0 = off)",
+    )
+    pitch_enabled: bool = param(
+        True, doc="estimate q and theta (pitch observer) instead of using the raw samples"
+    )
+    pitch_rate_bandwidth_radps: float = param(
+        5.0,
+        lo=0.1,
+        hi=200.0,
+        unit="rad/s",
+        doc="q_hat correction toward the gyro: gain 1 - exp(-w*T) on the innovation "
+        "(high = trust the gyro, low = trust the model)",
+    )
+    pitch_rate_bias_bandwidth_radps: float = param(
+        3.0,
+        lo=0.0,
+        hi=20.0,
+        unit="rad/s",
+        doc="model-error bias d_q of the pitch-rate prediction: gain (w*T)^2 (0 = off)",
+    )
+    pitch_bandwidth_radps: float = param(
+        0.7,
+        lo=0.01,
+        hi=200.0,
+        unit="rad/s",
+        doc="theta_hat correction toward the attitude sample (complementary filter with "
+        "the integrated gyro): gain 1 - exp(-w*T)",
     )
 
 
@@ -315,7 +349,7 @@ class ControlConfig:
     surface: SurfaceConfig = section(SurfaceConfig, doc="sliding surface")
     law: LawConfig = section(LawConfig, doc="sliding-mode law and output limits")
     governor: GovernorConfig = section(GovernorConfig, doc="reference governor")
-    observer: ObserverConfig = section(ObserverConfig, doc="depth observer (SMC)")
+    observer: ObserverConfig = section(ObserverConfig, doc="depth and pitch observer (SMC)")
     pid: PidConfig = section(PidConfig, doc="cascaded PID baseline")
 
     def __post_init__(self) -> None:

@@ -1,8 +1,9 @@
 """The controllers behind :class:`autopilot.control.types.Controller`.
 
 * :class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with
-  the reference governor, the depth-error integral and a kinematic depth observer
-  (:class:`~autopilot.control.config.ObserverConfig`); ``adaptive=True`` ("asmc")
+  the reference governor, the depth-error integral, a kinematic depth observer and a
+  pitch observer (:class:`~autopilot.control.config.ObserverConfig`: the law sees
+  estimated ``q, theta, z``, not raw samples); ``adaptive=True`` ("asmc")
   rebuilds ``A0, B`` each tick from the online identifier, ``adaptive=False`` ("smc")
   uses the fixed nominal REMUS model (scheduled with the measured speed).
 * :class:`CascadedPid` -- the baseline field teams run: depth PID -> pitch reference
@@ -73,6 +74,10 @@ class SlidingModeController:
         self._z_hat = NAN
         self._w_b = 0.0
         self._obs_theta: float | None = None
+        self._q_hat = NAN
+        self._th_hat = NAN
+        self._d_q = 0.0
+        self._q_meas_prev = NAN
         self._surface_key: tuple[float, float] | None = None
         self._nom_key: tuple[float, float] | None = None
         self._nom: tuple[float, float, float] = (1.0, 0.0, 0.0)
@@ -204,6 +209,37 @@ class SlidingModeController:
         self._w_b = _clamp(self._w_b + wb * wb * dt_s * nu, oc.bias_limit_mps)
         return self._z_hat
 
+    def _observe_pitch(
+        self, q_m: float, th_m: float, row: tuple[float, float, float], u_fin: float, dt_s: float
+    ) -> tuple[float, float]:
+        """Pitch observer step (see ObserverConfig); returns ``(q_hat, theta_hat)``.
+
+        ``row`` is the model's ``(A11, A12, B1)`` used by the law this tick, ``u_fin`` the
+        mean stern-plane angle over the last period (the identifier's fin-lag model).
+        """
+        oc = self.cfg.observer
+        q_prev = self._q_meas_prev
+        self._q_meas_prev = q_m
+        if not oc.pitch_enabled:
+            self._q_hat = NAN  # re-seeded from the samples if enabled again live
+            return q_m, th_m
+        q_hat = self._q_hat
+        if not (math.isfinite(q_hat) and math.isfinite(q_prev)):
+            self._q_hat, self._th_hat, self._d_q = q_m, th_m, 0.0
+            return q_m, th_m
+        a11, a12, b1 = row
+        t = dt_s
+        q_pred = a11 * q_hat + a12 * self._th_hat + b1 * u_fin + self._d_q
+        nu = q_m - q_pred
+        q_hat = q_pred + (1.0 - math.exp(-oc.pitch_rate_bandwidth_radps * t)) * nu
+        wd_t = oc.pitch_rate_bias_bandwidth_radps * t
+        # a model error larger than the whole fin authority is not a bias: bounded by it
+        self._d_q = _clamp(self._d_q + wd_t * wd_t * nu, abs(b1) * self.cfg.law.elevator_limit_rad)
+        th_pred = self._th_hat + 0.5 * t * (q_prev + q_m)
+        th_hat = th_pred + (1.0 - math.exp(-oc.pitch_bandwidth_radps * t)) * (th_m - th_pred)
+        self._q_hat, self._th_hat = q_hat, th_hat
+        return q_hat, th_hat
+
     def _switching_gain(self, dt_s: float) -> float:
         """``K`` for this period: the configured ``K`` holds at ``gain_reference_hz``.
 
@@ -222,6 +258,7 @@ class SlidingModeController:
         self._prev = None
         self._fin_hat = NAN
         self._obs_theta = None
+        self._q_hat = NAN
         u = self.cfg.law.safe_elevator_rad
         old = self.status()
         self._status = ControlStatus(
@@ -256,7 +293,21 @@ class SlidingModeController:
             self._nom_key = key
         nom = self._nom
 
-        # 1. identifier (pitch-rate regression on the input actually applied)
+        # Mean stern-plane angle over the last period, through the servo's first-order
+        # lag (fin_tau_s; 0 = the command acts at once): u_eff = a*f + (1 - a)*u_cmd.
+        # The identifier regresses on it; the pitch observer predicts with it.
+        u_cmd = meas.elevator_applied_rad
+        tau = cfg.identifier.fin_tau_s
+        if tau > 0.0:
+            f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
+            decay = math.exp(-t / tau)
+            share = tau / t * (1.0 - decay)
+            u_eff = share * f + (1.0 - share) * u_cmd
+            self._fin_hat = decay * f + (1.0 - decay) * u_cmd
+        else:
+            u_eff = u_cmd
+
+        # 1. identifier (pitch-rate regression on the input actually applied, raw samples)
         pred_error = NAN
         updated = False
         fallback = False
@@ -267,18 +318,6 @@ class SlidingModeController:
             elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
                 self._rescale_identifier(ident, t)
             prev = self._prev
-            # Mean stern-plane angle over the last period, through the servo's first-order
-            # lag (fin_tau_s; 0 = the command acts at once): u_eff = a*f + (1 - a)*u_cmd.
-            u_cmd = meas.elevator_applied_rad
-            tau = cfg.identifier.fin_tau_s
-            if tau > 0.0:
-                f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
-                decay = math.exp(-t / tau)
-                share = tau / t * (1.0 - decay)
-                u_eff = share * f + (1.0 - share) * u_cmd
-                self._fin_hat = decay * f + (1.0 - decay) * u_cmd
-            else:
-                u_eff = u_cmd
             if prev is not None:
                 if ident.n == 4:
                     phi: tuple[float, ...] = (prev[0], prev[1], u_eff, 1.0)
@@ -303,6 +342,10 @@ class SlidingModeController:
         else:
             a11, a12, b1 = nom
             d = 0.0
+
+        self._prev = (q, th)  # the identifier's next regressor: raw samples
+        # 1b. pitch observer on the model just estimated: the law sees q_hat, theta_hat
+        q, th = self._observe_pitch(q, th, (a11, a12, b1), u_eff, t)
 
         # 2. surface designed against the current model (speed, period)
         g = self._surface(u0, t)
@@ -361,7 +404,6 @@ class SlidingModeController:
                 if not (saturated and push * u_raw > 0.0):
                     self._xi = new_xi
 
-        self._prev = (q, th)
         # The snapshot is built on demand (status()): a frozen dataclass per tick costs
         # more than the whole law.
         self._status = None

@@ -115,6 +115,45 @@ def test_design_degrades_gracefully_from_10_to_50_hz(tick_hz: float) -> None:
     assert m.recovery_time_s <= 8.0
 
 
+@pytest.mark.parametrize(("tick_hz", "bound"), [(20.0, 0.4), (50.0, 0.8)])
+def test_adaptive_smc_elevator_chatter_is_bounded(tick_hz: float, bound: float) -> None:
+    _, m = run("asmc", tick_hz=tick_hz)
+    _, smc = run("smc", tick_hz=tick_hz)
+    print(
+        f"\n{tick_hz:.0f} Hz elevator TV: asmc {m.elevator_tv_radps:.3f}, "
+        f"smc {smc.elevator_tv_radps:.3f} rad/s (bound {bound})"
+    )
+    assert m.elevator_tv_radps <= bound  # 20 Hz: 0.36, 50 Hz: 0.38 (were 1.11, 2.76)
+    assert smc.elevator_tv_radps <= bound
+    assert meets_spec(m, 1.5)
+
+
+def test_chatter_is_sensor_noise_through_the_law_and_the_observers_remove_most_of_it() -> None:
+    """Noise-free, the manoeuvre itself needs ~0.07 rad/s; the rest is noise through the law.
+
+    Law fed raw pitch and pitch rate (pitch observer off) and the old gains: about 1.1
+    rad/s at 20 Hz and 2.8 at 50 Hz (per-sample noise, so it grows with the rate).
+    """
+    _, clean = run("asmc", scenario=paper_scenario(noise=False))
+    raw = CFG
+    for key, value in (
+        ("observer.pitch_enabled", False),
+        ("observer.bandwidth_radps", 2.0),
+        ("law.boundary_layer_radps", 0.16),
+        ("governor.depth_time_constant_s", 3.0),
+    ):
+        raw = replace_path(raw, key, value)
+    tv = {hz: run("asmc", cfg=raw, tick_hz=hz)[1].elevator_tv_radps for hz in (20.0, 50.0)}
+    _, now = run("asmc")
+    print(
+        f"\nelevator TV: noise-free {clean.elevator_tv_radps:.3f}; raw samples and old gains "
+        f"{tv[20.0]:.2f} (20 Hz) {tv[50.0]:.2f} (50 Hz); now {now.elevator_tv_radps:.3f} rad/s"
+    )
+    assert clean.elevator_tv_radps < 0.1
+    assert tv[20.0] > 1.0 and tv[50.0] > 2.0 * tv[20.0]
+    assert now.elevator_tv_radps < tv[20.0] / 3.0
+
+
 def test_offset_from_buoyancy_and_current_is_removed_by_the_integral() -> None:
     _, with_integral = run("asmc")
     no_int = replace_path(CFG, "surface.integral", False)
@@ -166,6 +205,6 @@ def monte_carlo(n: int, seed: int = 7) -> dict[str, list[bool]]:
 def test_monte_carlo_share_of_plants_meeting_the_spec() -> None:
     out = monte_carlo(50)
     share = {k: sum(v) / len(v) for k, v in out.items()}
-    assert share["asmc"] >= 0.6
+    assert share["asmc"] >= 0.68
     assert share["asmc"] >= share["smc"]
     assert share["asmc"] > share["pid"]

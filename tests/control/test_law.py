@@ -79,7 +79,7 @@ def test_switching_ratio_outside_zero_to_two_is_refused_at_load() -> None:
             "c.yaml",
         )
     with pytest.raises(ConfigError, match=r"must be in \(0, 2\)"):
-        replace_path(ControlConfig(), "law.switching_gain_radps", 0.4)
+        replace_path(ControlConfig(), "law.switching_gain_radps", 0.6)  # 0.6/0.28 = 2.14
     assert LawConfig(switching_gain_radps=0.3, boundary_layer_radps=0.16)  # 1.875 is allowed
 
 

@@ -1,0 +1,76 @@
+"""Pitch observer of the SMC (ObserverConfig.pitch_*): lag-free on the model, less noise."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+
+from autopilot.control.config import ControlConfig
+from autopilot.control.controllers import SlidingModeController
+from autopilot.control.model import nominal_params, row_from_continuous
+
+T = 0.05
+CFG = ControlConfig()
+ROW = row_from_continuous(nominal_params(CFG.vehicle, 1.5), T)
+Q_NOISE = math.radians(0.3)
+TH_NOISE = math.radians(0.1)
+
+
+def simulate(seconds: float = 60.0, bias: float = 0.0, noise: bool = True, seed: int = 3):
+    """The model's own pitch motion under a varying fin (plus an optional per-tick bias)."""
+    rng = random.Random(seed)
+    a11, a12, b1 = ROW
+    q, th = 0.0, 0.0
+    out = []
+    for k in range(int(seconds / T)):
+        u = 0.15 * math.sin(0.7 * k * T) + 0.1 * math.sin(2.3 * k * T)
+        nq = rng.gauss(0.0, Q_NOISE) if noise else 0.0
+        nth = rng.gauss(0.0, TH_NOISE) if noise else 0.0
+        out.append((q, th, q + nq, th + nth, u))
+        q_next = a11 * q + a12 * th + b1 * u + bias
+        th += 0.5 * T * (q + q_next)
+        q = q_next
+    return out
+
+
+def observe(data):
+    ctl = SlidingModeController(CFG, adaptive=False)
+    est = []
+    u_prev = 0.0
+    for _q, _th, qm, thm, u in data:
+        est.append(ctl._observe_pitch(qm, thm, ROW, u_prev, T))
+        u_prev = u
+    return np.array(est), ctl
+
+
+def test_pitch_observer_is_lag_free_on_noise_free_data_from_the_model() -> None:
+    data = simulate(noise=False)
+    est, _ = observe(data)
+    truth = np.array([(d[0], d[1]) for d in data])
+    assert np.max(np.abs(est - truth)) < 1e-12
+
+
+def test_pitch_observer_cuts_the_noise_the_law_would_see() -> None:
+    data = simulate()
+    est, _ = observe(data)
+    truth = np.array([(d[0], d[1]) for d in data])
+    meas = np.array([(d[2], d[3]) for d in data])
+    err_raw = (meas - truth)[100:]
+    err_est = (est - truth)[100:]
+    ratio_level = err_est.std(axis=0) / err_raw.std(axis=0)
+    # tick-to-tick change of the error: what the elevator total variation sees
+    ratio_step = np.diff(err_est, axis=0).std(axis=0) / np.diff(err_raw, axis=0).std(axis=0)
+    print(f"\nq, theta error std ratio {ratio_level}; per-tick change ratio {ratio_step}")
+    assert ratio_level[0] < 0.5 and ratio_level[1] < 0.6  # 0.38, 0.47
+    assert ratio_step[0] < 0.25 and ratio_step[1] < 0.12  # 0.17, 0.075
+
+
+def test_pitch_rate_bias_state_absorbs_a_constant_model_error() -> None:
+    bias = T * 0.05  # 0.05 rad/s^2 of pitch acceleration the model does not have
+    data = simulate(bias=bias, noise=False)
+    est, ctl = observe(data)
+    truth = np.array([d[0] for d in data])
+    assert abs(ctl._d_q - bias) < 1e-3 * bias
+    assert np.max(np.abs(est[-200:, 0] - truth[-200:])) < 1e-6
