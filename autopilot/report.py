@@ -165,6 +165,8 @@ def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[Path]:
 
 
 def _fmt(value: object) -> str:
+    if value is None:
+        return "n/a"
     if isinstance(value, float):
         return "n/a" if not math.isfinite(value) else f"{value:.3g}"
     return str(value)
