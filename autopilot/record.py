@@ -11,7 +11,8 @@ clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
 ``mode`` (``control``, ``failsafe``, ``off``), ``failsafe_reason`` (``""`` unless
 failsafe), ``lateness_s`` (tick start minus its deadline; in ``vehicle`` mode,
 minus the frame's arrival), plus ``fallback`` (identifier fell back to the
-nominal model) and ``missed`` (deadlines skipped before this tick).
+nominal model), ``missed`` (deadlines skipped before this tick) and ``rejected``
+(bad inputs rejected so far, every kind: ``Service.rejections()``).
 
 The file is flushed at least every ``flush_s`` seconds (and on close), so a
 crash or power loss loses at most about a second of flight.
@@ -45,6 +46,7 @@ FIELDS = (
     "lateness_s",
     "fallback",
     "missed",
+    "rejected",
 )
 
 

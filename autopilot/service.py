@@ -51,6 +51,14 @@ REQUEST_RETRY_S = 2.0
 ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
 ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
 STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
+# Counters (of the link, the GCS handler and the service) that each mean one bad input
+# rejected; with the telemetry's rejections and every ``refused_*`` they make
+# Service.rejections(), in the flight record and NAMED_VALUE_FLOAT ``rejected``.
+REJECTION_KEYS = (
+    "bad_data", "bad_signature", "unknown_msg", "parse_error", "rx_truncated", "rx_empty",
+    "rejected_sysid", "targets_rejected", "param_rejected", "param_unknown",
+    "commands_unsupported", "ignored_msgs", "rx_dropped", "handler_error",
+)  # fmt: skip
 
 
 def default_factory(cfg: Any, name: str) -> Controller:
@@ -412,6 +420,7 @@ class Service:
             "lateness_s": tick.lateness_s,
             "fallback": bool(st.fallback) if st else False,
             "missed": tick.missed,
+            "rejected": self.rejections(),
         }
 
     def _announce(self, t: Transition) -> None:
@@ -509,6 +518,14 @@ class Service:
             "service": dict(self.stats),
         }
 
+    def rejections(self) -> int:
+        """Every bad input rejected so far, of every kind (the record's ``rejected``)."""
+        tel = sum(v for k, v in self.telemetry.rejected.items() if k != "vehicle_restart")
+        parts = (self.link.stats, self.gcs.stats, self.stats)
+        listed = sum(c[k] for c in parts for k in REJECTION_KEYS if k in c)
+        refused = sum(v for c in parts for k, v in c.items() if k.startswith("refused_"))
+        return tel + listed + refused
+
     async def _status_task(self) -> None:
         loop = asyncio.get_running_loop()
         deadline = loop.time()
@@ -549,6 +566,7 @@ class Service:
             "target": self._target_or_nan(),
             "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
             "fallback": 1.0 if self.fallback else 0.0,
+            "rejected": float(self.rejections()),
         }
         ms = int((time.monotonic() - self._t0) * 1000)
         self.gcs.named_values(ms, values)
