@@ -308,6 +308,26 @@ class Link:
                 self.tlog.write(msg.get_msgbuf())
             self._on_message(msg, t_rx)
 
+    def feed_datagram(self, data: bytes) -> Any:
+        """One UDP datagram: whole frames only (MAVLink over UDP never splits a frame).
+
+        A frame cut short at the end of a datagram is dropped and counted
+        (``rx_truncated``) instead of staying in the parser, where it would swallow the
+        start of the next datagram (a genuine ATTITUDE or the lockstep SYSTEM_TIME) as its
+        missing bytes. An empty datagram is counted ``rx_empty``.
+        """
+        if not data:
+            self.stats["rx_empty"] += 1
+            return 0
+        result = self.feed(data)
+        parser = self.parser
+        if parser.buf_len() > 0:
+            self.stats["rx_truncated"] += 1
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return result
+
     # ----------------------------------------------------------------- send
     def send(self, msg: Any) -> None:
         """Send ``msg`` as our own system/component."""
@@ -363,7 +383,7 @@ class _UdpProtocol(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
         if self.link.endpoint.kind == "udpin":
             self.link._peer = (addr[0], addr[1])
-        self.link.feed(data)
+        self.link.feed_datagram(data)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable on a connected socket: the peer is not up (yet).
