@@ -15,15 +15,25 @@ Connection strings (as pymavlink and MAVProxy spell them):
 
 Everything that is rejected is counted in :attr:`Link.stats` (bad CRC/prefix,
 bad signature, unknown ids, send failures) so floods and garbage stay visible
-without ever stalling the loop. Optional MAVLink 2 signing uses pymavlink's own
-implementation (:meth:`Link.setup_signing`).
+without ever stalling the loop.
+
+Optional MAVLink 2 signing (:meth:`Link.setup_signing`) uses pymavlink's frame format
+and SHA-256 signatures, with two corrections: the signature is verified *before* a
+frame's timestamp is recorded for its stream (pymavlink records it first, so one forged
+frame with a far-future timestamp locks the genuine sender out as a "replay"), and
+outgoing timestamps follow a :class:`SigningClock` (10 us units since 2015-01-01, never
+going back within a run, optionally persisted across restarts) instead of only +1 per
+message, which falls behind real time and gets a long-running service rejected by a
+peer that joins later. Key files: :func:`open_signing_key`.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
 import os
+import stat
 import struct
 import time
 from collections import Counter
@@ -35,6 +45,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 MessageHandler = Callable[[Any, float], None]
 SERIAL_TX_MAX = 16384  # bytes queued for a slow serial port before frames are dropped
+SIGNING_EPOCH = 1420070400  # 2015-01-01 UTC: signing timestamps count 10 us from here
+TS_PER_S = 100_000  # signing timestamp units per second
+TS_SAVE_S = 10.0  # the persisted signing timestamp is rewritten this often ...
+TS_RESERVE_S = 30.0  # ... as "now + this", so a restart never reuses a timestamp
 
 
 @dataclass(frozen=True)
@@ -137,8 +151,11 @@ class Link:
         self._encoders: dict[tuple[int, int], mavlink.MAVLink] = {
             (source_system, source_component): self.mav
         }
-        self.parser = mavlink.MAVLink(None, source_system, source_component)
+        self.parser = _Parser(None, source_system, source_component)
         self.parser.robust_parsing = True
+        self._signing: tuple[bytes, bool] | None = None
+        self.signing_clock: SigningClock | None = None
+        self._state_file: str | None = None
         self.stats: Counter[str] = Counter()
         self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self._transport: Any = None
@@ -154,10 +171,18 @@ class Link:
         enc = mavlink.MAVLink(self._writer, sysid, compid)
         return enc
 
-    def setup_signing(self, secret_key: bytes, accept_unsigned: bool) -> None:
+    def setup_signing(
+        self, secret_key: bytes, accept_unsigned: bool, *, state_file: str | None = None
+    ) -> None:
         """MAVLink 2 signing: sign everything we send, check what we receive.
 
-        Rejected (bad or missing signature) frames become BAD_DATA and are counted.
+        With ``accept_unsigned`` False, frames without a valid signature are dropped here
+        (BAD_DATA, counted ``bad_signature``). With it True they are decoded and passed on
+        with ``msg.get_signed()`` False, and the caller decides by source and kind (the
+        service does: GCS requests must be signed, see docs/service.md "Security"); a frame
+        with a signature that does not verify (wrong key, replayed or stale timestamp) still
+        has the signed flag in its header (:func:`signature_state`). ``state_file`` keeps the
+        outgoing timestamp across restarts (:class:`SigningClock`).
         """
         if len(secret_key) != 32:
             raise ValueError(f"signing key must be 32 bytes, got {len(secret_key)}")
@@ -165,19 +190,60 @@ class Link:
         def allow(_mav: Any, _msgid: int) -> bool:
             return accept_unsigned
 
-        initial = int((time.time() - 1420070400) * 100 * 1000)  # 10 us since 2015-01-01
-        for mav in (self.parser, *self._encoders.values()):
-            mav.signing.secret_key = secret_key
-            mav.signing.sign_outgoing = True
-            mav.signing.allow_unsigned_callback = allow
-            mav.signing.timestamp = initial
-            mav.signing.link_id = 0
+        saved = load_timestamp(state_file) if state_file else None
+        if saved is None and state_file:
+            self.stats["signing_state_missing"] += 1
+        self.signing_clock = SigningClock(max(wall_timestamp(), saved or 0))
+        self._state_file = state_file
+        # What we believe "now" is, for the one-minute check on a new incoming stream: the
+        # wall clock, or the last persisted time on a computer without a real-time clock.
+        receive_now = max(wall_timestamp(), (saved or 0) - int(TS_RESERVE_S * TS_PER_S))
+        self.parser.signing.secret_key = secret_key
+        self.parser.signing.sign_outgoing = False
+        self.parser.signing.allow_unsigned_callback = allow
+        self.parser.signing.timestamp = receive_now
+        for mav in self._encoders.values():
+            self._sign(mav, secret_key)
         self._signing = (secret_key, accept_unsigned)
+        self.save_timestamp()
+
+    def _sign(self, mav: mavlink.MAVLink, secret_key: bytes) -> None:
+        mav.signing.secret_key = secret_key
+        mav.signing.sign_outgoing = True
+        mav.signing.allow_unsigned_callback = lambda *_: False
+        mav.signing.link_id = 0
+        mav.signing.timestamp = self.signing_clock.now()
+
+    @property
+    def signing(self) -> bool:
+        """Whether MAVLink 2 signing is on."""
+        return self._signing is not None
+
+    def save_timestamp(self) -> None:
+        """Persist "outgoing timestamp now + TS_RESERVE_S" (atomic replace; errors counted)."""
+        if not self._state_file or self.signing_clock is None:
+            return
+        value = self.signing_clock.now() + int(TS_RESERVE_S * TS_PER_S)
+        tmp = f"{self._state_file}.tmp"
+        try:
+            with open(tmp, "w", encoding="ascii") as f:
+                f.write(f"{value}\n")
+            os.replace(tmp, self._state_file)
+        except OSError:
+            self.stats["signing_state_error"] += 1
+
+    def _save_timestamp_periodically(self) -> None:
+        if self._closed or self._loop is None:
+            return
+        self.save_timestamp()
+        self._loop.call_later(TS_SAVE_S, self._save_timestamp_periodically)
 
     async def open(self) -> None:
         """Open the transport (binds, connects or opens the serial port)."""
         loop = asyncio.get_running_loop()
         self._loop = loop
+        if self._state_file:
+            loop.call_later(TS_SAVE_S, self._save_timestamp_periodically)
         ep = self.endpoint
         if ep.kind == "udpin":
             self._transport, _ = await loop.create_datagram_endpoint(
@@ -260,8 +326,9 @@ class Link:
             self.feed(data)
 
     def close(self) -> None:
-        """Close the transport and the tlog."""
+        """Close the transport and the tlog (and persist the signing timestamp)."""
         self._closed = True
+        self.save_timestamp()
         if self._serial is not None:
             if self._loop is not None:
                 with contextlib.suppress(Exception):
@@ -280,19 +347,27 @@ class Link:
             self.tlog = None
 
     # -------------------------------------------------------------- receive
-    def feed(self, data: bytes) -> None:
-        """Decode ``data`` and hand every good message to ``on_message`` (counts the rest)."""
+    def feed(self, data: bytes) -> int:
+        """Decode ``data`` and hand every good message to ``on_message`` (counts the rest).
+
+        Returns how many were handed on that the peer could be trusted for: every decoded
+        message without signing, only validly signed ones with signing on.
+        """
         t_rx = time.monotonic()
         self.stats["rx_bytes"] += len(data)
+        if self.signing_clock is not None:
+            sig = self.parser.signing
+            sig.timestamp = max(sig.timestamp, self.signing_clock.now())
         try:
             msgs = self.parser.parse_buffer(data)
         except Exception:
             self.stats["parse_error"] += 1
             self.parser.buf = bytearray()
             self.parser.buf_index = 0
-            return
+            return 0
         if not msgs:
-            return
+            return 0
+        trusted = 0
         for msg in msgs:
             kind = msg.get_type()
             if kind == "BAD_DATA":
@@ -304,33 +379,22 @@ class Link:
                 self.stats["unknown_msg"] += 1
                 continue
             self.stats["rx_msgs"] += 1
+            if self._signing is not None:
+                state = signature_state(msg)
+                self.stats[f"rx_{state}"] += 1
+                trusted += state == "signed"
+            else:
+                trusted += 1
             if self.tlog is not None:
                 self.tlog.write(msg.get_msgbuf())
             self._on_message(msg, t_rx)
-
-    def feed_datagram(self, data: bytes) -> Any:
-        """One UDP datagram: whole frames only (MAVLink over UDP never splits a frame).
-
-        A frame cut short at the end of a datagram is dropped and counted
-        (``rx_truncated``) instead of staying in the parser, where it would swallow the
-        start of the next datagram (a genuine ATTITUDE or the lockstep SYSTEM_TIME) as its
-        missing bytes. An empty datagram is counted ``rx_empty``.
-        """
-        if not data:
-            self.stats["rx_empty"] += 1
-            return 0
-        result = self.feed(data)
-        parser = self.parser
-        if parser.buf_len() > 0:
-            self.stats["rx_truncated"] += 1
-            parser.buf = bytearray()
-            parser.buf_index = 0
-            parser.expected_length = mavlink.HEADER_LEN_V1 + 2
-        return result
+        return trusted
 
     # ----------------------------------------------------------------- send
     def send(self, msg: Any) -> None:
         """Send ``msg`` as our own system/component."""
+        if self.signing_clock is not None:
+            self.mav.signing.timestamp = self.signing_clock.next()
         self.mav.send(msg)
 
     def send_as(self, msg: Any, sysid: int, compid: int) -> None:
@@ -338,12 +402,11 @@ class Link:
         enc = self._encoders.get((sysid, compid))
         if enc is None:
             enc = self._encoder(sysid, compid)
-            signing = getattr(self, "_signing", None)
-            if signing is not None:
-                enc.signing.secret_key = signing[0]
-                enc.signing.sign_outgoing = True
-                enc.signing.timestamp = self.mav.signing.timestamp
+            if self._signing is not None:
+                self._sign(enc, self._signing[0])
             self._encoders[(sysid, compid)] = enc
+        if self.signing_clock is not None:
+            enc.signing.timestamp = self.signing_clock.next()
         enc.send(msg)
 
     def _write(self, buf: bytes) -> None:
@@ -381,9 +444,14 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         self.link = link
 
     def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
-        if self.link.endpoint.kind == "udpin":
+        # udpin replies go to the last sender, but only to one that sent a real (with
+        # signing: a validly signed) message: garbage or a forged frame from anyone on the
+        # network must not redirect the elevator commands.
+        trusted = self.link.feed(data)
+        if trusted and self.link.endpoint.kind == "udpin":
+            if self.link._peer != (addr[0], addr[1]) and self.link._peer is not None:
+                self.link.stats["peer_changed"] += 1
             self.link._peer = (addr[0], addr[1])
-        self.link.feed_datagram(data)
 
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable on a connected socket: the peer is not up (yet).
@@ -409,13 +477,135 @@ class _StreamProtocol(asyncio.Protocol):
         self.link._schedule_reconnect()
 
 
-def load_signing_key(path: str) -> bytes:
-    """A 32-byte signing key from ``path``: raw 32 bytes or 64 hex characters."""
-    raw = open(path, "rb").read()  # noqa: SIM115
+class SigningKeyError(ValueError):
+    """A signing key file that must not be used (mode, format); the text names the file."""
+
+
+def parse_signing_key(raw: bytes) -> tuple[bytes, str]:
+    """The 32-byte key in a key file's contents, and which format it was in.
+
+    - ``hex``: 64 hexadecimal characters (surrounding whitespace ignored): the key itself;
+    - ``raw``: exactly 32 bytes that are not all printable text: the key itself;
+    - ``passphrase``: anything else, one line of text (the trailing newline dropped): the
+      key is SHA-256 of it, exactly what MAVProxy's ``signing setup PASSPHRASE`` and
+      ``signing key PASSPHRASE`` (and Mission Planner / QGroundControl) use.
+    """
     text = raw.strip()
     if len(text) == 64:
-        with contextlib.suppress(ValueError):
-            return bytes.fromhex(text.decode("ascii"))
-    if len(raw) == 32:
-        return raw
-    raise ValueError(f"{path}: signing key must be 32 raw bytes or 64 hex characters")
+        with contextlib.suppress(ValueError, UnicodeDecodeError):
+            return bytes.fromhex(text.decode("ascii")), "hex"
+    printable = all(32 <= b < 127 for b in raw)
+    if len(raw) == 32 and not printable:
+        return raw, "raw"
+    phrase = raw.rstrip(b"\r\n")
+    if not phrase or b"\n" in phrase or not all(32 <= b < 127 for b in phrase):
+        raise ValueError(
+            "signing key must be 32 raw bytes, 64 hex characters or a one-line ASCII passphrase"
+        )
+    return hashlib.sha256(phrase).digest(), "passphrase"
+
+
+def load_signing_key(path: str) -> bytes:
+    """The 32-byte signing key in ``path`` (:func:`parse_signing_key`); no mode check."""
+    with open(path, "rb") as f:
+        raw = f.read()
+    try:
+        return parse_signing_key(raw)[0]
+    except ValueError as exc:
+        raise SigningKeyError(f"{path}: {exc}") from None
+
+
+def open_signing_key(path: str) -> tuple[bytes, str]:
+    """The key and its format from ``path``, refusing a file others could read or change.
+
+    A regular file is required whose mode has no world-read, group-write or world-write
+    bit (0600, 0400 or 0640 for ``root:autopilot``); anything else is a
+    :class:`SigningKeyError` naming the file and its mode. OSError if it cannot be read.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as f:  # fstat the file we read: no check-then-open race
+        st = os.fstat(f.fileno())
+        mode = stat.S_IMODE(st.st_mode)
+        if not stat.S_ISREG(st.st_mode):
+            raise SigningKeyError(f"signing key file {path} is not a regular file")
+        if mode & 0o026:
+            who = []
+            if mode & 0o004:
+                who.append("world-readable")
+            if mode & 0o022:
+                who.append("group/world-writable")
+            raise SigningKeyError(
+                f"signing key file {path} has mode {mode:04o} ({', '.join(who)}): "
+                f"refusing to start; chmod 600 {path} (or 640 with the service's group)"
+            )
+        raw = f.read()
+    try:
+        return parse_signing_key(raw)
+    except ValueError as exc:
+        raise SigningKeyError(f"signing key file {path}: {exc}") from None
+
+
+def key_fingerprint(key: bytes) -> str:
+    """A short, non-secret identifier of a key, to compare both ends in the logs."""
+    return hashlib.sha256(b"auv-autopilot-fingerprint" + key).hexdigest()[:12]
+
+
+def signature_state(msg: Any) -> str:
+    """``signed`` (verified), ``badsig`` (signed flag set but the signature, its timestamp or
+    the key failed) or ``unsigned`` -- for a message decoded by a signing parser."""
+    if msg.get_signed():
+        return "signed"
+    header = getattr(msg, "_header", None)
+    flags = getattr(header, "incompat_flags", 0)
+    return "badsig" if flags & mavlink.MAVLINK_IFLAG_SIGNED else "unsigned"
+
+
+def wall_timestamp() -> int:
+    """Now as a MAVLink 2 signing timestamp (10 us since 2015-01-01; 0 for a clock before)."""
+    return max(0, int((time.time() - SIGNING_EPOCH) * TS_PER_S))
+
+
+def load_timestamp(path: str) -> int | None:
+    """A persisted signing timestamp, or None (missing or unreadable file)."""
+    try:
+        with open(path, encoding="ascii") as f:
+            return int(f.read().strip())
+    except (OSError, ValueError):
+        return None
+
+
+class SigningClock:
+    """Outgoing signing timestamps: ``start`` (the wall clock, or a persisted value when
+    later) advanced by the *monotonic* clock, and at least +1 per message, so they track
+    real time (as MAVProxy and ArduPilot do) and never go back within a run, whatever the
+    wall clock does. All encoders of a link share one clock."""
+
+    def __init__(self, start: int, now: Callable[[], float] = time.monotonic) -> None:
+        self._start = start
+        self._now = now
+        self._t0 = now()
+        self.last = start - 1
+
+    def now(self) -> int:
+        """The current timestamp, without using one up."""
+        return max(self.last, self._start + int((self._now() - self._t0) * TS_PER_S))
+
+    def next(self) -> int:
+        """The timestamp for the next frame (strictly greater than the previous one)."""
+        ts = max(self.last + 1, self._start + int((self._now() - self._t0) * TS_PER_S))
+        self.last = ts
+        return ts
+
+
+class _Parser(mavlink.MAVLink):
+    """pymavlink's parser with the signature verified before the stream timestamp is kept."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        # pymavlink stores the frame's timestamp for its (link, sysid, compid) stream before
+        # comparing signatures: a forged frame (wrong key) with a far-future timestamp
+        # would then make every genuine frame of that stream look like a replay.
+        key = self.signing.secret_key
+        assert key is not None
+        if hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        return bool(super().check_signature(msgbuf, srcSystem, srcComponent))
