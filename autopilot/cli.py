@@ -6,9 +6,11 @@
     autopilot params [--config FILE]
 
 ``run`` refuses to start on a bad config (exit 1, every problem listed with file,
-key and bound) and exits 0 after SIGTERM/SIGINT once the elevator is safe and the
-record flushed. ``check-config`` exits 0 (valid) or 1 (every problem listed).
-``params`` prints the MAVLink parameter table as Markdown. Also ``python -m autopilot.cli``.
+key and bound) or an unusable signing key file (exit 1: missing, bad format, or a mode
+that lets others read or change it) and exits 0 after SIGTERM/SIGINT once the
+elevator is safe and the record flushed. ``check-config`` exits 0 (valid) or 1
+(every problem listed). ``params`` prints the MAVLink parameter table as Markdown.
+Also ``python -m autopilot.cli``.
 """
 
 from __future__ import annotations
@@ -84,6 +86,14 @@ def _run(args: argparse.Namespace) -> int:
         print(f"autopilot: {exc}", file=sys.stderr)
         return EXIT_BAD
     assert isinstance(cfg, config_mod.ServiceConfig)
+    if cfg.link.signing_key_file:  # refuse before anything starts (mode, format, missing)
+        from autopilot.link import open_signing_key
+
+        try:
+            open_signing_key(cfg.link.signing_key_file)
+        except (OSError, ValueError) as exc:
+            print(f"autopilot: {exc}", file=sys.stderr)
+            return EXIT_BAD
     logs.configure(cfg.log_level)
 
     async def main() -> int:

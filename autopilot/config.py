@@ -46,13 +46,37 @@ class LinkConfig:
         (),
         lo=1,
         hi=255,
-        doc="system ids whose commands (targets, PARAM_SET) are obeyed; empty = any",
+        doc="system ids whose commands (targets, PARAM_SET, COMMAND_LONG) are obeyed; empty = any",
     )
     signing_key_file: str | None = param(
-        None, doc="MAVLink 2 signing: file holding the 32-byte secret key (raw or 64 hex chars)"
+        None,
+        doc="MAVLink 2 signing on: file with the secret key, a one-line passphrase (key = "
+        "SHA-256 of it, as MAVProxy 'signing setup'), 64 hex characters or 32 raw bytes; "
+        "must not be world-readable or group/world-writable (the service refuses to start)",
     )
-    accept_unsigned: bool = param(
-        True, doc="with signing on: still accept unsigned messages (off = reject and count)"
+    accept_unsigned_telemetry: bool = param(
+        False,
+        doc="with signing on: also use unsigned messages from the vehicle (a flight controller "
+        "that does not sign, e.g. auv-sitl); GCS requests must be signed regardless",
+    )
+    signing_state_file: str | None = param(
+        None,
+        doc="with signing on: file keeping the outgoing signing timestamp across restarts "
+        "(needed on a computer without a real-time clock), e.g. /var/lib/autopilot/signing-ts",
+    )
+
+
+@dataclass(frozen=True)
+class DebugConfig:
+    """Test hooks, off by default; not parameters (no PARAM_SET reaches them)."""
+
+    stall_tick_after_s: float | None = param(
+        None,
+        lo=0.0,
+        hi=1e6,
+        unit="s",
+        doc="TEST HOOK: this long after start the tick task stops for good while the rest of "
+        "the process runs on (watchdog tests); null = never",
     )
 
 
@@ -245,6 +269,7 @@ class ServiceConfig:
     output: OutputConfig = section(OutputConfig)
     gcs: GcsConfig = section(GcsConfig)
     record: RecordConfig = section(RecordConfig)
+    debug: DebugConfig = section(DebugConfig, doc="test hooks (off)")
     control: ControlConfig = section(ControlConfig, doc="the control core (autopilot.control)")
 
     @property

@@ -14,6 +14,11 @@
   angles (``*_rad`` keys) are in degrees on the wire, enums as their index.
 - ``NAMED_VALUE_FLOAT`` controller internals (names <= 10 characters) and
   ``STATUSTEXT`` events (split into MAVLink 2 chunks when longer than 50 chars).
+- Trust, in this order: with MAVLink 2 signing on, a request without a valid signature
+  is refused and counted, unanswered (``refused_unsigned_<kind>`` /
+  ``refused_badsig_<kind>``, kind ``param_set``, ``param_read``, ``target``,
+  ``command``); then the ``link.allowed_sysids`` allow-list (``rejected_sysid``);
+  then the range checks.
 
 The parameter table is derived from the declared settings (:func:`build_params`),
 so every gain of the control core is tunable without a hand-kept list; each name
@@ -32,7 +37,7 @@ from typing import Any
 
 from autopilot.config import ServiceConfig
 from autopilot.control.config import CONTROLLERS, ControlConfig
-from autopilot.link import mavlink
+from autopilot.link import mavlink, signature_state
 from autopilot.settings import ParamInfo, get_path, iter_params
 
 CONTROLLER_CHOICES = ("off", *CONTROLLERS)  # AP_CONTROLLER: 0 off, 1 asmc, 2 smc, 3 pid
@@ -42,6 +47,7 @@ STATUSTEXT_LEN = 50
 STATUSTEXT_RATE_HZ = 5.0
 STATUSTEXT_BURST = 10
 PARAM_LIST_MIN_S = 1.0  # a repeated PARAM_REQUEST_LIST within this is ignored (counted)
+REFUSED_LOG_S = 10.0  # refused unsigned requests are logged at most this often (with counts)
 
 # Live-tunable service settings (the rest of the service config needs a restart).
 SERVICE_LIVE = (
@@ -265,6 +271,7 @@ class Gcs:
         self.sysid = cfg.link.source_system
         self.compid = cfg.link.source_component
         self.allowed = set(cfg.link.allowed_sysids)
+        self.signed_only = cfg.link.signing_key_file is not None
         self.params = build_params(cfg)
         self.by_name = {p.name: p for p in self.params}
         self.on_param_set = on_param_set
@@ -278,6 +285,7 @@ class Gcs:
         self._tokens = float(STATUSTEXT_BURST)
         self._tokens_t = time.monotonic()
         self._last_list_s = -1e9
+        self._refused_log_s = -1e9
 
     # --------------------------------------------------------------- receive
     def _for_us(self, msg: Any) -> bool:
@@ -298,8 +306,30 @@ class Gcs:
         kind = msg.get_type()
         if kind not in _HANDLERS or not self._for_us(msg):
             return False
+        if self.signed_only:
+            state = signature_state(msg)
+            if state != "signed":
+                self._refuse_unsigned(msg, kind, state)
+                return True
         _HANDLERS[kind](self, msg)
         return True
+
+    def _refuse_unsigned(self, msg: Any, kind: str, state: str) -> None:
+        """No reply (an unauthenticated sender gets nothing, and cannot use up the STATUSTEXT
+        budget that failsafe events need); counted, and logged at most every 10 s."""
+        key = f"refused_{state}_{_KIND_GROUP[kind]}"
+        self.stats[key] += 1
+        now = time.monotonic()
+        if self.log is not None and now - self._refused_log_s >= REFUSED_LOG_S:
+            self._refused_log_s = now
+            refused = {k: v for k, v in self.stats.items() if k.startswith("refused_")}
+            self.log.warning(
+                "request without a valid signature refused",
+                type=kind,
+                sysid=msg.get_srcSystem(),
+                compid=msg.get_srcComponent(),
+                **refused,
+            )
 
     def _param_request_list(self, msg: Any) -> None:
         now = time.monotonic()
@@ -328,12 +358,13 @@ class Gcs:
         self.stats["param_set"] += 1
         name = _param_id(msg.param_id)
         d = self.by_name.get(name)
+        if not self._allowed(msg):
+            if d is not None:  # answered with the unchanged value
+                self.send_param(self.params.index(d))
+            return
         if d is None:
             self.stats["param_unknown"] += 1
             self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
-            return
-        if not self._allowed(msg):
-            self.send_param(self.params.index(d))
             return
         try:
             value = d.from_wire(float(msg.param_value))  # errors start with the name
@@ -376,17 +407,22 @@ class Gcs:
         error = self.on_target(depth_m, source)
         if error:
             self._reject_target(error)
+            self.send_param_named("AP_TARGET_M")  # the target still in force
 
     def _reject_target(self, why: str) -> None:
         self.stats["targets_rejected"] += 1
         self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Depth target refused: {why}")
 
     def _command_long(self, msg: Any) -> None:
-        # Nothing is commanded through COMMAND_LONG yet: say so, as MAVLink expects.
-        self.stats["commands_unsupported"] += 1
+        # Nothing is commanded through COMMAND_LONG yet: say so, as MAVLink expects (a
+        # sender outside the allow-list is told DENIED).
+        if self._allowed(msg):
+            self.stats["commands_unsupported"] += 1
+            result = mavlink.MAV_RESULT_UNSUPPORTED
+        else:
+            result = mavlink.MAV_RESULT_DENIED
         ack = mavlink.MAVLink_command_ack_message(
-            msg.command, mavlink.MAV_RESULT_UNSUPPORTED, 0, 0, msg.get_srcSystem(),
-            msg.get_srcComponent(),
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent(),
         )  # fmt: skip
         self.link.send(ack)
 
@@ -480,6 +516,14 @@ _GLOBAL_FRAMES = {
     mavlink.MAV_FRAME_GLOBAL_INT,
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
     mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+}
+_KIND_GROUP = {
+    "PARAM_REQUEST_LIST": "param_read",
+    "PARAM_REQUEST_READ": "param_read",
+    "PARAM_SET": "param_set",
+    "SET_POSITION_TARGET_LOCAL_NED": "target",
+    "SET_POSITION_TARGET_GLOBAL_INT": "target",
+    "COMMAND_LONG": "command",
 }
 _HANDLERS: dict[str, Callable[[Gcs, Any], None]] = {
     "PARAM_REQUEST_LIST": Gcs._param_request_list,

@@ -38,7 +38,7 @@ from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
 from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
-from autopilot.link import Link, load_signing_key, mavlink
+from autopilot.link import Link, key_fingerprint, mavlink, open_signing_key, signature_state
 from autopilot.output import make_output
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
@@ -123,10 +123,15 @@ class Service:
             baud=cfg.link.baud,
             tlog_path=expand_path(cfg.record.tlog),
         )
-        if cfg.link.signing_key_file:
-            self.link.setup_signing(
-                load_signing_key(cfg.link.signing_key_file), cfg.link.accept_unsigned
-            )
+        if cfg.link.signing_key_file:  # docs/service.md "Security"; refuses a readable key
+            key, form = open_signing_key(cfg.link.signing_key_file)
+            state = cfg.link.signing_state_file
+            self.link.setup_signing(key, accept_unsigned=True, state_file=state)
+            self.log.info(
+                "signing on", key_file=cfg.link.signing_key_file, format=form,
+                fingerprint=key_fingerprint(key),
+                unsigned_telemetry=cfg.link.accept_unsigned_telemetry,
+            )  # fmt: skip
         self.vehicle = (cfg.link.vehicle_system, cfg.link.vehicle_component)
         self.telemetry = Telemetry(
             cfg.telemetry, cfg.output.pwm, *self.vehicle, on_restart=self._vehicle_restarted
@@ -141,6 +146,7 @@ class Service:
             on_param_set=self._param_set,
             on_target=self._target_from_gcs,
             param_state=lambda: (self.cfg, self.engaged, self._target_or_nan()),
+            log=self.log,
         )
         self.clock: Clock
         if self.vehicle_clock:
@@ -258,6 +264,8 @@ class Service:
         """Route one decoded message."""
         kind = msg.get_type()
         if self.telemetry.is_vehicle(msg):
+            if self.link.signing and not self._vehicle_trusted(msg):
+                return
             first = kind == "HEARTBEAT" and self.telemetry.heartbeat_rx_s is None
             self.telemetry.handle(msg, t_rx)
             if first:
@@ -276,10 +284,27 @@ class Service:
         if not self.gcs.handle(msg):
             self.stats["ignored_msgs"] += 1
 
+    def _vehicle_trusted(self, msg: Any) -> bool:
+        """With signing on: vehicle messages must be signed (unsigned ones only with
+        ``link.accept_unsigned_telemetry``); the rest never reach telemetry, so the stale
+        data failsafe takes over. Counted ``refused_<unsigned|badsig>_telemetry``."""
+        state = signature_state(msg)
+        if state == "signed" or (state == "unsigned" and self.cfg.link.accept_unsigned_telemetry):
+            return True
+        key = f"refused_{state}_telemetry"
+        if not self.stats[key]:
+            self.log.warning("vehicle message without a valid signature dropped", state=state)
+        self.stats[key] += 1
+        return False
+
     # ----------------------------------------------------------------- tick
     async def _tick_task(self) -> None:
+        stall = self.cfg.debug.stall_tick_after_s  # test hook (watchdog tests), off by default
         while True:
             tick = await self.clock.next_tick()
+            if stall is not None and time.monotonic() - self._t0 >= stall:
+                self.log.warning("debug.stall_tick_after_s: tick stalled on purpose")
+                await asyncio.Event().wait()  # the tick stops; every other task runs on
             self.tick(tick)
 
     def tick(self, tick: Tick) -> None:

@@ -18,7 +18,12 @@ link:
   vehicle_system: 1
   vehicle_component: 1
   allowed_sysids: []                # e.g. [255] to obey targets/PARAM_SET only from the GCS
-  signing_key_file: null
+  # MAVLink 2 signing (docs/service.md "Security"): a key file, mode 0600/0640, holding the
+  # MAVProxy passphrase (key = SHA-256 of it, as `signing setup PASSPHRASE`), 64 hex
+  # characters or 32 raw bytes. On: GCS requests must be signed, everything sent is signed.
+  signing_key_file: null            # e.g. /etc/autopilot/signing.key
+  accept_unsigned_telemetry: false  # true only for a flight controller that cannot sign
+  signing_state_file: null          # e.g. /var/lib/autopilot/signing-ts (no-RTC computers)
 
 telemetry:
   depth_source: scaled_pressure2    # scaled_pressure2 (Bar30) | vfr_hud | global_position_int
@@ -57,6 +62,8 @@ record:
   path: null                        # e.g. /var/lib/autopilot/flight.jsonl (systemd StateDirectory)
   tlog: null
   flush_s: 1.0
+
+# debug: {stall_tick_after_s: null}  # TEST HOOK only (watchdog tests): stalls the tick
 
 # The control core's settings (autopilot/control/config.py) go here, only what you change,
 # e.g. control: {controller: pid, pid: {depth_kp_radpm: 0.15}}
