@@ -488,7 +488,7 @@ def parse_signing_key(raw: bytes) -> tuple[bytes, str]:
     - ``raw``: exactly 32 bytes that are not all printable text: the key itself;
     - ``passphrase``: anything else, one line of text (the trailing newline dropped): the
       key is SHA-256 of it, exactly what MAVProxy's ``signing setup PASSPHRASE`` and
-      ``signing key PASSPHRASE`` (and Mission Planner / QGroundControl) use.
+      ``signing key PASSPHRASE`` use (its ``passphrase_to_key``).
     """
     text = raw.strip()
     if len(text) == 64:
