@@ -129,6 +129,38 @@ class TelemetryConfig:
     heartbeat_loss_s: float = param(
         3.0, lo=0.5, hi=60.0, unit="s", doc="vehicle heartbeat gap treated as a possible reboot"
     )
+    frozen_samples: int = param(
+        50,
+        lo=0,
+        hi=100_000,
+        doc="this many bit-identical readings in a row of depth, pitch or pitch rate mean a "
+        "stuck sensor: safe position until the value moves again (a live Bar30 or AHRS with "
+        "noise never repeats that long; counts messages, so mind the rate); 0 = off",
+    )
+    depth_spike_m: float = param(
+        0.5,
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="spike gate: a depth reading further than this (plus depth_rate_max_mps times "
+        "the time since the last accepted reading) from the last accepted one is held back "
+        "and counted (depth_spike); the last accepted reading stays in use; 0 = off",
+    )
+    depth_rate_max_mps: float = param(
+        3.0,
+        lo=0.0,
+        hi=50.0,
+        unit="m/s",
+        doc="spike gate: the fastest real depth change (widens the gate with the time since "
+        "the last accepted reading)",
+    )
+    depth_spike_confirm: int = param(
+        3,
+        lo=1,
+        hi=1000,
+        doc="spike gate: this many readings in a row beyond the gate that agree with each "
+        "other (within depth_spike_m) are a real step and accepted",
+    )
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Each tick :meth:`Failsafe.assess` turns the latest samples into either a
 :class:`~autopilot.control.types.Measurement` for the controller, or a reason
-why not (missing, non-finite, out of range, stale, beyond the envelope). The
+why not (missing, non-finite, out of range, frozen, stale, beyond the envelope). The
 tick loop then sends the configured safe position instead of a control output.
 :meth:`Failsafe.update` keeps the mode across ticks and returns the transitions
 (enter, reason changed, resume) that the service announces with STATUSTEXT;
@@ -75,6 +75,8 @@ class Failsafe:
             return f"missing_{name}", f"no {name} yet"
         if not s.valid:
             code = "nonfinite" if s.reason == "non-finite" else "range"
+            if s.reason.startswith("frozen"):
+                code = "frozen"
             return f"{code}_{name}", f"{name} {s.reason}"
         age = s.age_s(now_s, now_ms, vehicle)
         if age > self.cfg.stale_s:

@@ -13,6 +13,22 @@ Decoding (DESIGN 6.1): ``ATTITUDE.pitch``/``pitchspeed``; depth from
 ``-VFR_HUD.alt`` or ``-GLOBAL_POSITION_INT.relative_alt``; the applied elevator
 from ``SERVO_OUTPUT_RAW`` through the configured :class:`~autopilot.pwm.PwmMap`.
 
+Two checks catch sensors that lie with plausible values (DESIGN 8, issue 6):
+
+- **frozen**: ``frozen_samples`` bit-identical readings in a row of one quantity
+  (depth, pitch, pitch rate) make it invalid ("frozen"), so the failsafe takes
+  over until the value moves again: a stuck sensor or a flight controller that
+  keeps re-sending its last value. A live sensor with noise never repeats itself
+  for long (0 = off).
+- **depth spike gate**: a depth reading that jumps more than ``depth_spike_m`` +
+  ``depth_rate_max_mps`` * (time since the last accepted reading) is held back
+  and counted (``depth_spike``); the last accepted reading stays in use (it
+  ages, so a sensor that only produces outliers ends in the stale failsafe).
+  ``depth_spike_confirm`` outliers in a row that agree with each other are a
+  real step (a displaced vehicle, a re-zeroed sensor) and are accepted
+  (``depth_step_accepted``). Single-sample spikes, as Bar30/Keller sensors
+  produce, therefore never reach the controller.
+
 A vehicle reboot (``time_boot_ms`` going backwards, or a heartbeat returning
 after a loss) is reported to ``on_restart`` so the service asks for its message
 rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot).
@@ -47,6 +63,8 @@ DEPTH_MESSAGES = {
 PITCH_VALID_RAD = math.pi / 2 + 1e-6
 # time_boot_ms going back by more than this means the vehicle restarted.
 REBOOT_BACKSTEP_MS = 100
+# SERVO_OUTPUT_RAW beyond SERVOn_MIN/MAX by more than this is rejected (not an angle).
+SERVO_SLACK_US = 50
 
 
 @dataclass(frozen=True)
@@ -104,6 +122,8 @@ class Telemetry:
         self.rejected: Counter[str] = Counter()
         self._depth_type = DEPTH_MESSAGES[cfg.depth_source][0]
         self._last_boot_ms: dict[str, int] = {}
+        self._repeats: dict[str, tuple[float, int]] = {}  # quantity -> (last value, run)
+        self._outliers: list[Sample] = []  # depth readings held back by the spike gate
 
     # ------------------------------------------------------------ requests
     def requests(self, tick_hz: float, vehicle_clock: bool) -> list[Request]:
@@ -163,17 +183,22 @@ class Telemetry:
             self.step_ms[kind] = stamp - prev
         self._stamp_ms[kind] = stamp
         if kind == "ATTITUDE":
-            self.pitch = self._sample(msg.pitch, t_rx_s, stamp, -PITCH_VALID_RAD, PITCH_VALID_RAD)
+            lim_p = PITCH_VALID_RAD
+            self.pitch = self._sample(msg.pitch, t_rx_s, stamp, -lim_p, lim_p, "pitch")
             lim = self.cfg.pitch_rate_valid_radps
-            self.pitch_rate = self._sample(msg.pitchspeed, t_rx_s, stamp, -lim, lim)
+            self.pitch_rate = self._sample(msg.pitchspeed, t_rx_s, stamp, -lim, lim, "pitch_rate")
         if kind == self._depth_type:
-            self.depth = self._depth(msg, t_rx_s, stamp)
+            depth = self._gate_depth(self._depth(msg, t_rx_s, stamp))
+            if depth is not None:
+                self.depth = depth
         if kind == "VFR_HUD" and self.cfg.speed_source == "vfr_hud":
             self.speed = self._sample(msg.groundspeed, t_rx_s, stamp, 0.0, 20.0)
         if kind == "SERVO_OUTPUT_RAW":
             self._servo(msg, t_rx_s, stamp)
 
-    def _sample(self, value: float, t_rx: float, stamp: int, lo: float, hi: float) -> Sample:
+    def _sample(
+        self, value: float, t_rx: float, stamp: int, lo: float, hi: float, name: str = ""
+    ) -> Sample:
         v = float(value)
         if not math.isfinite(v):
             self.rejected["non_finite"] += 1
@@ -181,7 +206,40 @@ class Telemetry:
         if not lo <= v <= hi:
             self.rejected["out_of_range"] += 1
             return Sample(v, t_rx, stamp, False, f"out of range ({v:.3g})")
+        if name and self.cfg.frozen_samples > 0:
+            last, run = self._repeats.get(name, (math.nan, 0))
+            run = run + 1 if v == last else 1
+            self._repeats[name] = (v, run)
+            if run >= self.cfg.frozen_samples:
+                self.rejected[f"frozen_{name}"] += 1
+                return Sample(v, t_rx, stamp, False, f"frozen ({run} identical readings)")
         return Sample(v, t_rx, stamp)
+
+    def _gate_depth(self, s: Sample) -> Sample | None:
+        """The spike gate (module docstring): the sample to use, or None to keep the last."""
+        cfg = self.cfg
+        ref = self.depth
+        if cfg.depth_spike_m <= 0.0 or not s.valid or ref is None or not ref.valid:
+            self._outliers.clear()
+            return s
+        if s.vehicle_ms >= ref.vehicle_ms and s.vehicle_ms - ref.vehicle_ms < 60_000:
+            dt = (s.vehicle_ms - ref.vehicle_ms) / 1000.0
+        else:  # no usable vehicle time (or a reboot): arrival times
+            dt = max(0.0, s.t_rx_s - ref.t_rx_s)
+        gate = cfg.depth_spike_m + cfg.depth_rate_max_mps * dt
+        if abs(s.value - ref.value) <= gate:
+            self._outliers.clear()
+            return s
+        out = self._outliers
+        if out and abs(s.value - out[-1].value) > cfg.depth_spike_m:
+            out.clear()  # outliers that disagree with each other: no step
+        out.append(s)
+        if len(out) >= cfg.depth_spike_confirm:
+            out.clear()
+            self.rejected["depth_step_accepted"] += 1
+            return s
+        self.rejected["depth_spike"] += 1
+        return None
 
     def _depth(self, msg: Any, t_rx: float, stamp: int) -> Sample:
         cfg = self.cfg
@@ -191,7 +249,8 @@ class Telemetry:
             depth = -float(msg.alt)
         else:
             depth = -float(msg.relative_alt) / 1000.0
-        return self._sample(depth, t_rx, stamp, cfg.depth_valid_min_m, cfg.depth_valid_max_m)
+        lo, hi = cfg.depth_valid_min_m, cfg.depth_valid_max_m
+        return self._sample(depth, t_rx, stamp, lo, hi, "depth")
 
     def _servo(self, msg: Any, t_rx: float, stamp: int) -> None:
         n = self.cfg.feedback_servo
@@ -204,6 +263,10 @@ class Telemetry:
         pwm = getattr(msg, f"servo{index}_raw", 0)
         if pwm in (0, 65535) or pwm is None:
             self.rejected["servo_unset"] += 1
+            return
+        lo, hi = self.pwm.min_us - SERVO_SLACK_US, self.pwm.max_us + SERVO_SLACK_US
+        if not lo <= pwm <= hi:  # no servo reports that: not an elevator angle to regress on
+            self.rejected["servo_out_of_range"] += 1
             return
         angle = self.pwm.pwm_to_angle(float(pwm))
         self.elevator = Sample(angle, t_rx, stamp)
