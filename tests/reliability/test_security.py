@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import select
 import socket
 import stat
@@ -699,4 +700,98 @@ def test_udpin_replies_are_not_redirected_by_unsigned_or_wrong_key_senders(
         survived=got_attackers == 0 and got_good >= 5,
         note=f"unsigned/wrong-key/garbage senders got {got_attackers} datagrams; "
         f"the signed GCS kept receiving ({got_good} in 1.5 s)",
+    )
+
+
+@pytest.mark.timeout(90)
+def test_mavproxy_with_the_same_passphrase_interoperates_a_wrong_one_does_not(
+    tmp_path: Path, reliability
+) -> None:
+    """MAVProxy itself as the GCS: ``signing key PASSPHRASE`` and ``set allow_unsigned 0``
+    (it then shows only frames that verify). The same passphrase in the service's key file:
+    the parameter table arrives and ``param set`` is obeyed; a wrong passphrase and no
+    signing are refused and counted."""
+    import signal as sig
+    import subprocess
+    import sys
+
+    import yaml
+
+    mavproxy = Path(sys.executable).with_name("mavproxy.py")
+    if not mavproxy.exists():
+        pytest.skip("mavproxy.py not installed")
+    kf = key_file(tmp_path, b"sea-trial-key-1\n")
+    port = free_udp_port()
+    log = tmp_path / "mavproxy.log"
+    out = open(log, "wb")  # noqa: SIM115 - closed below
+    argv = [
+        sys.executable, str(mavproxy), f"--master=udpin:127.0.0.1:{port}", "--no-state",
+        "--default-modules=param,signing", "--target-system=1", "--target-component=191",
+    ]  # fmt: skip
+    mp = subprocess.Popen(
+        argv, stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT,
+        start_new_session=True, cwd=tmp_path,
+    )  # fmt: skip
+
+    def cmd(line: str) -> None:
+        assert mp.stdin is not None
+        mp.stdin.write((line + "\n").encode())
+        mp.stdin.flush()
+
+    def seen(text: str, timeout_s: float = 20.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            out.flush()
+            if re.search(text, log.read_text(errors="replace")):
+                return True
+            time.sleep(0.1)
+        return False
+
+    cfg = tmp_path / "svc.yaml"
+    cfg.write_text(yaml.safe_dump({"target_depth_m": 5.0, "link": {"signing_key_file": str(kf)}}))
+    svc_argv = [*console_script("autopilot"), "run", "--config", str(cfg), "--connect",
+                f"udpout:127.0.0.1:{port}", "--clock", "wall",
+                "--record", str(tmp_path / "svc.jsonl")]  # fmt: skip
+    try:
+        cmd("set allow_unsigned 0")
+        cmd("signing key sea-trial-key-1")
+        with children(tmp_path / "logs") as started:
+            svc = start(started, "autopilot", svc_argv, tmp_path)
+            table = seen(r"Received \d+ parameters")  # signed both ways
+            cmd("param set AP_TARGET_M 7")
+            obeyed = seen(r"Depth target 7\.00 m \(param\)")
+            cmd("signing key wrong-passphrase")
+            cmd("param set AP_TARGET_M 9")
+            time.sleep(1.0)
+            cmd("signing disable")
+            cmd("param set AP_TARGET_M 11")
+            time.sleep(1.0)
+            cmd("signing key sea-trial-key-1")
+            cmd("param set AP_TARGET_M 12")
+            obeyed_again = seen(r"Depth target 12\.00 m \(param\)")
+            assert svc.stop() == 0
+    finally:
+        if mp.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(mp.pid, sig.SIGTERM)
+            try:
+                mp.wait(5)
+            except subprocess.TimeoutExpired:
+                os.killpg(mp.pid, sig.SIGKILL)
+                mp.wait(5)
+        out.close()
+    text = log.read_text(errors="replace")
+    c = stopped_counters(svc)["gcs"]
+    in_force = {r["target_depth_m"] for r in rows(tmp_path / "svc.jsonl")}
+    assert table and obeyed and obeyed_again, text[-3000:]
+    assert c.get("refused_badsig_param_set", 0) >= 1 and c.get("refused_unsigned_param_set", 0) >= 1
+    assert not in_force & {9.0, 11.0} and {5.0, 7.0, 12.0} <= in_force
+    reliability.add(
+        "security: MAVProxy signing interop",
+        inputs_tried=4,
+        faults_injected=2,
+        survived=True,
+        note="same passphrase: table fetched, param set obeyed (MAVProxy allow_unsigned 0); "
+        f"wrong passphrase {c['refused_badsig_param_set']} and unsigned "
+        f"{c['refused_unsigned_param_set']} PARAM_SET refused",
     )
