@@ -390,6 +390,26 @@ class Link:
             self._on_message(msg, t_rx)
         return trusted
 
+    def feed_datagram(self, data: bytes) -> Any:
+        """One UDP datagram: whole frames only (MAVLink over UDP never splits a frame).
+
+        A frame cut short at the end of a datagram is dropped and counted
+        (``rx_truncated``) instead of staying in the parser, where it would swallow the
+        start of the next datagram (a genuine ATTITUDE or the lockstep SYSTEM_TIME) as its
+        missing bytes. An empty datagram is counted ``rx_empty``.
+        """
+        if not data:
+            self.stats["rx_empty"] += 1
+            return 0
+        result = self.feed(data)
+        parser = self.parser
+        if parser.buf_len() > 0:
+            self.stats["rx_truncated"] += 1
+            parser.buf = bytearray()
+            parser.buf_index = 0
+            parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return result
+
     # ----------------------------------------------------------------- send
     def send(self, msg: Any) -> None:
         """Send ``msg`` as our own system/component."""
@@ -447,7 +467,7 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         # udpin replies go to the last sender, but only to one that sent a real (with
         # signing: a validly signed) message: garbage or a forged frame from anyone on the
         # network must not redirect the elevator commands.
-        trusted = self.link.feed(data)
+        trusted = self.link.feed_datagram(data)
         if trusted and self.link.endpoint.kind == "udpin":
             if self.link._peer != (addr[0], addr[1]) and self.link._peer is not None:
                 self.link.stats["peer_changed"] += 1
