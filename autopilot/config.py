@@ -180,6 +180,16 @@ class FailsafeConfig:
         unit="rad",
         doc="envelope: |pitch| beyond this: safe position",
     )
+    min_depth_m: float = param(
+        0.5,
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="surface envelope: the controller is handed a depth target no shallower than "
+        "this, and while the measured depth is shallower and the vehicle pitched nose-up "
+        "(climbing) no nose-up elevator is sent, trim at most (counted surface_no_climb); "
+        "0 = off",
+    )
     safe_mode: str = param(
         "trim",
         choices=("trim", "nose_up"),

@@ -329,8 +329,9 @@ class Service:
         if not self.engaged:
             mode, cmd = "off", 0.0
         elif control and a.meas is not None and self.target_depth_m is not None:
+            floor_m = self.cfg.failsafe.min_depth_m  # surface envelope (docs/service.md)
             try:
-                out = self.controller.step(a.meas, self.target_depth_m, tick.dt_s)
+                out = self.controller.step(a.meas, max(self.target_depth_m, floor_m), tick.dt_s)
                 status = self.controller.status()
                 problem = "" if math.isfinite(out) else "controller output non-finite"
             except Exception as exc:  # a core bug must not take the elevator with it
@@ -339,6 +340,12 @@ class Service:
                 out, problem = math.nan, f"controller error {type(exc).__name__}"
             if not problem:
                 mode, cmd = "control", out
+                # Surface envelope: above the floor and already nose-up (climbing), a nose-up
+                # fin could only climb further: trim. Nose-up fin that levels a vehicle
+                # pitched down (descending) is allowed.
+                if out < 0.0 and a.meas.depth_m < floor_m and a.meas.pitch_rad > 0.0:
+                    cmd = 0.0
+                    self.stats["surface_no_climb"] += 1
             else:
                 t = self.failsafe.force("controller", problem)
                 if t is not None:
@@ -612,7 +619,10 @@ class Service:
         self.target_depth_m = depth_m
         ms = int((time.monotonic() - self._t0) * 1000)
         self.gcs.position_target(ms, depth_m)
-        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"Depth target {depth_m:.2f} m ({source})")
+        text = f"Depth target {depth_m:.2f} m ({source})"
+        if depth_m < self.cfg.failsafe.min_depth_m:
+            text += f", held at {self.cfg.failsafe.min_depth_m:.2f} m (surface envelope)"
+        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, text)
         self.log.info("depth target", depth_m=depth_m, source=source)
 
     def _target_from_gcs(self, depth_m: float, source: str) -> str | None:
