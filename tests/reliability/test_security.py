@@ -59,6 +59,7 @@ class Hub:
         self.up.setblocking(False)
         self.peers: list[tuple[str, int]] = []
         self.from_service: list[bytes] = []
+        self.from_peers: list[tuple[tuple[str, int], bytes]] = []  # everything else, for replays
         self.service_addr: tuple[str, int] | None = None
         self._resign = None
         if resign_key is not None:
@@ -104,6 +105,8 @@ class Hub:
                         self.service_addr = addr
                     if addr == self.service_addr:
                         self.from_service.append(data)
+                    else:
+                        self.from_peers.append((addr, data))
                     targets = [p for p in self.peers if p != addr]
                     with contextlib.suppress(OSError):
                         self.up.send(data)
@@ -254,6 +257,18 @@ def rows(path: Path) -> list[dict[str, Any]]:
     ]
 
 
+def replayable(data: bytes, name: str, value: float) -> bool:
+    """Whether ``data`` is a validly signed PARAM_SET ``name`` = ``value`` (with KEY)."""
+    p = mavlink.MAVLink(None, 0, 0)
+    p.robust_parsing = True
+    p.signing.secret_key = KEY
+    p.signing.allow_unsigned_callback = lambda *_: False
+    for m in p.parse_buffer(data) or []:
+        if m.get_type() == "PARAM_SET" and m.param_id == name:
+            return abs(m.param_value - value) < 1e-6
+    return False
+
+
 def check_service_frames(frames: list[bytes], key: bytes) -> dict[str, int]:
     """Every frame the service sent: verified with ``key`` by a parser that refuses unsigned
     ones; timestamps (from the signature block) strictly increasing and near the wall clock."""
@@ -345,6 +360,15 @@ def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
             good.command()
             ack = good.recv("COMMAND_ACK", lambda m: m.command == mavlink.MAV_CMD_DO_SET_SERVO)
             obeyed += ack is not None and ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+            # a replay: the genuine, validly signed "PID_DEPTH_KP 0.11" frame captured on the
+            # network and sent again (its timestamp is old for its stream: refused)
+            captured = [d for _, d in hub.from_peers if replayable(d, "PID_DEPTH_KP", 0.11)]
+            assert captured, "the genuine PARAM_SET was not captured"
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+                for _ in range(3):
+                    raw.sendto(captured[0], ("127.0.0.1", hub.port))
+            time.sleep(0.3)
+            replay_held = good.param("PID_DEPTH_KP") == pytest.approx(0.12)
             time.sleep(2.0)  # control on the re-signed telemetry, towards the new target
         finally:
             for g in (good, unsigned, wrong, foreign):
@@ -355,9 +379,11 @@ def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
     c = stopped_counters(svc)
     gcs, link = c["gcs"], c["link"]
     assert obeyed == 5, svc.output()[-3000:]
+    assert replay_held
     # each forged request refused and counted by kind: unsigned, wrong key, foreign sysid
     for state in ("unsigned", "badsig"):
-        assert gcs.get(f"refused_{state}_param_set") == 2 * n, gcs
+        replays = 3 if state == "badsig" else 0
+        assert gcs.get(f"refused_{state}_param_set") == 2 * n + replays, gcs
         assert gcs.get(f"refused_{state}_target") == 2 * n, gcs
         assert gcs.get(f"refused_{state}_command") == n, gcs
     assert gcs.get("rejected_sysid") == 5 * n, gcs  # signed, but sysid 42 is not allowed
@@ -374,7 +400,7 @@ def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
     frames = check_service_frames(hub.from_service, KEY)
     assert frames["verified"] > 50 and frames["bad"] == 0 and frames["backwards"] == 0, frames
     assert frames["skew_s"] <= 5, frames
-    forged = 3 * 5 * n
+    forged = 3 * 5 * n + 3  # + 3 replays of a genuine frame
     refused = sum(v for k, v in gcs.items() if k.startswith("refused_")) + gcs["rejected_sysid"]
     reliability.add(
         "security: forged GCS requests",
@@ -383,7 +409,7 @@ def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
         survived=refused == forged and obeyed == 5,
         commands_out_of_limits=out_of_limits,
         records_lost=0,
-        note=f"{refused}/{forged} unsigned, wrong-key, foreign-sysid refused; 5/5 signed "
+        note=f"{refused}/{forged} unsigned, wrong-key, foreign-sysid, replayed refused; 5/5 signed "
         f"obeyed; {frames['verified']} sent frames verified, 0 unsigned",
     )
 
