@@ -34,11 +34,16 @@ telemetry:
   feedback_servo: 9                 # SERVO_OUTPUT_RAW output carrying the elevator
   speed_source: config
   speed_mps: 1.5
+  frozen_samples: 50                # identical readings in a row = stuck sensor (0 = off)
+  depth_spike_m: 0.5                # spike gate: jump beyond this + depth_rate_max_mps*dt (0 = off)
+  depth_rate_max_mps: 3.0
+  depth_spike_confirm: 3            # agreeing outliers in a row = a real step, accepted
 
 failsafe:
   stale_s: 0.5
   max_depth_m: 100.0
   max_pitch_deg: 45.0
+  min_depth_m: 0.5                  # surface envelope: targets held no shallower; no climb above it
   safe_mode: trim                   # trim | nose_up (nose_up_deg of pitch-up fin)
   nose_up_deg: 5.0
   resume_ticks: 2
