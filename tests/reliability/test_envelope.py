@@ -17,8 +17,6 @@ import pytest
 
 from autopilot.link import mavlink
 
-pytestmark = pytest.mark.e2e
-
 PERIOD_S = 0.05
 LIMIT_RAD = math.radians(20.0)
 NOSE_UP_RAD = -math.radians(5.0)
@@ -58,6 +56,7 @@ def _summary(rows) -> str:
     )
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_max_depth_envelope(rig, reliability) -> None:
     """Holding 7.5 m under an 8 m envelope, the vehicle is pushed to 8.6 m: the safe
@@ -103,6 +102,7 @@ events:
     assert all(r["mode"] == "control" for r in tail) and all(r["depth_m"] < 8.0 for r in tail)
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_max_pitch_envelope(rig, reliability) -> None:
     """Starting pitched 35 deg nose-up under a 25 deg envelope: the safe position (trim)
@@ -148,6 +148,7 @@ events:
     assert tail and all(r["mode"] == "control" and abs(r["pitch_rad"]) < lim for r in tail)
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_surface_envelope_never_climbs_above_the_floor(rig, reliability) -> None:
     """A target at the surface (0 m) on a buoyant vehicle (+4 N) starting at 1.5 m: the
@@ -185,6 +186,7 @@ events:
     assert ool == 0
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_identifier_divergence_falls_back_to_the_nominal_model(rig, reliability) -> None:
     """Fin effectiveness x4 at 6 s (coefficients scaled, added mass not: |beta| 1.7 ->
@@ -227,3 +229,79 @@ events:
     assert all(r["mode"] == "control" for r in rows if r["t_s"] > 2.0), _summary(rows)
     assert held < 0.1 and ool == 0
     assert mavlink  # STATUSTEXT decoded with this dialect
+
+
+class _Fixed:
+    """A controller stand-in that always asks for ``out_rad`` and remembers its targets."""
+
+    name = "asmc"
+
+    def __init__(self, out_rad: float) -> None:
+        self.out_rad = out_rad
+        self.targets: list[float] = []
+
+    def reset(self) -> None: ...
+
+    def reconfigure(self, cfg) -> None: ...
+
+    def step(self, meas, target_depth_m: float, dt_s: float) -> float:
+        self.targets.append(target_depth_m)
+        return self.out_rad
+
+    def status(self):
+        from autopilot.control.types import ControlStatus
+
+        return ControlStatus(controller=self.name, elevator_cmd_rad=self.out_rad)
+
+
+@pytest.mark.parametrize(
+    ("depth_m", "pitch_rad", "asked", "sent"),
+    [
+        (0.3, 0.10, -0.2, 0.0),  # shallow, nose-up, asks to climb more: trim
+        (0.3, -0.10, -0.2, -0.2),  # shallow, nose-down: nose-up fin levels it, allowed
+        (0.3, 0.10, 0.2, 0.2),  # shallow, asks to dive: allowed
+        (2.0, 0.10, -0.2, -0.2),  # below the floor: anything
+    ],
+)
+def test_surface_envelope_tick(depth_m, pitch_rad, asked, sent) -> None:
+    """The tick in-process: the target handed to the controller is raised to the floor, and
+    a climb command above the floor while nose-up becomes trim (counted)."""
+    from autopilot import config as config_mod
+    from autopilot.clock import Tick
+    from autopilot.pressure import depth_to_press_hpa
+    from autopilot.service import Service
+
+    cfg = config_mod.from_mapping(
+        {"clock": "vehicle", "target_depth_m": 0.0, "failsafe": {"resume_ticks": 1}}
+    )
+    ctrl = _Fixed(asked)
+    svc = Service(cfg, controller_factory=lambda c, n: ctrl)
+    angles: list[float] = []
+
+    class Out:
+        limit_rad = LIMIT_RAD
+
+        def command(self, angle_rad: float):
+            from autopilot.output import Sent
+
+            angles.append(angle_rad)
+            return Sent(angle_rad, 1500.0)
+
+    svc.output = Out()
+    enc = mavlink.MAVLink(None, 1, 1)
+
+    def decoded(m):
+        return mavlink.MAVLink(None, 0, 0).decode(bytearray(m.pack(enc)))
+
+    for k in range(3):
+        ms = 50 * k
+        p = depth_to_press_hpa(depth_m + 0.001 * k, 101325.0, 1.0)
+        for m in (
+            mavlink.MAVLink_attitude_message(ms, 0, pitch_rad + 1e-4 * k, 0, 0, 0.01 * k, 0),
+            mavlink.MAVLink_scaled_pressure2_message(ms, p, 0, 2000, 0),
+        ):
+            svc.dispatch(decoded(m), ms / 1000.0)
+        svc.tick(Tick(k, ms / 1000.0, 0.05, 0.0, vehicle_ms=ms))
+    assert svc.mode == "control" and ctrl.targets and set(ctrl.targets) == {0.5}
+    assert angles[-1] == pytest.approx(sent)
+    assert (svc.stats["surface_no_climb"] > 0) == (sent != asked)
