@@ -113,8 +113,9 @@ class Fuzzer:
                 0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 6.0, 0, 0, 0, 0, 0, 0, 0, 0
             )
             return m.pack(self.gcs)
-        if pick == 4 and self.genuine:
-            return r.choice(self.genuine)
+        if pick == 4:
+            m = mavlink.MAVLink_system_time_message(r.randrange(2**40), r.randrange(2**32))
+            return m.pack(self.vehicle)
         m = mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3)
         return m.pack(self.vehicle)
 
@@ -231,12 +232,14 @@ class Fuzzer:
         return m.pack(self.gcs), 1
 
     def replay(self) -> tuple[bytes, int]:
-        """A genuine vehicle datagram again: duplicated now, or an older one (reordered)."""
-        if not self.genuine:
-            return self.random_bytes()
+        """A genuine vehicle datagram again: duplicated now, or an older one (reordered).
+        The random draws are the same whatever the traffic, so a seed always gives the same
+        sequence of classes and generated datagrams (only the replayed bytes are live)."""
         r = self.rng
-        g = self.genuine[-1] if r.random() < 0.5 else r.choice(self.genuine)
-        return g, 0
+        latest, k = r.random() < 0.5, r.randrange(1 << 30)
+        if not self.genuine:
+            return mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3).pack(self.vehicle), 0
+        return (self.genuine[-1] if latest else self.genuine[k % len(self.genuine)]), 0
 
     def multi(self) -> tuple[bytes, int]:
         """Several frames in one datagram: bad ones, a valid one, garbage at the end."""
@@ -305,10 +308,11 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         if len(tap.from_vehicle) and (sent % 64 == 0):
             fz.genuine = list(tap.from_vehicle)
         for _ in range(64):
-            if tap.inject(fz.next()):
-                sent += 1
-            else:
+            data = fz.next()
+            while not tap.inject(data):  # our send buffer full: the same datagram again
                 refused_by_kernel += 1
+                time.sleep(0.0005)
+            sent += 1
         time.sleep(0.0005)
     t_fuzz_end = time.monotonic()
     time.sleep(1.5)  # clean flight after the storm: control must resume
@@ -322,11 +326,13 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     msg = f"seed {SEED}: {dict(fz.sent)}\nSITL {stats}\nservice {counters}"
 
     # --- elevator commands on the wire: finite, within the servo range, none missing
-    pwms, times = [], []
+    pwms, times, published = [], [], []
     for t, m in tap.service_messages():
         if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_SERVO:
             pwms.append(m.param2)
             times.append(t)
+        elif m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "rejected":
+            published.append(m.value)
     out_of_limits = sum(1 for p in pwms if not (math.isfinite(p) and 1100 <= p <= 1900))
     out_of_limits += sum(
         1
@@ -374,8 +380,10 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     assert rejected["link"] >= link_level + fz.sent["unknown_id"], (rejected, msg)
     assert rejected["telemetry"] >= fz.sent["bad_telemetry"], (rejected, msg)
     assert rejected["gcs"] + rejected["service"] >= fz.sent["bad_gcs"], (rejected, msg)
-    # ... and exposed in the flight record
+    # ... and exposed in the flight record and the status the GCS sees (NAMED_VALUE_FLOAT)
     assert 0.9 * total_rejected <= last_rejected <= total_rejected, (last_rejected, rejected)
+    assert published and published == sorted(published), published[-5:]
+    assert 0.9 * total_rejected <= published[-1] <= total_rejected, (published[-1], rejected)
     # control resumed once the storm was over
     assert resumed, [(r["t_s"], r["mode"], r["failsafe_reason"]) for r in tail]
 
