@@ -353,6 +353,17 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
                 "(output.pwm.limit_rad)",
             )
         )
+    theta_max = cfg.control.governor.theta_max_rad
+    if theta_max > cfg.failsafe.max_pitch_rad + 1e-12:
+        # the reference itself would lead the vehicle out of the pitch envelope
+        problems.append(
+            Problem(
+                source,
+                "control.governor.theta_max_rad",
+                f"{math.degrees(theta_max):g} deg is above the maximum "
+                f"{math.degrees(cfg.failsafe.max_pitch_rad):g} deg (failsafe.max_pitch_rad)",
+            )
+        )
     gcs = cfg.gcs
     if gcs.target_min_m >= gcs.target_max_m:
         problems.append(

@@ -116,6 +116,7 @@ events:
     cfg = {
         "target_depth_m": 5.0,
         "failsafe": {"max_pitch_deg": 25.0, "safe_mode": "trim"},
+        "control": {"governor": {"theta_max_deg": 15.0}},  # must be inside the envelope
     }
     rows, truth, stats, _, _ = _run(rig, body, 24.0, cfg, "maxpitch")
     lim = math.radians(25.0)
@@ -137,8 +138,8 @@ events:
         commands_out_of_limits=ool,
         note=f"safe from the start at 35 deg, inside after {t_inside:.2f}s, control "
         f"{back['t_s'] - t_inside:.2f}s later; {entries} envelope episodes, worst pitch "
-        f"afterwards {math.degrees(worst_after):.0f} deg (the controller's recovery "
-        "overshoots; trim does not stop it)",
+        f"afterwards {math.degrees(worst_after):.0f} deg (the law's recovery from 1.2 m "
+        "above its reference overshoots past the 15 deg governor limit; trim does not stop it)",
     )
     assert all(r["elevator_cmd_rad"] == 0.0 for r in bad)
     assert all(r["mode"] == "failsafe" for r in rows if abs(r["pitch_rad"]) > lim)
@@ -305,3 +306,20 @@ def test_surface_envelope_tick(depth_m, pitch_rad, asked, sent) -> None:
     assert svc.mode == "control" and ctrl.targets and set(ctrl.targets) == {0.5}
     assert angles[-1] == pytest.approx(sent)
     assert (svc.stats["surface_no_climb"] > 0) == (sent != asked)
+
+
+def test_governor_pitch_limit_must_be_inside_the_pitch_envelope() -> None:
+    """Found with the max-pitch test: an envelope tighter than the reference governor's pitch
+    limit (30 deg by default) lets the controller's own reference lead out of it. Refused,
+    in the file and over PARAM_SET (the same check), naming the key and the bound."""
+    from autopilot import config as config_mod
+    from autopilot.settings import ConfigError
+
+    with pytest.raises(ConfigError) as exc:
+        config_mod.from_mapping({"failsafe": {"max_pitch_deg": 20.0}}, "x.yaml")
+    text = str(exc.value)
+    assert "control.governor.theta_max_rad" in text and "failsafe.max_pitch_rad" in text
+    ok = config_mod.from_mapping(
+        {"failsafe": {"max_pitch_deg": 20.0}, "control": {"governor": {"theta_max_deg": 15.0}}}
+    )
+    assert ok.control.governor.theta_max_rad < ok.failsafe.max_pitch_rad
