@@ -191,14 +191,17 @@ class Gcs:
             del self.backlog[:-500]
         return None
 
-    def drain(self) -> None:
-        """Forget what arrived so far (answers to earlier requests)."""
-        while self.conn.recv_match(blocking=False) is not None:
-            pass
+    def drain(self, quiet_s: float = 0.3) -> None:
+        """Forget what arrived so far (answers to earlier requests): read for ``quiet_s``
+        (a non-blocking read stops at the first frame it refuses, e.g. an unsigned one)."""
+        end = time.monotonic() + quiet_s
+        while time.monotonic() < end:
+            self.conn.recv_match(blocking=True, timeout=0.05)
         self.backlog.clear()
 
     def param(self, name: str) -> float:
         """The service's current value of ``name`` (PARAM_REQUEST_READ -> PARAM_VALUE)."""
+        self.drain()  # no stale PARAM_VALUE (e.g. answers to someone else's refused set)
         for _ in range(3):
             self.param_read(name)
             m = self.recv("PARAM_VALUE", lambda m: m.param_id == name, timeout_s=3)
