@@ -412,3 +412,63 @@ def test_a_truncated_datagram_cannot_swallow_the_next_one(cut: int) -> None:
     stream.feed(full[:7])
     stream.feed(full[7:])
     assert streamed == ["SYSTEM_TIME"]
+
+
+@pytest.mark.e2e
+@pytest.mark.timeout(90)
+def test_flood_unpaced(rig, reliability) -> None:
+    """A flood: 2 s of datagrams as fast as the test can send (no pacing), mixed garbage
+    and valid requests. The kernel drops what the service's socket cannot hold (measured in
+    /proc/net/udp), the service's bounded queue drops and counts the rest; commands stay in
+    limits, the tick goes on (its link timeout at worst) and control resumes."""
+    from autopilot import config as config_mod
+    from autopilot.gcs import build_params
+
+    scen = rig.scenario(HOLD, duration=3000.0, noise=True, name="hold")
+    sitl = rig.sitl(scen)
+    tap = rig.tap()
+    svc = rig.service({"target_depth_m": 5.0}, port=tap.port)
+    fz = Fuzzer(SEED + 1, build_params(config_mod.from_mapping({})))
+    end = time.monotonic() + 20
+    while time.monotonic() < end and (tap.service_addr is None or tap.vehicle_datagrams < 200):
+        time.sleep(0.05)
+    assert tap.service_addr is not None, svc.output()[-2000:]
+    port = tap.service_addr[1]
+    drops0 = _rx_queue_bytes(port)[1]
+    pool = [fz.next() for _ in range(5000)]
+    t0 = time.monotonic()
+    sent = 0
+    while time.monotonic() - t0 < 2.0:
+        for data in pool[:500]:
+            sent += tap.inject(data)
+        pool = pool[500:] + pool[:500]
+    t1 = time.monotonic()
+    time.sleep(2.0)
+    kernel_drops = _rx_queue_bytes(port)[1] - drops0
+    assert rig.stop(sitl) == 0 and rig.stop(svc) == 0, svc.output()[-3000:]
+    stats = rig.sitl_stats(sitl)
+    counters = rig.service_counters(svc)
+    rows = rig.rows()
+    cmds = [
+        (t, m.param2)
+        for t, m in tap.service_messages()
+        if m.get_type() == "COMMAND_LONG" and m.command == mavlink.MAV_CMD_DO_SET_SERVO
+    ]
+    ool = sum(1 for _, p in cmds if not (math.isfinite(p) and 1100 <= p <= 1900))
+    during = [t for t, _ in cmds if t0 <= t <= t1]
+    gap = max((b - a for a, b in itertools.pairwise(during)), default=math.inf)
+    queue_drops = counters["service"].get("rx_dropped", 0)
+    tail = rows[-20:]
+    resumed = all(r["mode"] == "control" for r in tail)
+    reliability.add(
+        "fuzz: unpaced flood 2 s",
+        inputs_tried=sent,
+        faults_injected=sent,
+        survived=resumed and ool == 0,
+        commands_out_of_limits=ool,
+        note=f"{sent / (t1 - t0):.0f} datagrams/s; {kernel_drops} dropped by the kernel, "
+        f"{queue_drops} by the service's queue (counted); {len(during)} commands during the "
+        f"flood, max gap {gap * 1e3:.0f} ms, {stats['lockstep_timeouts']} lockstep timeouts",
+    )
+    assert ool == 0 and resumed, [(r["t_s"], r["mode"], r["failsafe_reason"]) for r in tail]
+    assert during, "no command at all during the flood"
