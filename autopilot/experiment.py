@@ -35,6 +35,7 @@ from autopilot import report
 from autopilot.control.model import ContinuousParams, paper_from_continuous
 from autopilot.metrics import compute_metrics
 from autopilot.processes import children, console_script, free_udp_port, start
+from autopilot.record import read_columns
 from sitl.scenario import Scenario, load_scenario
 
 CONTROLLERS = ("asmc", "smc", "pid")
@@ -178,26 +179,6 @@ def run_one(
     return paths
 
 
-def read_columns(path: Path) -> dict[str, np.ndarray]:
-    """A JSON Lines record as numeric columns (``null`` -> NaN); non-numeric fields and
-    summary lines (``{"stats": ...}``) are left out."""
-    rows = []
-    with open(path, encoding="utf-8") as f:
-        for line in f:
-            if not line.strip():
-                continue
-            row = json.loads(line)
-            if "t_s" in row:
-                rows.append(row)
-    if not rows:
-        raise ExperimentError(f"{path}: record holds no samples")
-    keys = [k for k, v in rows[0].items() if v is None or isinstance(v, (int, float))]
-    return {
-        k: np.array([math.nan if r.get(k) is None else float(r[k]) for r in rows], dtype=float)
-        for k in keys
-    }
-
-
 def _on_ticks(truth: dict[str, np.ndarray], key: str, t_s: np.ndarray) -> np.ndarray:
     """Ground-truth column ``key`` sampled at the tick times (last physics step at or before)."""
     idx = np.searchsorted(truth["t_s"], t_s, side="right") - 1
@@ -258,7 +239,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ExperimentError as exc:
             print(f"\nerror: {exc}", file=sys.stderr)
             return 1
-        run = load_run(paths, tick_period_s=_tick_period_s(paths.flight))
+        try:
+            run = load_run(paths, tick_period_s=_tick_period_s(paths.flight))
+        except (OSError, ValueError) as exc:
+            print(f"\nerror: {name}: cannot read the run's records: {exc}", file=sys.stderr)
+            return 1
         runs.append(run)
         found = compute_metrics(run.record, disturbance_times_s(scenario)).as_dict()
         metrics[name] = _jsonable(found)

@@ -23,7 +23,11 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Iterator, Mapping
+from pathlib import Path
 from typing import IO, Any
+
+import numpy as np
 
 FIELDS = (
     "t_s",
@@ -50,10 +54,25 @@ FIELDS = (
 )
 
 
+_TEXT_FIELDS = ("controller", "mode", "failsafe_reason")
+
+
 def _clean(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def json_line(obj: Mapping[str, Any]) -> str:
+    """``obj`` as one line of strict JSON, NaN and infinities as ``null``.
+
+    The one encoder of the project's JSON Lines records (this flight record and the
+    SITL's ground truth): the common all-finite row takes the fast path.
+    """
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        return json.dumps({k: _clean(v) for k, v in obj.items()}, separators=(",", ":"))
 
 
 class FlightRecord:
@@ -72,8 +91,7 @@ class FlightRecord:
         extra = set(row) - set(FIELDS)
         if extra:
             raise KeyError(f"not flight-record fields: {sorted(extra)}")
-        obj = {k: _clean(row.get(k)) for k in FIELDS}
-        self._file.write(json.dumps(obj, separators=(",", ":")) + "\n")
+        self._file.write(json_line({k: row.get(k) for k in FIELDS}) + "\n")
         self.rows += 1
         self.maybe_flush()
 
@@ -93,16 +111,43 @@ class FlightRecord:
             self._file.close()
 
 
-def read(path: str) -> list[dict[str, Any]]:
-    """All rows of a flight record (``null`` becomes NaN for numeric fields)."""
-    rows = []
+def iter_rows(path: str | Path) -> Iterator[dict[str, Any]]:
+    """The sample rows of a JSON Lines record, ``null`` as NaN for numeric fields.
+
+    Blank lines, summary lines without ``t_s`` (the SITL's final ``{"stats": ...}``) and a
+    last line cut short by a crash are skipped.
+    """
     with open(path, encoding="utf-8") as f:
-        for line in f:
-            if not line.strip():
-                continue
+        lines = f.read().splitlines()
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
             obj = json.loads(line)
-            for k, v in obj.items():
-                if v is None and k not in ("controller", "mode", "failsafe_reason"):
-                    obj[k] = math.nan
-            rows.append(obj)
-    return rows
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                return  # the line being written when the process died
+            raise
+        if "t_s" not in obj:
+            continue
+        for k, v in obj.items():
+            if v is None and k not in _TEXT_FIELDS:
+                obj[k] = math.nan
+        yield obj
+
+
+def read(path: str | Path) -> list[dict[str, Any]]:
+    """All rows of a flight record (``null`` becomes NaN for numeric fields)."""
+    return list(iter_rows(path))
+
+
+def read_columns(path: str | Path) -> dict[str, np.ndarray]:
+    """A record as numeric numpy columns (what :mod:`autopilot.metrics` takes).
+
+    Text fields are left out; raises ValueError naming the file when it has no samples.
+    """
+    rows = read(path)
+    if not rows:
+        raise ValueError(f"{path}: record holds no samples")
+    keys = [k for k, v in rows[0].items() if k not in _TEXT_FIELDS and not isinstance(v, str)]
+    return {k: np.array([float(r.get(k, math.nan)) for r in rows], dtype=float) for k in keys}

@@ -13,6 +13,8 @@ import json
 from pathlib import Path
 from typing import IO, Any
 
+from autopilot.record import json_line
+
 # Big buffer: at 300x real time a 200 Hz record is 60 000 lines per wall second.
 _BUFFER_BYTES = 1 << 20
 
@@ -26,13 +28,7 @@ class TruthRecorder:
         self.lines = 0
 
     def __call__(self, truth: dict[str, Any]) -> None:
-        # json writes non-finite floats as NaN/Infinity tokens; keys are plain identifiers,
-        # so a textual replacement turns exactly those values into null.
-        line = json.dumps(truth)
-        if "NaN" in line or "Infinity" in line:
-            line = line.replace("-Infinity", "null").replace("Infinity", "null")
-            line = line.replace("NaN", "null")
-        self._file.write(line)
+        self._file.write(json_line(truth))
         self._file.write("\n")
         self.lines += 1
 

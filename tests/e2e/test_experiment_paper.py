@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from autopilot.control.config import ControlConfig
-from autopilot.experiment import read_columns
 from autopilot.metrics import compute_metrics
+from autopilot.record import read_columns
 from sitl.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
