@@ -9,8 +9,8 @@
 key and bound) or an unusable signing key file (exit 1: missing, bad format, or a mode
 that lets others read or change it) and exits 0 after SIGTERM/SIGINT once the
 elevator is safe and the record flushed. ``check-config`` exits 0 (valid) or 1
-(every problem listed). ``params`` prints the MAVLink parameter table as Markdown.
-Also ``python -m autopilot.cli``.
+(every problem listed, and the signing key file checked as ``run`` would).
+``params`` prints the MAVLink parameter table as Markdown. Also ``python -m autopilot.cli``.
 """
 
 from __future__ import annotations
@@ -113,10 +113,18 @@ def _run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     try:
-        config_mod.load(args.file)
+        cfg = config_mod.load(args.file)
     except ConfigError as exc:
         _print_problems(exc)
         return EXIT_BAD
+    if cfg.link.signing_key_file:  # what `run` would refuse (ExecStartPre shows it)
+        from autopilot.link import open_signing_key
+
+        try:
+            open_signing_key(cfg.link.signing_key_file)
+        except (OSError, ValueError) as exc:
+            print(f"autopilot: {args.file}: link.signing_key_file: {exc}", file=sys.stderr)
+            return EXIT_BAD
     print(f"{args.file}: OK")
     return EXIT_OK
 

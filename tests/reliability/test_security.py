@@ -20,6 +20,7 @@ import select
 import socket
 import stat
 import struct
+import subprocess
 import threading
 import time
 from pathlib import Path
@@ -569,7 +570,15 @@ def test_key_file_modes_and_formats(tmp_path: Path, reliability) -> None:
             )  # fmt: skip
             code = svc.wait(20)
             out = svc.output()
-            refused += code == 1 and str(kf) in out and f"mode {mode:04o}" in out
+            # check-config (the unit's ExecStartPre) says the same before run is tried
+            chk = subprocess.run(
+                [*console_script("autopilot"), "check-config", str(tmp_path / f"svc{mode:o}.yaml")],
+                capture_output=True, text=True, timeout=30,
+            )  # fmt: skip
+            refused += (
+                code == 1 and str(kf) in out and f"mode {mode:04o}" in out
+                and chk.returncode == 1 and f"mode {mode:04o}" in chk.stderr
+            )  # fmt: skip
         for mode in accepted_modes:
             kf = key_file(tmp_path, b"hunter2\n", mode, name=f"k{mode:o}")
             hub = Hub(free_udp_port())
@@ -741,7 +750,6 @@ def test_mavproxy_with_the_same_passphrase_interoperates_a_wrong_one_does_not(
     the parameter table arrives and ``param set`` is obeyed; a wrong passphrase and no
     signing are refused and counted."""
     import signal as sig
-    import subprocess
     import sys
 
     import yaml
