@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,8 +64,14 @@ def run_closed_loop(
     scenario: Scenario,
     seed: int,
     tick_hz: float = 20.0,
+    before_step: Callable[[float, Controller], None] | None = None,
 ) -> LoopResult:
-    """Run ``scenario`` to its end with ``controller`` ticking at ``tick_hz``."""
+    """Run ``scenario`` to its end with ``controller`` ticking at ``tick_hz``.
+
+    ``before_step(t_s, controller)``, if given, is called every tick just before the
+    controller's step (a test hook: a mid-run ``reset()`` as the service does on a
+    failsafe resume, or a live ``reconfigure()`` as a PARAM_SET does).
+    """
     dt = 1.0 / tick_hz
     sim = Simulation(plant, sensors, scenario, seed)
     controller.reset()
@@ -83,6 +89,8 @@ def run_closed_loop(
             "elevator_cmd_rad",
             "elevator_applied_rad",
             "s",
+            "integral",
+            "saturated",
             "a1",
             "a2",
             "b",
@@ -107,6 +115,8 @@ def run_closed_loop(
             elevator_applied_rad=sensed.fin_cmd_rad,
             speed_mps=sensed.speed_mps,
         )
+        if before_step is not None:
+            before_step(sensed.time_s, controller)
         u = controller.step(meas, target, dt)
         st = controller.status()
         truth = sim.truth()
@@ -121,6 +131,8 @@ def run_closed_loop(
             "elevator_cmd_rad": u,
             "elevator_applied_rad": meas.elevator_applied_rad,
             "s": st.s,
+            "integral": st.integral,
+            "saturated": float(st.saturated),
             "a1": st.a1,
             "a2": st.a2,
             "b": st.b,

@@ -124,6 +124,21 @@ class SurfaceConfig:
     integral_limit_ms: float = param(
         20.0, lo=0.0, hi=1e4, unit="m s", doc="clamp on the depth-error integral"
     )
+    pitch_demand_limit: bool = param(
+        True,
+        doc="bound the pitch the surface asks for (theta_r minus its depth-error and integral "
+        "terms over g2) to the reference's pitch limit (sin(theta_max) - tracking margin): a "
+        "depth error far off the reference is not traded for pitch beyond the limit",
+    )
+    authority_reference_rad: float = param(
+        math.radians(20.0),
+        lo=0.0,
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="fin limit the sliding poles are tuned for: with a lower law.elevator_limit_rad "
+        "the poles are scaled by (limit/reference)^(1/4), a slower surface that asks for "
+        "less fin per metre of depth error (0 = off; a higher limit never speeds them up)",
+    )
     integral_zone_m: float = param(
         2.0,
         lo=0.0,
@@ -223,6 +238,14 @@ class GovernorConfig:
         unit="1/s",
         doc="closed-loop reference model: depth-rate command gains k*(z - z_r), pulling the "
         "reference back toward a vehicle that lags it (0 = open-loop reference)",
+    )
+    tracking_margin_rad: float = param(
+        math.radians(2.0),
+        lo=0.0,
+        hi=math.radians(20.0),
+        unit="rad",
+        doc="the controller keeps the reference pitch and the surface's pitch demand this far "
+        "inside sin(theta_max): room for the vehicle's own overshoot of the reference pitch",
     )
     depth_time_constant_s: float = param(
         3.2, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"

@@ -183,7 +183,11 @@ class SlidingModeController:
                 self._g = PAPER_G
             else:
                 n = 3 if sc.integral else 2
-                poles = tuple(math.exp(p * dt_s) for p in sc.sliding_poles_per_s[:n])
+                # a lower fin limit than the poles were tuned for: a slower surface
+                ref = sc.authority_reference_rad
+                lim = self.cfg.law.elevator_limit_rad
+                c = (lim / ref) ** 0.25 if 0.0 < lim < ref else 1.0
+                poles = tuple(math.exp(c * p * dt_s) for p in sc.sliding_poles_per_s[:n])
                 self._g = design_surface_fast(poles, speed_mps, dt_s)
             self._surface_key = key
         return self._g
@@ -253,6 +257,37 @@ class SlidingModeController:
         if f_ref <= 0.0 or ratio >= 1.0:
             return k
         return delta * (1.0 - (1.0 - ratio) ** (dt_s * f_ref))
+
+    def _pitch_demand(
+        self,
+        g: tuple[float, ...],
+        thr: float,
+        thr_next: float,
+        ez: float,
+        xi: float,
+        pitch_lim: float,
+    ) -> tuple[tuple[float, ...], float, float, float]:
+        """The surface with its implied pitch bounded: ``(g, theta_ref, theta_ref_next, dir)``.
+
+        ``s = g1 (q - q_r) + g2 (theta - theta_d)`` with
+        ``theta_d = theta_r - (g3 (z - z_r) + g4 xi)/g2``: the pitch the surface asks for
+        (0.6 rad per metre of depth error). ``theta_d`` is clamped to the reference's
+        pitch limit ``sin(pitch_lim)`` (or ``|theta_r|`` while the reference is still
+        outside it, after a start mid-manoeuvre); while clamped, the surface is
+        ``g1 (q - q_r) + g2 (theta - theta_c)`` (``g3 = g4 = 0``, ``theta_c`` fixed),
+        continuous with the linear one at the bound. ``dir`` is +1/-1 when clamped
+        high/low (0 otherwise).
+        """
+        if not self.cfg.surface.pitch_demand_limit or len(g) < 3 or g[1] <= 0.0:
+            return g, thr, thr_next, 0.0
+        lim = max(math.sin(pitch_lim), abs(thr))
+        depth_part = g[2] * ez + (g[3] * xi if len(g) > 3 else 0.0)
+        th_d = thr - depth_part / g[1]
+        if th_d > lim:
+            return (g[0], g[1], 0.0, 0.0), lim, lim, 1.0
+        if th_d < -lim:
+            return (g[0], g[1], 0.0, 0.0), -lim, -lim, -1.0
+        return g, thr, thr_next, 0.0
 
     def _safe(self, reason_fallback: bool = False) -> float:
         self._prev = None
@@ -357,11 +392,12 @@ class SlidingModeController:
         w_b = self._w_b if cfg.observer.feedforward else 0.0
         gov = self.governor
         if not gov.started:
-            gov.start(z, th)
+            gov.start(z, th, q)
             self._xi = 0.0
         qr, thr, zr = gov.q_radps, gov.theta_rad, gov.z_m
         gc = cfg.governor
-        acc_lim = pitch_lim = math.inf
+        acc_lim = math.inf
+        pitch_lim = gc.theta_max_rad
         authority = abs(b1) / t * law.elevator_limit_rad  # |beta| * limit, rad/s^2
         if gc.fin_authority_fraction > 0.0:
             acc_lim = gc.fin_authority_fraction * authority
@@ -369,19 +405,24 @@ class SlidingModeController:
             hold = gc.hold_authority_fraction * authority
             restoring = -a12 / t  # -alpha_th > 0 for a bottom-heavy vehicle
             if restoring > hold:
-                pitch_lim = math.asin(hold / restoring)
+                pitch_lim = min(pitch_lim, math.asin(hold / restoring))
+        if gc.tracking_margin_rad > 0.0:  # the reference stays inside sin(lim) - margin
+            pitch_lim = math.asin(max(0.01, math.sin(pitch_lim) - gc.tracking_margin_rad))
         nxt = gov.advance(target_depth_m, u0, t, w_b, acc_lim, pitch_lim, z - zr)
 
-        # 4. the law
+        # 4. the law, with the pitch the surface may ask for bounded (see _pitch_demand)
         xi = self._xi if use_xi else 0.0
+        g_law, th_ref, th_ref_next, clamp_dir = self._pitch_demand(
+            g, thr, nxt.theta_rad, z - zr, xi, pitch_lim
+        )
         res = sliding_law(
-            g,
+            g_law,
             (a11, a12, b1, d),
             u0,
             t,
             (q, th, z, xi),
-            (qr, thr, zr),
-            (nxt.q_radps, nxt.theta_rad, nxt.z_m),
+            (qr, th_ref, zr),
+            (nxt.q_radps, th_ref_next, nxt.z_m),
             self._switching_gain(t),
             law.boundary_layer_radps,
             t * w_b,
@@ -401,7 +442,9 @@ class SlidingModeController:
                 new_xi = _clamp(xi + t * ez, sc.integral_limit_ms)
                 # d u / d xi = -(K/Delta) * g4 / alpha inside the layer
                 push = -(new_xi - xi) * g[3] / (g[0] * b1)
-                if not (saturated and push * u_raw > 0.0):
+                # nor while the pitch demand is clamped and the integral would push it further
+                wound = clamp_dir != 0.0 and (new_xi - xi) * g[3] * clamp_dir < 0.0
+                if not (saturated and push * u_raw > 0.0) and not wound:
                     self._xi = new_xi
 
         # The snapshot is built on demand (status()): a frozen dataclass per tick costs

@@ -59,12 +59,16 @@ class ReferenceGovernor:
         """New limits live; the reference state is kept."""
         self.cfg = cfg
 
-    def start(self, depth_m: float, pitch_rad: float) -> None:
-        """Seed the reference at the vehicle's state (bumpless start)."""
-        lim = math.sin(self.cfg.theta_max_rad)
+    def start(self, depth_m: float, pitch_rad: float, pitch_rate_radps: float = 0.0) -> None:
+        """Seed the reference at the vehicle's state (bumpless start).
+
+        ``r = [q, theta, z]`` of the vehicle as it is, so that ``e = x - r`` is zero and
+        nothing steps: a pitch beyond the limit is not clamped (:meth:`advance` brings it
+        back inside, never further out), and the pitch rate only to ``pitch_rate_max``.
+        """
         self.z_m = depth_m
-        self.theta_rad = _clamp(pitch_rad, lim)
-        self.q_radps = 0.0
+        self.theta_rad = pitch_rad
+        self.q_radps = _clamp(pitch_rate_radps, self.cfg.pitch_rate_max_radps)
         self.started = True
 
     def current(self) -> Reference:
@@ -110,9 +114,13 @@ class ReferenceGovernor:
         z_next = self.z_m + dt_s * (depth_bias_mps - speed_mps * self.theta_rad)
         theta_next = self.theta_rad + dt_s * self.q_radps
         q_next = _clamp(self.q_radps + dt_s * qdot, c.pitch_rate_max_radps)
-        # theta_r may not leave the pitch limit (q is then cut to stay consistent).
-        if abs(theta_next) > lim:
-            theta_next = _clamp(theta_next, lim)
+        # theta_r may not leave the pitch limit (q is then cut to stay consistent); seeded
+        # outside it (a start mid-manoeuvre), it may only come back.
+        bound = max(lim, abs(self.theta_rad))
+        if abs(theta_next) > bound:
+            theta_next = _clamp(theta_next, bound)
             q_next = 0.0 if q_next * theta_next > 0.0 else q_next
+        elif abs(theta_next) > lim and q_next * theta_next > 0.0:
+            q_next = 0.0
         self.z_m, self.theta_rad, self.q_radps = z_next, theta_next, q_next
         return Reference(q_next, theta_next, z_next)

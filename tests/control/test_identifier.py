@@ -159,12 +159,14 @@ def test_controller_can_restart_its_identifier_alone() -> None:
 
     ctl = make_controller(ControlConfig(), "asmc")
     rng = random.Random(9)
+    # a 0.2 m error: the surface's pitch demand stays inside the limit, so the integral runs
+    # (a 1 m error held with the vehicle level would clamp the demand and freeze it)
     for _ in range(100):
         m = Measurement(5.0, 0.0, rng.gauss(0, 0.05), rng.gauss(0, 0.1), 1.5)
-        ctl.step(m, 6.0, T)
+        ctl.step(m, 5.2, T)
     assert ctl.identifier.updates > 0
     xi = ctl._xi
     ctl.reset_identifier()
-    ctl.step(Measurement(5.0, 0.0, 0.0, 0.0, 1.5), 6.0, T)
+    ctl.step(Measurement(5.0, 0.0, 0.0, 0.0, 1.5), 5.2, T)
     assert ctl.identifier.updates == 0 and ctl.governor.started and ctl._xi != 0.0
     assert abs(ctl._xi - xi) < 0.01
