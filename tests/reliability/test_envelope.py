@@ -138,9 +138,11 @@ events:
         commands_out_of_limits=ool,
         note=f"safe from the start at 35 deg, inside after {t_inside:.2f}s, control "
         f"{back['t_s'] - t_inside:.2f}s later; {entries} envelope episodes, worst pitch "
-        f"afterwards {math.degrees(worst_after):.0f} deg (the law's recovery from 1.2 m "
-        "above its reference overshoots past the 15 deg governor limit; trim does not stop it)",
+        f"afterwards {math.degrees(worst_after):.0f} deg (recovery from 1.2 m above the "
+        "reference: the surface's pitch demand is bounded by the governor limit)",
     )
+    # once control is back, the recovery stays inside the pitch envelope (+2 deg of swing)
+    assert worst_after <= lim + math.radians(2.0), math.degrees(worst_after)
     assert all(r["elevator_cmd_rad"] == 0.0 for r in bad)
     assert all(r["mode"] == "failsafe" for r in rows if abs(r["pitch_rad"]) > lim)
     assert back["t_s"] - t_inside <= 4 * PERIOD_S + 0.05, _summary(rows)
