@@ -36,7 +36,7 @@ from autopilot.control.model import ContinuousParams, paper_from_continuous
 from autopilot.metrics import compute_metrics
 from autopilot.processes import children, console_script, free_udp_port, start
 from autopilot.record import read_columns
-from sitl.scenario import Scenario, load_scenario
+from sitl.scenario import Scenario, disturbance_times_s, load_scenario
 
 CONTROLLERS = ("asmc", "smc", "pid")
 REPO = Path(__file__).resolve().parent.parent
@@ -262,11 +262,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _tick_period_s(flight: Path) -> float:
     t = read_columns(flight)["t_s"]
     return float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
-
-
-def disturbance_times_s(scenario: Scenario) -> tuple[float, ...]:
-    """Times of the scenario's events other than depth targets: the metrics' window ends."""
-    return tuple(sorted({e.time_s for e in scenario.events if e.kind != "depth_target"}))
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+from collections import defaultdict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -23,7 +24,7 @@ import numpy as np
 
 from autopilot.control.model import ContinuousParams, paper_from_continuous
 from autopilot.control.types import Controller, Measurement
-from sitl.scenario import Scenario, scenario_from_mapping
+from sitl.scenario import Scenario, disturbance_times_s, scenario_from_mapping
 from sitl.simulation import Simulation
 from sitl.vehicle_config import PlantConfig, SensorConfig
 
@@ -76,32 +77,7 @@ def run_closed_loop(
     sim = Simulation(plant, sensors, scenario, seed)
     controller.reset()
     target = math.nan
-    cols: dict[str, list[float]] = {
-        k: []
-        for k in (
-            "t_s",
-            "depth_m",
-            "pitch_rad",
-            "pitch_rate_radps",
-            "target_depth_m",
-            "ref_depth_m",
-            "ref_pitch_rad",
-            "elevator_cmd_rad",
-            "elevator_applied_rad",
-            "s",
-            "integral",
-            "saturated",
-            "a1",
-            "a2",
-            "b",
-            "pred_error",
-            "true_depth_m",
-            "true_pitch_rad",
-            "true_a1",
-            "true_a2",
-            "true_b",
-        )
-    }
+    cols: dict[str, list[float]] = defaultdict(list)
     n_ticks = round(scenario.duration_s * tick_hz)
     for _ in range(n_ticks):
         for ev in sim.take_events():
@@ -146,8 +122,8 @@ def run_closed_loop(
             cols[k].append(v)
         sim.command_fin(u)
         sim.advance(dt)
-    times = tuple(sorted({e.time_s for e in scenario.events if e.kind != "depth_target"}))
-    return LoopResult({k: np.asarray(v, dtype=float) for k, v in cols.items()}, times)
+    columns = {k: np.asarray(v, dtype=float) for k, v in cols.items()}
+    return LoopResult(columns, disturbance_times_s(scenario))
 
 
 def paper_scenario(duration_s: float = 50.0, noise: bool = True) -> Scenario:

@@ -222,6 +222,11 @@ def scenario_from_mapping(data: Mapping[str, Any] | None, source: str) -> Scenar
     return dataclasses.replace(scenario, events=tuple(events))
 
 
+def disturbance_times_s(scenario: Scenario) -> tuple[float, ...]:
+    """Times of the events other than depth targets: where the metrics' windows end."""
+    return tuple(sorted({e.time_s for e in scenario.events if e.kind != "depth_target"}))
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Load a scenario YAML file (errors name the file, the key and the bound)."""
     return scenario_from_mapping(read_yaml(path), str(path))

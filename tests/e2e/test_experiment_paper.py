@@ -19,7 +19,7 @@ import pytest
 from autopilot.control.config import ControlConfig
 from autopilot.metrics import compute_metrics
 from autopilot.record import read_columns
-from sitl.scenario import load_scenario
+from sitl.scenario import disturbance_times_s, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "scenarios" / "paper.yaml"
@@ -43,8 +43,7 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
     rec = read_columns(paper_run / "asmc" / "flight.jsonl")
     scenario = load_scenario(PAPER)
-    events = [e.time_s for e in scenario.events if e.kind != "depth_target"]
-    m = compute_metrics(rec, events)
+    m = compute_metrics(rec, disturbance_times_s(scenario))
     speed_mps = scenario.initial.speed_mps
     bound_s = 10.0 / (speed_mps * math.sin(ControlConfig().governor.theta_max_rad))
     assert m.settling_time_s <= 1.35 * bound_s
