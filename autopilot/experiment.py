@@ -185,11 +185,15 @@ def _on_ticks(truth: dict[str, np.ndarray], key: str, t_s: np.ndarray) -> np.nda
     return truth[key][np.clip(idx, 0, len(truth["t_s"]) - 1)]
 
 
-def load_run(paths: RunPaths, tick_period_s: float) -> report.RunData:
-    """Flight record plus ground truth on the tick times, ready for metrics and plots."""
+def load_run(paths: RunPaths) -> report.RunData:
+    """Flight record plus ground truth on the tick times, ready for metrics and plots.
+
+    The "true" [a1, a2, b] are discretized at the tick period the record shows.
+    """
     rec = read_columns(paths.flight)
     truth = read_columns(paths.truth)
     t = rec["t_s"]
+    tick_period_s = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
     true_model = ContinuousParams(
         alpha_q=_on_ticks(truth, "alpha_q", t),  # type: ignore[arg-type]  # vectorized
         alpha_th=_on_ticks(truth, "alpha_th", t),  # type: ignore[arg-type]
@@ -240,7 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"\nerror: {exc}", file=sys.stderr)
             return 1
         try:
-            run = load_run(paths, tick_period_s=_tick_period_s(paths.flight))
+            run = load_run(paths)
         except (OSError, ValueError) as exc:
             print(f"\nerror: {name}: cannot read the run's records: {exc}", file=sys.stderr)
             return 1
@@ -257,11 +261,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     print(f"\nreport: {page}")
     return 0
-
-
-def _tick_period_s(flight: Path) -> float:
-    t = read_columns(flight)["t_s"]
-    return float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
 
 
 if __name__ == "__main__":
