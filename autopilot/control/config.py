@@ -192,6 +192,15 @@ class SurfaceConfig:
         unit="m",
         doc="integrate only while |z - z_r| is below this (no wind-up on gross errors)",
     )
+    integral_max_ref_pitch_rate_radps: float = param(
+        0.03,
+        lo=0.0,
+        hi=10.0,
+        unit="rad/s",
+        doc="integrate only while the reference pitch rate |q_r| is below this: in a steady "
+        "dive or hold, not in a pitch-over or pull-out, whose depth lag is not a trim "
+        "(10 = always)",
+    )
 
 
 @dataclass(frozen=True)
@@ -314,6 +323,15 @@ class GovernorConfig:
         True,
         doc="the depth-rate limit is w_b +- u0 sin(theta_max) (the estimated drift adds to what "
         "the pitch gives) instead of +- u0 sin(theta_max)",
+    )
+    leash_m: float = param(
+        0.2,
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="the reference depth is kept within this distance of the vehicle's: a vehicle "
+        "pushed further away (a displacement, a disturbance) pulls z_r along, and the "
+        "governor plans the way back (0 = off)",
     )
 
 

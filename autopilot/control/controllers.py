@@ -472,6 +472,7 @@ class SlidingModeController:
         if not gov.started:
             gov.start(z, th, q)
             self._xi = 0.0
+        gov.leash(z, target_depth_m)
         now = Reference(gov.q_radps, gov.theta_rad, gov.z_m)
         t = model.dt_s
         gc = self.cfg.governor
@@ -577,16 +578,22 @@ class SlidingModeController:
         u_raw: float,
         saturated: bool,
         clamp_dir: float,
+        ref_pitch_rate_radps: float,
     ) -> None:
         """Depth-error integral, with conditional integration (anti-windup).
 
-        Only within ``integral_zone_m`` of the reference; not while the fin is saturated in
-        the direction the integral would push it (``d u / d xi = -(K/Delta) g4/alpha``
-        inside the layer), nor while the pitch demand is clamped and the integral would
-        push it further.
+        Only within ``integral_zone_m`` of the reference and while the reference pitch
+        rate is below ``integral_max_ref_pitch_rate_radps`` (a steady dive or the hold: the
+        depth lag of a pitch-over or a pull-out is the heave the model leaves out, gone
+        once the pitch is steady, and integrated it came back as an undershoot after the
+        arrival); not while the fin is saturated in the direction the integral would push
+        it (``d u / d xi = -(K/Delta) g4/alpha`` inside the layer), nor while the pitch
+        demand is clamped and the integral would push it further.
         """
         sc = self.cfg.surface
-        if abs(ez) < sc.integral_zone_m:
+        if abs(ez) < sc.integral_zone_m and (
+            abs(ref_pitch_rate_radps) <= sc.integral_max_ref_pitch_rate_radps
+        ):
             new_xi = _clamp(xi + model.dt_s * ez, sc.integral_limit_ms)
             push = -(new_xi - xi) * g[3] / (g[0] * model.b1)
             wound = clamp_dir != 0.0 and (new_xi - xi) * g[3] * clamp_dir < 0.0
@@ -709,7 +716,7 @@ class SlidingModeController:
         u_raw, s, _u_eq, sw = res
         u, saturated = self._limit(u_raw)
         if use_xi:
-            self._integrate(g, model, ez, xi, u_raw, saturated, clamp_dir)
+            self._integrate(g, model, ez, xi, u_raw, saturated, clamp_dir, ref.q_radps)
         self._status = None  # built from the record on demand (status())
         self._record = _StepRecord(
             elevator_cmd_rad=u,

@@ -71,6 +71,25 @@ class ReferenceGovernor:
         self.q_radps = _clamp(pitch_rate_radps, self.cfg.pitch_rate_max_radps)
         self.started = True
 
+    def leash(self, depth_m: float, target_depth_m: float) -> None:
+        """Keep ``z_r`` within ``leash_m`` of the vehicle's depth (``leash_m`` 0: off).
+
+        A vehicle pushed away from its reference (a displacement, a strong disturbance)
+        pulls ``z_r`` along to ``leash_m`` from it, and :meth:`advance` then plans the
+        way back as it plans any depth change: pitch-limited, braking to the target. The
+        law then never sees more than ``leash_m`` of depth error, so the fin does not
+        saturate for seconds and the integral is not wound up by the displacement. Never
+        pulled past the target: a vehicle that overshoots on its way in leaves the
+        reference at the target (the law brings it back).
+        """
+        leash = self.cfg.leash_m
+        if leash <= 0.0 or abs(depth_m - self.z_m) <= leash:
+            return
+        pulled = depth_m - math.copysign(leash, depth_m - self.z_m)
+        if (pulled - target_depth_m) * (self.z_m - target_depth_m) < 0.0:
+            pulled = target_depth_m
+        self.z_m = pulled
+
     def current(self) -> Reference:
         """``r(k)``."""
         return Reference(self.q_radps, self.theta_rad, self.z_m)

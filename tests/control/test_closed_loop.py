@@ -170,6 +170,9 @@ def test_offset_from_buoyancy_and_current_is_removed_by_the_integral() -> None:
 
 def test_paper_fixed_surface_as_printed_does_not_hold_depth() -> None:
     paper = replace_path(CFG, "surface.design", "paper")
+    # the leash would drag the reference along with the drifting vehicle: off, so that
+    # what is shown is the surface alone
+    paper = replace_path(paper, "governor.leash_m", 0.0)
     res, m = run("asmc", cfg=paper)
     err_end = res.columns["true_depth_m"][-1] - 10.0
     print(

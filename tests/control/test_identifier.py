@@ -156,8 +156,11 @@ def test_pitch_rate_regression_is_far_better_conditioned_than_the_papers(tick_hz
 def test_controller_can_restart_its_identifier_alone() -> None:
     from autopilot.control.config import ControlConfig, make_controller
     from autopilot.control.types import Measurement
+    from auv_common.settings import replace_path
 
-    ctl = make_controller(ControlConfig(), "asmc")
+    # integrate whatever the reference pitch rate (the reference is still moving here)
+    cfg = replace_path(ControlConfig(), "surface.integral_max_ref_pitch_rate_radps", 10.0, "test")
+    ctl = make_controller(cfg, "asmc")
     rng = random.Random(9)
     # a 0.2 m error: the surface's pitch demand stays inside the limit, so the integral runs
     # (a 1 m error held with the vehicle level would clamp the demand and freeze it)
