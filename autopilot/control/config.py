@@ -324,6 +324,17 @@ class GovernorConfig:
         doc="the depth-rate limit is w_b +- u0 sin(theta_max) (the estimated drift adds to what "
         "the pitch gives) instead of +- u0 sin(theta_max)",
     )
+    braking_speed_exponent: float = param(
+        0.5,
+        lo=0.0,
+        hi=3.0,
+        unit="1",
+        doc="the braking pitch rate scales with (u0/braking_reference_speed_mps)^n: a slow "
+        "vehicle (less fin authority, more heave lag) starts its pitch-out earlier (0 = off)",
+    )
+    braking_reference_speed_mps: float = param(
+        1.5, lo=0.1, hi=10.0, unit="m/s", doc="speed at which braking_pitch_rate_radps holds"
+    )
     leash_m: float = param(
         0.2,
         lo=0.0,

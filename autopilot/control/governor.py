@@ -133,7 +133,11 @@ class ReferenceGovernor:
             climb_r = math.sin(self.theta_rad) if sine else self.theta_rad
             v_r = abs(depth_bias_mps - speed_mps * climb_r)
             left = max(0.0, abs(err) - v_r * 2.0 / c.pitch_bandwidth_radps)
-            brake = math.sqrt(2.0 * speed_mps * c.braking_pitch_rate_radps * left)
+            # at another speed than the reference one the pitch-out is scaled: slower (and
+            # with more heave lag) on a slow vehicle, whose fin has less authority
+            ratio = speed_mps / c.braking_reference_speed_mps
+            q_b = c.braking_pitch_rate_radps * ratio**c.braking_speed_exponent
+            brake = math.sqrt(2.0 * speed_mps * q_b * left)
             v_des = _clamp(v_des, brake)
         if c.drift_in_rate_limit:  # the pitch limit bounds -u0*theta, the drift comes on top
             v_des = min(max(v_des, depth_bias_mps - v_lim), depth_bias_mps + v_lim)

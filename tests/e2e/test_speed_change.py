@@ -148,12 +148,6 @@ def test_asmc_settles_in_time_without_overshoot_through_speed_changes(vfr_flight
         assert r["overshoot"] <= Spec().overshoot_max_m, _table(res)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="asmc after the 10 m dive that slows to 1.0 m/s: a slow (~8 s) oscillation of "
-    "+-0.08 m is still dying out in the 3 s before the next step (steady RMS 0.057 m > "
-    "0.05 m); steps 2 and 3 meet it. A control-core matter (issue 13), reported, not hidden",
-)
 def test_asmc_steady_rms_in_spec_before_each_next_step(vfr_flight) -> None:
     rows, _, _ = vfr_flight
     res = _judge(rows, _steps(SCENARIO), load_scenario(SCENARIO).duration_s)
