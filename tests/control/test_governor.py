@@ -109,3 +109,38 @@ def test_reset_and_start_are_bumpless() -> None:
     assert (r.z_m, r.theta_rad, r.q_radps) == (4.0, 0.1, 0.0)
     gov.reset()
     assert not gov.started
+
+
+def test_the_leash_pulls_the_reference_to_a_displaced_vehicle_but_never_past_the_target() -> None:
+    gov = ReferenceGovernor(GovernorConfig(leash_m=0.2))
+    gov.start(10.0, 0.0)
+    gov.leash(10.5, 10.0)  # displaced 0.5 m below a reference at the target
+    assert gov.z_m == pytest.approx(10.3)
+    gov.leash(10.35, 10.0)  # within the leash: left alone
+    assert gov.z_m == pytest.approx(10.3)
+    gov = ReferenceGovernor(GovernorConfig(leash_m=0.2))
+    gov.start(9.9, 0.0)  # on its way in, 0.1 m short of the target
+    gov.leash(10.4, 10.0)  # the vehicle has overshot: pulled to the target, not past it
+    assert gov.z_m == pytest.approx(10.0)
+    off = ReferenceGovernor(GovernorConfig(leash_m=0.0))
+    off.start(10.0, 0.0)
+    off.leash(10.5, 10.0)
+    assert off.z_m == 10.0
+
+
+def test_a_slow_vehicle_brakes_earlier_than_a_fast_one_per_unit_of_its_own_rate() -> None:
+    def brake_start(speed: float, exponent: float) -> float:
+        """Distance to the target (m) where the reference starts to slow from its cruise."""
+        cfg = GovernorConfig(braking_speed_exponent=exponent)
+        refs = run(speed, cfg=cfg)
+        cruise = speed * math.sin(cfg.theta_max_rad)
+        for a, b in itertools.pairwise(refs):
+            if a.z_m > 2.0 and (b.z_m - a.z_m) / T < 0.98 * cruise:
+                return 10.0 - a.z_m
+        raise AssertionError("never braked")
+
+    # with the exponent the braking pitch rate at 1.0 m/s is 0.08 sqrt(1/1.5) = 0.065 rad/s:
+    # the pitch-out starts further out than with the fixed 0.08 rad/s; at 1.5 m/s no change
+    assert brake_start(1.0, 0.5) > brake_start(1.0, 0.0) + 0.1
+    assert brake_start(1.5, 0.5) == pytest.approx(brake_start(1.5, 0.0), abs=1e-9)
+    assert brake_start(2.0, 0.5) < brake_start(2.0, 0.0)
