@@ -137,6 +137,33 @@ class IdentifierConfig:
         unit="s",
         doc="back this long: the law uses the identified model again",
     )
+    restart_correlation: float = param(
+        0.0,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="covariance restart: the a-priori error's normalised correlation with a "
+        "regressor (q, theta or the fin) above this for restart_after_s, with the error "
+        "above the noise floor, resets P to restart_p*I, the estimate kept (0 = off)",
+    )
+    restart_window_s: float = param(
+        2.0,
+        lo=0.1,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: window of the error/regressor correlations",
+    )
+    restart_after_s: float = param(
+        1.0,
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: the correlation persists this long (then no new restart "
+        "for memory_s)",
+    )
+    restart_p: float = param(
+        3.0, lo=1e-9, hi=1e3, unit="1", doc="covariance restart: P = restart_p*I"
+    )
 
     def __post_init__(self) -> None:
         if self.reengage_ratio >= self.fallback_ratio:

@@ -17,12 +17,12 @@ the internal state as it was.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
 from autopilot.control.governor import Reference, ReferenceGovernor
-from autopilot.control.identifier import RlsIdentifier
+from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import sliding_law
 from autopilot.control.model import ContinuousParams, DiscreteModel, model_speed, nominal_params
 from autopilot.control.surface import PAPER_G, design_surface_fast
@@ -100,6 +100,14 @@ class _Health:
     good_s: float = 0.0  # how long, in fallback, it has been judged back
     fallback: bool = False
     fallbacks: int = 0  # divergences detected since reset()
+    # covariance restart (see SlidingModeController._judge_restart)
+    s_ep: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA eps*phi_i
+    s_pp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA phi_i^2
+    s_ee: float = 0.0  # EWMA eps^2 on the restart window
+    biased_s: float = 0.0  # how long the error has been correlated with a regressor
+    holdoff_s: float = 0.0  # no new restart before this has run down
+    restarts: int = 0  # covariance restarts since reset()
+    correlation: float = 0.0  # the last max_i |corr(eps, phi_i)|
 
 
 class SlidingModeController:
@@ -295,6 +303,50 @@ class SlidingModeController:
                 h.fallback, h.good_s = False, 0.0
         return h.fallback
 
+    def _judge_restart(
+        self, ident: RlsIdentifier, eps: float, phi: tuple[float, ...], dt_s: float
+    ) -> None:
+        """Covariance restart when the a-priori error is persistently explained by a regressor.
+
+        A converged RLS leaves ``eps`` uncorrelated with its regressors over its memory; an
+        estimate left behind by a plant change does not: its error is a fixed combination of
+        ``q, theta, u`` (``eps = phi^T (p_true - p_hat)``), so it correlates with them while
+        it lasts. Over ``restart_window_s`` (EWMA) the normalised correlation
+        ``r_i = E[eps phi_i] / sqrt(E[eps^2] E[phi_i^2])`` of each of ``q, theta, u``; when
+        ``max |r_i| > restart_correlation`` for ``restart_after_s`` with the mean-square
+        error above twice the dead zone squared, ``P = restart_p*I`` (the estimate kept), so
+        the next seconds of data re-learn the row instead of creeping toward it through the
+        old information. No new restart for ``memory_s`` after one.
+        """
+        ic = self.cfg.identifier
+        h = self._health
+        if ic.restart_correlation <= 0.0 or not math.isfinite(eps):
+            return
+        a = 1.0 - math.exp(-dt_s / ic.restart_window_s)
+        h.s_ee += a * (eps * eps - h.s_ee)
+        r_max = 0.0
+        for i in range(3):
+            f = phi[i]
+            h.s_ep[i] += a * (eps * f - h.s_ep[i])
+            h.s_pp[i] += a * (f * f - h.s_pp[i])
+            den = h.s_ee * h.s_pp[i]
+            if den > 0.0:
+                r = abs(h.s_ep[i]) / math.sqrt(den)
+                r_max = r if r > r_max else r_max
+        h.correlation = r_max
+        if h.holdoff_s > 0.0:
+            h.holdoff_s -= dt_s
+            h.biased_s = 0.0
+            return
+        floor = 2.0 * ic.dead_zone_radps * ic.dead_zone_radps
+        biased = r_max > ic.restart_correlation and h.s_ee > floor
+        h.biased_s = h.biased_s + dt_s if biased else 0.0
+        if h.biased_s >= ic.restart_after_s:
+            ident.restart_covariance(ic.restart_p)
+            h.restarts += 1
+            h.biased_s = 0.0
+            h.holdoff_s = ic.memory_s
+
     # -- stages of a tick ----------------------------------------------------------------------
     def _period(self, dt_s: float) -> _PeriodGains:
         """The period's constants (cached; see :class:`_PeriodGains`)."""
@@ -303,8 +355,7 @@ class SlidingModeController:
             return pg
         cfg = self.cfg
         oc = self.observer_cfg
-        tau = cfg.identifier.fin_tau_s
-        decay = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
+        decay, share = fin_lag_weights(dt_s, cfg.identifier.fin_tau_s)
         wd_t = oc.pitch_rate_bias_bandwidth_radps * dt_s
         wb = oc.bias_bandwidth_radps
         gc = cfg.governor
@@ -315,7 +366,7 @@ class SlidingModeController:
             dt_s=dt_s,
             switching_gain=self._switching_gain(dt_s),
             fin_decay=decay,
-            fin_share=tau / dt_s * (1.0 - decay) if tau > 0.0 else 0.0,
+            fin_share=share,
             alpha_lim=cfg.identifier.alpha_abs_max_per_s2 * dt_s,
             lq=1.0 - math.exp(-oc.pitch_rate_bandwidth_radps * dt_s),
             wd2=wd_t * wd_t,
@@ -344,10 +395,8 @@ class SlidingModeController:
         if self.cfg.identifier.fin_tau_s <= 0.0:
             return u_cmd
         f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
-        decay = pg.fin_decay
-        share = pg.fin_share
-        self._fin_hat = decay * f + (1.0 - decay) * u_cmd
-        return share * f + (1.0 - share) * u_cmd
+        self._fin_hat, mean = fin_mean_step(f, u_cmd, pg.fin_decay, pg.fin_share)
+        return mean
 
     def _identify(
         self, nom: DiscreteModel, q: float, th: float, u_fin: float, pg: _PeriodGains
@@ -382,6 +431,7 @@ class SlidingModeController:
                 phi = (prev[0], prev[1], u_fin)
             updated = ident.update(phi, q)
             pred_error = ident.pred_error
+            self._judge_restart(ident, pred_error, phi, t)
             e_nom = q - (nom.a11 * prev[0] + nom.a12 * prev[1] + nom.b1 * u_fin)
             healthy = not self._judge_health(pred_error, e_nom, t)
         self._prev = (q, th)  # the identifier's next regressor: raw samples

@@ -28,6 +28,30 @@ import math
 from dataclasses import dataclass
 
 
+def fin_lag_weights(dt_s: float, tau_s: float) -> tuple[float, float]:
+    """``(decay, share)`` of the servo's first-order lag over one period ``dt_s``.
+
+    ``decay = exp(-T/tau)``; ``share = (tau/T)(1 - decay)`` is the weight of the angle the
+    fin started the period at in the period's mean angle (0, 0 for ``tau = 0``).
+    """
+    if tau_s <= 0.0:
+        return 0.0, 0.0
+    decay = math.exp(-dt_s / tau_s)
+    return decay, tau_s / dt_s * (1.0 - decay)
+
+
+def fin_mean_step(f: float, u_cmd: float, decay: float, share: float) -> tuple[float, float]:
+    """One period of the lagged fin: ``(fin angle at the period's end, mean over it)``.
+
+    ``f`` the angle at the period's start (NaN: unknown, taken as ``u_cmd``), ``u_cmd``
+    the command held over the period. The regressor ``u`` of the identifier (and what the
+    offline lab's batch fit rebuilds from a flight record's ``elevator_applied_rad``).
+    """
+    if f != f:
+        f = u_cmd
+    return decay * f + (1.0 - decay) * u_cmd, share * f + (1.0 - share) * u_cmd
+
+
 @dataclass(frozen=True)
 class IdentifierStatus:
     """Snapshot of the identifier after the last update."""
@@ -90,6 +114,14 @@ class RlsIdentifier:
         self.b_min = b_min
         self._clamp_trace()
         self._clamp_b()
+
+    def restart_covariance(self, p_restart: float) -> None:
+        """``P = p_restart*I`` with the estimate kept (a covariance reset: the next samples
+        move the estimate as if it were fresh, so a plant that changed is re-learnt in
+        seconds instead of being crept toward through the old information)."""
+        n = self.n
+        self.cov = [[p_restart if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self._clamp_trace()
 
     def set_estimate(self, estimate: tuple[float, ...]) -> None:
         """Overwrite the estimate (e.g. a new prior on a speed change); P is kept."""
