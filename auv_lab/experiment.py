@@ -296,6 +296,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "**Spec** (docs/campaigns.md; events where this scenario puts them): "
         + (describe_spec(spec, judged) if judged else "not judged: the scenario has no step."),
     ]
+    estimating = [r for r in runs if report.estimates(r)]
+    if estimating:
+        notes.append(report.estimation_text(estimating))
     page = report.write_markdown(
         out_dir, f"Scenario {args.scenario.stem}: {', '.join(controllers)}", table, plots, notes
     )

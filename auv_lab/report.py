@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from auv_lab import estimation
 from auv_lab.spec import CRITERIA, PlantSpec
 from sitl.scenario import Scenario
 
@@ -132,35 +133,105 @@ def plot_elevator(runs: Sequence[RunData], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def _segment_bounds(run: RunData) -> list[float]:
+    """Where the run's model may change: its disturbance events after the start."""
+    return [t for t in run.event_times_s if t > 0.0]
+
+
+def estimation_convergence(run: RunData) -> list[estimation.Convergence]:
+    """The identifier's estimate against the effective parameters (batch fit per segment)
+    and the 3-state truth (:func:`auv_lab.estimation.convergence`)."""
+    return estimation.convergence(run.record, run.true_params, _segment_bounds(run))
+
+
+def _time_words(t: float) -> str:
+    return "never (not within 5 % at the segment's end)" if math.isinf(t) else f"{t:.2f} s"
+
+
 def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
-    """Fig. 5: estimated minus true [a1, a2, b] (only controllers that estimate)."""
-    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.0), dpi=110, sharex=True)
-    # theta(k+1) = -a1 theta(k) - a2 theta(k-1) + b delta(k): a1, a2 are pure numbers, b is
-    # rad of pitch per rad of stern plane
-    names = (("a1", "a1 error (1)"), ("a2", "a2 error (1)"), ("b", "b error (rad/rad)"))
-    fig.suptitle("Parameter estimation error, estimated - true (paper Fig. 5)")
-    for i, (ax, (name, label)) in enumerate(zip(axes, names, strict=True)):
+    """Fig. 5: the estimate's error against the effective parameters and the 3-state truth.
+
+    Per parameter of the paper's ``[a1, a2, b]`` (``a1, a2`` pure numbers, ``b`` rad of
+    pitch per rad of stern plane over two ticks): estimate minus the segment's effective
+    value (solid, the batch fit of the identifier's own regression to the segment's data)
+    and estimate minus the 3-state truth (thin dotted); the shaded band is +-5 % of the
+    effective value; the legend gives the convergence time into it per segment.
+    """
+    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.6), dpi=110, sharex=True)
+    labels = ("a1 error (1)", "a2 error (1)", "b error (rad/rad)")
+    fig.suptitle(
+        "Parameter estimation error (paper Fig. 5): vs effective (solid), vs 3-state truth "
+        "(dotted)",
+        fontsize=9,
+    )
+    for run in runs:
+        conv = estimation_convergence(run)
+        t = np.asarray(run.record["t_s"], dtype=float)
+        c = controller_color(run.controller)
+        for j, (ax, name) in enumerate(zip(axes, estimation.PARAMS, strict=True)):
+            est = np.asarray(run.record[name], dtype=float)
+            eff = np.full_like(est, np.nan)
+            times = []
+            for cv in conv:
+                seg = cv.segment
+                sel = (t >= seg.start_s) & (t <= seg.end_s)
+                eff[sel] = seg.paper[j]
+                band = estimation.TOLERANCE * abs(seg.paper[j])
+                ax.fill_between([seg.start_s, seg.end_s], -band, band, color=c, alpha=0.12, lw=0.0)
+                ct = cv.to_effective_s[name]
+                times.append("never" if math.isinf(ct) else f"{ct:.1f} s")
+            ax.plot(
+                t,
+                est - eff,
+                _ls(run.controller),
+                color=c,
+                lw=0.9,
+                label=f"{run.controller} vs effective; into 5 %: {', '.join(times)}",
+            )
+            ax.plot(
+                t,
+                est - run.true_params[:, j],
+                ":",
+                color=c,
+                lw=0.8,
+                label=f"{run.controller} vs 3-state truth",
+            )
+    for ax, label in zip(axes, labels, strict=True):
         ax.grid(True, alpha=0.3)
         ax.set_ylabel(label, fontsize=8)
-        for run in runs:
-            est = np.asarray(run.record[name], dtype=float)
-            if not np.isfinite(est).any():
-                continue
-            ax.plot(
-                run.record["t_s"],
-                est - run.true_params[:, i],
-                _ls(run.controller),
-                color=controller_color(run.controller),
-                lw=0.9,
-                label=run.controller,
-            )
         ax.axhline(0.0, color="k", lw=0.6)
         _mark_events(ax, runs)
+        ax.legend(loc="best", fontsize=6)
     axes[-1].set_xlabel("time (s)")
-    handles, labels = axes[0].get_legend_handles_labels()
-    if handles:
-        axes[0].legend(handles, labels, loc="best", fontsize=8)
     return save_figure(fig, path)
+
+
+def estimation_text(runs: Sequence[RunData]) -> str:
+    """The report's words on Fig. 5: per estimating run and segment, the effective
+    parameters, the convergence times into 5 % of them (and of the truth), the errors at
+    the segment's end and how well the batch fit pins ``b`` (its standard error)."""
+    parts = []
+    for run in runs:
+        for cv in estimation_convergence(run):
+            seg = cv.segment
+            a1, a2, b = seg.paper
+            conv = "; ".join(
+                f"{n} {_time_words(cv.to_effective_s[n])} (truth: {_time_words(cv.to_truth_s[n])})"
+                for n in estimation.PARAMS
+            )
+            ends = ", ".join(
+                f"{n} {100 * cv.final_error_effective[n]:+.1f} % / "
+                f"{100 * cv.final_error_truth[n]:+.1f} %"
+                for n in estimation.PARAMS
+            )
+            parts.append(
+                f"{run.controller}, {seg.start_s:g}-{seg.end_s:g} s: effective "
+                f"[a1, a2, b] = [{a1:.4f}, {a2:.4f}, {b:.5f}] (b +- {seg.b_std:.5f}, one "
+                f"standard error of the fit; residual {seg.residual_rms_radps:.4f} rad/s); "
+                f"into 5 % of effective after {conv}; at the segment's end the error "
+                f"vs effective / vs truth: {ends}."
+            )
+    return "**Estimates** (Fig. 5, after the segment's start): " + " ".join(parts)
 
 
 def plot_sliding(runs: Sequence[RunData], path: Path) -> Path:
@@ -254,9 +325,15 @@ def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[tuple[Path, str]
         plots.append(
             (
                 plot_estimation_error(estimating, out_dir / "estimation_error.png"),
-                "Online estimate minus the true 3-state model's [a1, a2, b] (discretised at "
-                "the tick), for the controllers that estimate; the true plant's heave coupling "
-                f"keeps the estimates on effective values, not on zero; {events}.",
+                "Online estimate of [a1, a2, b] minus the effective parameters (solid: the "
+                "batch least-squares fit of the identifier's regression to each segment's "
+                "data, start to the first event, the event to the end) and minus the "
+                "3-state truth (dotted, discretised at the tick), for the controllers that "
+                "estimate; shaded: +-5 % of the effective value; the legend gives the "
+                "time after each segment's start from which the error stays inside it "
+                "('never': outside at the segment's end). a1, a2 are pure numbers, b rad "
+                "of pitch per rad of stern plane; the heave coupling and the fin lag keep "
+                f"the truth off what the regression can reach; {events}.",
             )
         )
     plots.append(

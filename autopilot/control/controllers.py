@@ -108,6 +108,8 @@ class _Health:
     holdoff_s: float = 0.0  # no new restart before this has run down
     restarts: int = 0  # covariance restarts since reset()
     correlation: float = 0.0  # the last max_i |corr(eps, phi_i)|
+    bound_out: bool = False  # the |alpha| guard holds the nominal model
+    bound_in_s: float = 0.0  # how long the estimate has been back inside 0.9 of the bound
 
 
 class SlidingModeController:
@@ -440,7 +442,20 @@ class SlidingModeController:
         p = ident.p
         a11, a12, b1 = p[0], p[1], p[2]
         d = p[3] if ident.n == 4 else 0.0
-        lim_a = pg.alpha_lim
+        if self._beyond_bound(a11, a12, b1, d, pg.alpha_lim, t):
+            return nom, 0.0, pred_error, updated, True
+        return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
+
+    def _beyond_bound(
+        self, a11: float, a12: float, b1: float, d: float, lim_a: float, dt_s: float
+    ) -> bool:
+        """The ``|alpha| <= alpha_abs_max`` guard, with hysteresis: True = use nominal.
+
+        Out as soon as an estimate leaves the bound (or the bias is not finite); back only
+        once every estimate has stayed within 0.9 of it for ``reengage_after_s``, so an
+        estimate hovering at the bound does not switch the law's model tick by tick.
+        """
+        h = self._health
         if not (
             abs(a11 - 1.0) <= lim_a
             and abs(a12) <= lim_a
@@ -448,8 +463,14 @@ class SlidingModeController:
             and math.isfinite(d)
             and abs(d) <= lim_a
         ):
-            return nom, 0.0, pred_error, updated, True
-        return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
+            h.bound_out, h.bound_in_s = True, 0.0
+        elif h.bound_out:
+            lim = 0.9 * lim_a
+            inside = abs(a11 - 1.0) <= lim and abs(a12) <= lim and abs(b1) <= lim
+            h.bound_in_s = h.bound_in_s + dt_s if inside and abs(d) <= lim else 0.0
+            if h.bound_in_s >= self.cfg.identifier.reengage_after_s:
+                h.bound_out = False
+        return h.bound_out
 
     def _observe_pitch(
         self, q_m: float, th_m: float, model: DiscreteModel, u_fin: float, pg: _PeriodGains

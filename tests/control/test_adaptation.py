@@ -142,3 +142,57 @@ def test_smc_keeps_its_own_observer_setting() -> None:
     assert not np.array_equal(runs["default"], runs["smc observer tuned"])
     assert CFG.smc_observer.pitch_rate_bandwidth_radps != CFG.observer.pitch_rate_bandwidth_radps
     assert np.isfinite(runs["default"]).all()
+
+
+def fin_x4(cfg: ControlConfig) -> tuple[list[tuple[float, bool]], list[float]]:
+    """The reliability case in-process: fin effectiveness x4 at 6 s (coefficients scaled,
+    added mass not) against an estimate bound of 2.2 /s^2, depth steps for excitation.
+    Returns the fallback transitions and the times of the covariance restarts."""
+    events = [
+        {"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0},
+        {"time_s": 6.0, "kind": "scale_coefficients", "factor": 4.0, "added_mass": False},
+        {"time_s": 6.0, "kind": "depth_target", "depth_m": 7.0},
+        {"time_s": 16.0, "kind": "depth_target", "depth_m": 5.0},
+    ]
+    sc = scenario_from_mapping(
+        {
+            "name": "fin4",
+            "duration_s": 40.0,
+            "noise": True,
+            "initial": {"depth_m": 5.0, "pitch_rad": 0.0, "speed_mps": 1.5},
+            "events": events,
+        },
+        "<test>",
+    )
+    ctl = make_controller(replace_path(cfg, "identifier.alpha_abs_max_per_s2", 2.2), "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    log: list[tuple[float, bool]] = []
+    restarts: list[float] = []
+    seen = [0]
+
+    def hook(t: float, c) -> None:
+        log.append((t - T, c.status().fallback))  # the status of the tick before t
+        if c._health.restarts != seen[0]:
+            seen[0] = c._health.restarts
+            restarts.append(t - T)
+
+    run_closed_loop(ctl, VEHICLE.plant, VEHICLE.sensors, sc, 1, 20.0, hook)
+    return transitions(log), restarts
+
+
+def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None:
+    """The 3-parameter regression's effective fin over the 5 s after the change is still
+    within the 2.2 /s^2 bound (batch fit 6.5-12 s: alpha_q -2.0, beta -1.6 /s^2), so no
+    estimate of it can leave the bound within 5 s (docs/control.md section 10); the
+    restart removes the old information's drag: fallback 10.1 s after the change instead
+    of 27.2 s (in-process, seed 1), the restart itself 2.0-2.5 s after the change."""
+    on = replace_path(CFG, "identifier.restart_correlation", 0.5)
+    changes, restarts = fin_x4(on)
+    print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")
+    assert changes and changes[0][1] is True
+    assert changes[0][0] - 6.0 <= 12.0
+    assert restarts and 6.0 < restarts[0] <= 9.0
+    changes_off, restarts_off = fin_x4(CFG)
+    print(f"restart off: fallback transitions {changes_off}")
+    assert not restarts_off  # off by default
+    assert changes_off and changes_off[0][0] - 6.0 >= 20.0

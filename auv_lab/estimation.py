@@ -1,0 +1,179 @@
+"""What the online identifier's estimates mean (issue 13, item 4), offline.
+
+The identifier (``autopilot.control.identifier``) regresses the pitch-rate row
+``q(k+1) = A11 q(k) + A12 theta(k) + B1 u_eff(k)`` on closed-loop data from a plant with
+heave, the Munk moment and a fin lag. Its estimate therefore cannot converge to the
+3-state "truth" (``alpha_q, alpha_th, beta`` of the plant with the heave left out): the
+best that regression can do on the data is the *effective parameters*, the batch
+least-squares fit of the same regression to the same samples. Here:
+
+* :func:`effective_parameters`: that batch fit per segment of a run (the start to the
+  first model-changing event, the event to the end), from a flight record's columns
+  (``t_s``, ``pitch_rate_radps``, ``pitch_rad``, ``elevator_applied_rad``; the lagged fin
+  mean rebuilt exactly as the controller does, :func:`autopilot.control.identifier.fin_mean_step`),
+  reported as the paper's ``[a1, a2, b]``;
+* :func:`convergence_time`: the first time after a segment's start from which the
+  estimate stays within a relative tolerance (5 %) of a reference to the segment's end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from itertools import pairwise
+
+import numpy as np
+
+from autopilot.control.config import IdentifierConfig
+from autopilot.control.identifier import fin_lag_weights, fin_mean_step
+from autopilot.control.model import paper_from_row
+
+PARAMS = ("a1", "a2", "b")
+TOLERANCE = 0.05  # the issue's "within 5 %"
+
+
+@dataclass(frozen=True)
+class Segment:
+    """The batch fit over ``[start_s, end_s)``: paper ``[a1, a2, b]`` and its quality."""
+
+    start_s: float
+    end_s: float
+    paper: tuple[float, float, float]  # effective [a1, a2, b]
+    row: tuple[float, float, float]  # effective [A11, A12, B1]
+    residual_rms_radps: float  # one-step prediction error of the fit
+    samples: int
+    b_std: float  # standard error of b from the fit (same units as b)
+
+
+def tick_period_s(t_s: np.ndarray) -> float:
+    """The record's tick period (median spacing)."""
+    return float(np.median(np.diff(t_s))) if len(t_s) > 1 else math.nan
+
+
+def lagged_fin(u_applied: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
+    """The mean fin angle over each period the identifier regresses on (``u_eff``)."""
+    decay, share = fin_lag_weights(dt_s, tau_s)
+    out = np.empty(len(u_applied))
+    f = math.nan
+    for i, u in enumerate(u_applied):
+        u = float(u)
+        if tau_s <= 0.0 or not math.isfinite(u):
+            out[i] = u
+            f = math.nan
+            continue
+        f, out[i] = fin_mean_step(f, u, decay, share)
+    return out
+
+
+def effective_parameters(
+    record: Mapping[str, np.ndarray],
+    boundaries_s: Sequence[float],
+    fin_tau_s: float | None = None,
+) -> list[Segment]:
+    """Batch least squares of the identifier's regression per segment of ``record``.
+
+    ``boundaries_s``: the times that split the run (e.g. the 25 s coefficient change);
+    segments are ``[t0, b1), [b1, b2), ..., [bn, end]``. Pairs ``(k, k+1)`` with a
+    non-finite sample (a dropout, a failsafe tick) are left out, as the identifier leaves
+    them out. ``fin_tau_s`` defaults to the identifier's declared default.
+    """
+    tau = IdentifierConfig().fin_tau_s if fin_tau_s is None else fin_tau_s
+    t = np.asarray(record["t_s"], dtype=float)
+    q = np.asarray(record["pitch_rate_radps"], dtype=float)
+    th = np.asarray(record["pitch_rad"], dtype=float)
+    dt = tick_period_s(t)
+    u = lagged_fin(np.asarray(record["elevator_applied_rad"], dtype=float), dt, tau)
+    edges = [float(t[0]), *sorted(b for b in boundaries_s if t[0] < b < t[-1]), math.inf]
+    x_all = np.column_stack([q[:-1], th[:-1], u[1:]])
+    y_all = q[1:]
+    ok = np.isfinite(x_all).all(axis=1) & np.isfinite(y_all)
+    out = []
+    for lo, hi in pairwise(edges):
+        sel = ok & (t[:-1] >= lo) & (t[1:] < hi)
+        x, y = x_all[sel], y_all[sel]
+        if len(y) < 10:
+            raise ValueError(f"segment {lo:g}-{hi:g} s has {len(y)} samples: too few to fit")
+        row, *_ = np.linalg.lstsq(x, y, rcond=None)
+        res = y - x @ row
+        sigma2 = float(res @ res) / max(1, len(y) - 3)
+        cov = sigma2 * np.linalg.inv(x.T @ x)
+        a1, a2, b = paper_from_row(tuple(row), dt)
+        out.append(
+            Segment(
+                start_s=lo,
+                end_s=float(t[-1]) if math.isinf(hi) else hi,
+                paper=(a1, a2, b),
+                row=(float(row[0]), float(row[1]), float(row[2])),
+                residual_rms_radps=math.sqrt(float(np.mean(res**2))),
+                samples=len(y),
+                b_std=dt * math.sqrt(float(cov[2, 2])),  # b = T*B1
+            )
+        )
+    return out
+
+
+def relative_error(est: np.ndarray, ref: np.ndarray | float) -> np.ndarray:
+    """``(est - ref)/|ref|``."""
+    return (np.asarray(est, dtype=float) - ref) / np.abs(ref)
+
+
+def convergence_time(
+    t_s: np.ndarray,
+    est: np.ndarray,
+    ref: np.ndarray | float,
+    start_s: float,
+    end_s: float,
+    tol: float = TOLERANCE,
+) -> float:
+    """Seconds after ``start_s`` from which ``|est - ref| <= tol |ref|`` holds to ``end_s``.
+
+    ``inf`` when it is outside the tolerance at the segment's last sample (never converged).
+    """
+    t = np.asarray(t_s, dtype=float)
+    sel = (t >= start_s) & (t < end_s)
+    err = np.abs(relative_error(np.asarray(est)[sel], ref if np.isscalar(ref) else ref[sel]))
+    ts = t[sel]
+    bad = np.nonzero(~(err <= tol))[0]
+    if not len(bad):
+        return 0.0
+    if bad[-1] == len(ts) - 1:
+        return math.inf
+    return float(ts[bad[-1] + 1] - start_s)
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Per segment: the effective fit and each parameter's convergence time (s)."""
+
+    segment: Segment
+    to_effective_s: dict[str, float]
+    to_truth_s: dict[str, float]
+    final_error_effective: dict[str, float]  # relative, at the segment's last sample
+    final_error_truth: dict[str, float]
+
+
+def convergence(
+    record: Mapping[str, np.ndarray],
+    true_params: np.ndarray,
+    boundaries_s: Sequence[float],
+    fin_tau_s: float | None = None,
+) -> list[Convergence]:
+    """The identifier's ``[a1, a2, b]`` (record columns) against the segment's effective
+    parameters and against the 3-state truth (``true_params``, shape (n, 3))."""
+    t = np.asarray(record["t_s"], dtype=float)
+    out = []
+    for seg in effective_parameters(record, boundaries_s, fin_tau_s):
+        sel = np.nonzero((t >= seg.start_s) & (t < seg.end_s + 1e-9))[0]
+        last = sel[-1]
+        to_eff, to_true, fe, ft = {}, {}, {}, {}
+        for j, name in enumerate(PARAMS):
+            est = np.asarray(record[name], dtype=float)
+            to_eff[name] = convergence_time(t, est, seg.paper[j], seg.start_s, seg.end_s + 1e-9)
+            to_true[name] = convergence_time(
+                t, est, true_params[:, j], seg.start_s, seg.end_s + 1e-9
+            )
+            fe[name] = float(relative_error(est[last], seg.paper[j]))
+            ft[name] = float(relative_error(est[last], true_params[last, j]))
+        out.append(Convergence(seg, to_eff, to_true, fe, ft))
+    return out
