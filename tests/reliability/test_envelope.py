@@ -173,7 +173,13 @@ events:
 """
     cfg = {
         "target_depth_m": 5.0,
-        "control": {"controller": "asmc", "identifier": {"alpha_abs_max_per_s2": 2.2}},
+        "control": {
+            "controller": "asmc",
+            # the covariance restart (docs/control.md section 10): fallback ~10 s after the
+            # change instead of ~27 s; the 3-parameter regression cannot see the change
+            # beyond the bound within 5 s (its effective fin stays under 2.2 /s^2 that long)
+            "identifier": {"alpha_abs_max_per_s2": 2.2, "restart_correlation": 0.5},
+        },
     }
     rows, truth, _, _, texts = rig.fly(body, 40.0, cfg, "diverge", tap=True)
     before = [r for r in rows if 2.0 < r["t_s"] < 6.0]
@@ -196,6 +202,9 @@ events:
         f"change ({len(fb)} ticks on nominal), depth then within {held:.3f} m",
     )
     assert said, texts
+    assert t_fb <= 12.0, row_summary(rows)
+    changes = [(r["t_s"], r["identifier_change"]) for r in rows if r["identifier_change"]]
+    assert changes and changes[0][1] == "fallback"  # the time of the change, in the record
     assert all(r["mode"] == "control" for r in rows if r["t_s"] > 2.0), row_summary(rows)
     assert held < 0.1 and ool == 0
     assert mavlink  # STATUSTEXT decoded with this dialect
