@@ -4,7 +4,9 @@ Markdown page: the scenario in words, the metrics beside the fair spec with each
 criterion's pass/fail, and every plot with its caption.
 
 Plots are drawn from flight records (what the service saw and did) and the SITL's
-ground truth (what the vehicle really did), never from anything recomputed here.
+ground truth (what the vehicle really did); the one thing computed here is Fig. 5's
+reference, the effective parameters: a batch fit of the identifier's regression to the
+record's own columns (:mod:`auv_lab.estimation`).
 Each controller has its own colour *and* line style (asmc solid blue, smc dashed
 orange, pid dash-dot green), so the two sliding-mode controllers, which fly almost
 alike, stay apart in print and for colour-blind readers; the scenario's disturbance
