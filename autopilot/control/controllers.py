@@ -318,7 +318,8 @@ class SlidingModeController:
         ``max |r_i| > restart_correlation`` for ``restart_after_s`` with the mean-square
         error above twice the dead zone squared, ``P = restart_p*I`` (the estimate kept), so
         the next seconds of data re-learn the row instead of creeping toward it through the
-        old information. No new restart for ``memory_s`` after one.
+        old information. No new restart for ``memory_s`` after one, nor in a new
+        identifier's first ``memory_s`` (it is learning from its prior at ``P = p0``).
         """
         ic = self.cfg.identifier
         h = self._health
@@ -417,6 +418,8 @@ class SlidingModeController:
         ident = self.identifier
         if ident is None:
             ident = self.identifier = self._new_identifier(nom)
+            # a fresh identifier learns from its prior at P = p0: no restart for memory_s
+            self._health.holdoff_s = self.cfg.identifier.memory_s
         elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
             self._rescale_identifier(ident, t)
         u0 = self._nom_key[0] if self._nom_key is not None else NAN

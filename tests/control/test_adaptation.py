@@ -192,6 +192,18 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     assert changes and changes[0][1] is True
     assert changes[0][0] - 6.0 <= 12.0
     assert restarts and 6.0 < restarts[0] <= 9.0
+    ctl = make_controller(on, "asmc")
+    restarted: list[int] = []
+    run_closed_loop(
+        ctl,
+        VEHICLE.plant,
+        VEHICLE.sensors,
+        paper_scenario(),
+        1,
+        20.0,
+        lambda t, c: restarted.append(c._health.restarts),
+    )
+    assert max(restarted) == 0  # quiet on the paper scenario (the start is armed only later)
     changes_off, restarts_off = fin_x4(CFG)
     print(f"restart off: fallback transitions {changes_off}")
     assert not restarts_off  # off by default
