@@ -99,6 +99,14 @@ class IdentifierConfig:
     estimate_bias: bool = param(
         False, doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)"
     )
+    heave_regressor: bool = param(
+        False,
+        doc="also regress on a heave estimate (the depth observer's vertical velocity "
+        "w_b + 2 w nu, low-passed at heave_bandwidth_radps); the law adds its term to d",
+    )
+    heave_bandwidth_radps: float = param(
+        1.0, lo=0.01, hi=100.0, unit="rad/s", doc="low-pass of the heave regressor"
+    )
     health_window_s: float = param(
         1.0,
         lo=0.0,

@@ -151,6 +151,9 @@ class SlidingModeController:
         self._xi = 0.0
         self._z_hat = NAN
         self._w_b = 0.0
+        self._w_obs = 0.0  # the depth observer's vertical velocity w_b + 2 w nu (m/s)
+        self._w_heave = 0.0  # its low-pass: the identifier's heave regressor (m/s)
+        self._c_heave = 0.0  # the model's heave coefficient in use (rad/s per m/s, per tick)
         self._obs_theta: float | None = None
         self._q_hat = NAN
         self._th_hat = NAN
@@ -184,7 +187,7 @@ class SlidingModeController:
             self._xi = 0.0
         ident = self.identifier
         if ident is not None:
-            if (ident.n == 4) != cfg.identifier.estimate_bias:
+            if ident.n != self._id_size(cfg):
                 self.identifier = None  # regression changed shape: restart it from the prior
             else:
                 self._tune_identifier(ident, self._id_dt_s)
@@ -227,10 +230,16 @@ class SlidingModeController:
             b_min=dt_s * ic.beta_min_radps2,
         )
 
+    @staticmethod
+    def _id_size(cfg: ControlConfig) -> int:
+        """Parameters of the regression: ``[A11, A12, B1 (, c_w) (, d)]``."""
+        ic = cfg.identifier
+        return 3 + int(ic.heave_regressor) + int(ic.estimate_bias)
+
     def _new_identifier(self, nominal: DiscreteModel) -> RlsIdentifier:
         ic = self.cfg.identifier
         dt_s = nominal.dt_s
-        prior: tuple[float, ...] = nominal.row + ((0.0,) if ic.estimate_bias else ())
+        prior: tuple[float, ...] = nominal.row + (0.0,) * (self._id_size(self.cfg) - 3)
         self._id_dt_s = dt_s
         self._id_speed_mps = self._nom_key[0] if self._nom_key is not None else NAN
         return RlsIdentifier(
@@ -429,24 +438,29 @@ class SlidingModeController:
         updated = False
         prev = self._prev
         healthy = True
+        ic = self.cfg.identifier
         if prev is not None:
-            if ident.n == 4:
-                phi: tuple[float, ...] = (prev[0], prev[1], u_fin, 1.0)
-            else:
-                phi = (prev[0], prev[1], u_fin)
+            phi: tuple[float, ...] = (prev[0], prev[1], u_fin)
+            if ic.heave_regressor:
+                phi += (self._w_heave,)  # the previous tick's heave, paired with prev
+            if ic.estimate_bias:
+                phi += (1.0,)
             updated = ident.update(phi, q)
             pred_error = ident.pred_error
             self._judge_restart(ident, pred_error, phi, t)
             e_nom = q - (nom.a11 * prev[0] + nom.a12 * prev[1] + nom.b1 * u_fin)
             healthy = not self._judge_health(pred_error, e_nom, t)
         self._prev = (q, th)  # the identifier's next regressor: raw samples
+        self._c_heave = 0.0
         if not healthy:
             return nom, 0.0, pred_error, updated, True
         p = ident.p
         a11, a12, b1 = p[0], p[1], p[2]
-        d = p[3] if ident.n == 4 else 0.0
+        d = p[-1] if ic.estimate_bias else 0.0
         if self._beyond_bound(a11, a12, b1, d, pg.alpha_lim, t):
             return nom, 0.0, pred_error, updated, True
+        if ic.heave_regressor:
+            self._c_heave = p[3]
         return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
 
     def _beyond_bound(
@@ -522,8 +536,26 @@ class SlidingModeController:
             self._z_hat = z_meas
             return z_meas
         self._z_hat = z_pred + pg.lz * nu
+        self._w_obs = self._w_b + pg.lz / pg.dt_s * nu
         self._w_b = _clamp(self._w_b + pg.lwb * nu, oc.bias_limit_mps)
         return self._z_hat
+
+    def _heave(self, dt_s: float) -> float:
+        """The heave regressor's update (``identifier.heave_regressor``); returns the law's
+        pitch-rate term ``c_w w_h`` for this tick (0 with the option off or on nominal).
+
+        ``w`` is not measured: the depth observer's vertical velocity ``w_b + 2 w nu`` (the
+        drift estimate plus the part of the depth change the kinematics ``-u0 sin(theta)``
+        do not explain), low-passed at ``heave_bandwidth_radps`` against the pressure
+        noise. It carries the current too (``w_b``), which the coefficient then also
+        absorbs as a constant moment.
+        """
+        ic = self.cfg.identifier
+        if not ic.heave_regressor:
+            return 0.0
+        a = 1.0 - math.exp(-ic.heave_bandwidth_radps * dt_s)
+        self._w_heave += a * (self._w_obs - self._w_heave)
+        return self._c_heave * self._w_heave
 
     def _reference(
         self,
@@ -755,6 +787,8 @@ class SlidingModeController:
         q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, model, u_fin, pg)
         g = self._surface(u0, dt_s)
         z = self._observe(meas.depth_m, u0, pg)
+        if cfg.identifier.heave_regressor:
+            d += self._heave(dt_s)
         self._obs_theta = th
         w_b = self._w_b if self.observer_cfg.feedforward else 0.0
         ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), model, u0, w_b, pg)

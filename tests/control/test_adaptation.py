@@ -208,3 +208,49 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     print(f"restart off: fallback transitions {changes_off}")
     assert not restarts_off  # off by default
     assert changes_off and changes_off[0][0] - 6.0 >= 20.0
+
+
+def paper_b_errors(cfg: ControlConfig) -> tuple[float, float, bool]:
+    """asmc on the paper scenario (seed 1): the identified b's relative error against the
+    3-state truth at 25 s and at 50 s, and whether the fair spec is met."""
+    from auv_lab.estimation import convergence
+    from auv_lab.spec import Spec, plant_spec
+
+    sc = paper_scenario()
+    res = run_closed_loop(make_controller(cfg, "asmc"), VEHICLE.plant, VEHICLE.sensors, sc, 1)
+    c = res.columns
+    truth = np.column_stack([c["true_a1"], c["true_a2"], c["true_b"]])
+    before, after = convergence(c, truth, [25.0])
+    spec = Spec()
+    met = plant_spec(sc, VEHICLE.plant, cfg.governor.theta_max_rad, spec).judge(
+        spec.metrics(c, res.event_times_s)
+    )
+    return before.final_error_truth["b"], after.final_error_truth["b"], all(met.values())
+
+
+def test_the_heave_regressor_brings_b_closer_to_the_3_state_truth() -> None:
+    """identifier.heave_regressor (off by default): the depth observer's vertical velocity,
+    low-passed at 1 rad/s, as a 4th regressor, its term added to the law's d. On the paper
+    scenario b's error against the 3-state truth goes +39 -> +36 % at 25 s and +41 -> +30 %
+    at 50 s, the spec is still met (docs/control.md section 2; on the campaign, 100 cases,
+    seed 7: 75/100 against 76/100 off, so not the default)."""
+    off = paper_b_errors(CFG)
+    on_cfg = replace_path(CFG, "identifier.heave_regressor", True)
+    on = paper_b_errors(on_cfg)
+    print(f"\nb error vs truth at 25 / 50 s: off {off[0]:+.3f} / {off[1]:+.3f}, "
+          f"heave {on[0]:+.3f} / {on[1]:+.3f}")  # fmt: skip
+    assert off[2] and on[2]
+    assert abs(on[0]) < abs(off[0])
+    assert abs(on[1]) < abs(off[1]) - 0.08
+    # switching it live changes the regression's shape: the identifier restarts (4, then 5
+    # parameters with the bias), and the law keeps giving finite, limited commands
+    ctl = make_controller(CFG, "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    meas = Measurement(5.0, 0.01, 0.0, 0.0, 1.5)
+    for cfg, n in ((on_cfg, 4), (replace_path(on_cfg, "identifier.estimate_bias", True), 5)):
+        ctl.step(meas, 6.0, T)
+        ctl.reconfigure(cfg)
+        for _ in range(3):
+            u = ctl.step(meas, 6.0, T)
+            assert np.isfinite(u) and abs(u) <= CFG.law.elevator_limit_rad
+        assert ctl.identifier is not None and ctl.identifier.n == n
