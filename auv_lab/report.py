@@ -153,14 +153,14 @@ def _time_words(t: float) -> str:
 def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
     """Fig. 5: the estimate's error against the effective parameters and the 3-state truth.
 
-    Per parameter of the paper's ``[a1, a2, b]`` (``a1, a2`` pure numbers, ``b`` rad of
-    pitch per rad of stern plane over two ticks): estimate minus the segment's effective
-    value (solid, the batch fit of the identifier's own regression to the segment's data)
-    and estimate minus the 3-state truth (thin dotted); the shaded band is +-5 % of the
-    effective value; the legend gives the convergence time into it per segment.
+    Per parameter of the paper's ``[a1, a2, b]``, in percent: (estimate - the segment's
+    effective value)/|effective| (solid; the effective value is the batch fit of the
+    identifier's own regression to the segment's data) and (estimate - 3-state
+    truth)/|truth| (thin dotted); the shaded band is +-5 %; the legend gives the
+    convergence time into it per segment.
     """
     fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.6), dpi=110, sharex=True)
-    labels = ("a1 error (1)", "a2 error (1)", "b error (rad/rad)")
+    labels = ("a1 error (%)", "a2 error (%)", "b error (%)")
     fig.suptitle(
         "Parameter estimation error (paper Fig. 5): vs effective (solid), vs 3-state truth "
         "(dotted)",
@@ -178,13 +178,13 @@ def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
                 seg = cv.segment
                 sel = (t >= seg.start_s) & (t <= seg.end_s)
                 eff[sel] = seg.paper[j]
-                band = estimation.TOLERANCE * abs(seg.paper[j])
+                band = 100.0 * estimation.TOLERANCE
                 ax.fill_between([seg.start_s, seg.end_s], -band, band, color=c, alpha=0.12, lw=0.0)
                 ct = cv.to_effective_s[name]
                 times.append("never" if math.isinf(ct) else f"{ct:.1f} s")
             ax.plot(
                 t,
-                est - eff,
+                100.0 * estimation.relative_error(est, eff),
                 _ls(run.controller),
                 color=c,
                 lw=0.9,
@@ -192,7 +192,7 @@ def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
             )
             ax.plot(
                 t,
-                est - run.true_params[:, j],
+                100.0 * estimation.relative_error(est, run.true_params[:, j]),
                 ":",
                 color=c,
                 lw=0.8,
@@ -327,15 +327,16 @@ def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[tuple[Path, str]
         plots.append(
             (
                 plot_estimation_error(estimating, out_dir / "estimation_error.png"),
-                "Online estimate of [a1, a2, b] minus the effective parameters (solid: the "
-                "batch least-squares fit of the identifier's regression to each segment's "
-                "data, start to the first event, the event to the end) and minus the "
-                "3-state truth (dotted, discretised at the tick), for the controllers that "
-                "estimate; shaded: +-5 % of the effective value; the legend gives the "
+                "Error of the online estimate of [a1, a2, b], in % of the effective "
+                "parameters (solid: the batch least-squares fit of the identifier's "
+                "regression to each segment's data, start to the first event, the event to "
+                "the end) and in % of the 3-state truth (dotted, discretised at the tick), "
+                "for the controllers that estimate; shaded: +-5 %; the legend gives the "
                 "time after each segment's start from which the error stays inside it "
-                "('never': outside at the segment's end). a1, a2 are pure numbers, b rad "
-                "of pitch per rad of stern plane; the heave coupling and the fin lag keep "
-                f"the truth off what the regression can reach; {events}.",
+                "('never': outside at the segment's end; the report text gives the "
+                "effective values, b's standard error and the errors at each segment's "
+                "end). The heave coupling and the fin lag keep the truth off what the "
+                f"regression can reach; {events}.",
             )
         )
     plots.append(
