@@ -485,7 +485,7 @@ class SlidingModeController:
             lim = 0.9 * lim_a
             inside = abs(a11 - 1.0) <= lim and abs(a12) <= lim and abs(b1) <= lim
             h.bound_in_s = h.bound_in_s + dt_s if inside and abs(d) <= lim else 0.0
-            if h.bound_in_s >= self.cfg.identifier.reengage_after_s:
+            if h.bound_in_s >= self.cfg.identifier.reengage_after_s - 0.5 * dt_s:  # round-off
                 h.bound_out = False
         return h.bound_out
 

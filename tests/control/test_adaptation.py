@@ -191,6 +191,7 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")
     assert changes and changes[0][1] is True
     assert changes[0][0] - 6.0 <= 12.0
+    assert len(changes) == 1  # the |alpha| guard's hysteresis: no flapping at the bound
     assert restarts and 6.0 < restarts[0] <= 9.0
     ctl = make_controller(on, "asmc")
     restarted: list[int] = []
@@ -208,6 +209,28 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     print(f"restart off: fallback transitions {changes_off}")
     assert not restarts_off  # off by default
     assert changes_off and changes_off[0][0] - 6.0 >= 20.0
+    assert len(changes_off) == 1  # was 33.2 on / 33.3 off / 33.35 on before the hysteresis
+
+
+def test_the_alpha_guard_reengages_only_after_the_estimate_stayed_inside_with_margin() -> None:
+    """Out at the bound; back once every estimate has been within 0.9 of it for
+    reengage_after_s (3 s); an excursion back to 0.95 of the bound restarts the count."""
+    ctl = make_controller(CFG, "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    lim = CFG.identifier.alpha_abs_max_per_s2 * T
+    row = (1.0 - 0.36 * T, -0.70 * T)
+
+    def out(b1: float) -> bool:
+        return ctl._beyond_bound(row[0], row[1], b1, 0.0, lim, T)
+
+    assert not out(-1.66 * T)
+    assert out(-1.01 * lim)  # beyond: nominal at once
+    assert out(-0.95 * lim)  # inside, but not by the margin
+    flags = [out(-0.5 * lim) for _ in range(59)]  # 2.95 s inside the margin
+    assert all(flags)
+    assert out(-0.95 * lim)  # back near the bound: the count restarts
+    flags = [out(-0.5 * lim) for _ in range(60)]
+    assert all(flags[:-1]) and not flags[-1]  # 3.0 s inside: the estimate is used again
 
 
 def paper_b_errors(cfg: ControlConfig) -> tuple[float, float, bool]:
