@@ -99,6 +99,14 @@ class IdentifierConfig:
     estimate_bias: bool = param(
         False, doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)"
     )
+    heave_regressor: bool = param(
+        False,
+        doc="also regress on a heave estimate (the depth observer's vertical velocity "
+        "w_b + 2 w nu, low-passed at heave_bandwidth_radps); the law adds its term to d",
+    )
+    heave_bandwidth_radps: float = param(
+        1.0, lo=0.01, hi=100.0, unit="rad/s", doc="low-pass of the heave regressor"
+    )
     health_window_s: float = param(
         1.0,
         lo=0.0,
@@ -136,6 +144,33 @@ class IdentifierConfig:
         hi=600.0,
         unit="s",
         doc="back this long: the law uses the identified model again",
+    )
+    restart_correlation: float = param(
+        0.0,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="covariance restart: the a-priori error's normalised correlation with a "
+        "regressor (q, theta or the fin) above this for restart_after_s, with the error "
+        "above the noise floor, resets P to restart_p*I, the estimate kept (0 = off)",
+    )
+    restart_window_s: float = param(
+        2.0,
+        lo=0.1,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: window of the error/regressor correlations",
+    )
+    restart_after_s: float = param(
+        1.0,
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: the correlation persists this long (then no new restart "
+        "for memory_s)",
+    )
+    restart_p: float = param(
+        3.0, lo=1e-9, hi=1e3, unit="1", doc="covariance restart: P = restart_p*I"
     )
 
     def __post_init__(self) -> None:

@@ -17,12 +17,12 @@ the internal state as it was.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
 from autopilot.control.governor import Reference, ReferenceGovernor
-from autopilot.control.identifier import RlsIdentifier
+from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import sliding_law
 from autopilot.control.model import ContinuousParams, DiscreteModel, model_speed, nominal_params
 from autopilot.control.surface import PAPER_G, design_surface_fast
@@ -100,6 +100,16 @@ class _Health:
     good_s: float = 0.0  # how long, in fallback, it has been judged back
     fallback: bool = False
     fallbacks: int = 0  # divergences detected since reset()
+    # covariance restart (see SlidingModeController._judge_restart)
+    s_ep: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA eps*phi_i
+    s_pp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA phi_i^2
+    s_ee: float = 0.0  # EWMA eps^2 on the restart window
+    biased_s: float = 0.0  # how long the error has been correlated with a regressor
+    holdoff_s: float = 0.0  # no new restart before this has run down
+    restarts: int = 0  # covariance restarts since reset()
+    correlation: float = 0.0  # the last max_i |corr(eps, phi_i)|
+    bound_out: bool = False  # the |alpha| guard holds the nominal model
+    bound_in_s: float = 0.0  # how long the estimate has been back inside 0.9 of the bound
 
 
 class SlidingModeController:
@@ -141,6 +151,9 @@ class SlidingModeController:
         self._xi = 0.0
         self._z_hat = NAN
         self._w_b = 0.0
+        self._w_obs = 0.0  # the depth observer's vertical velocity w_b + 2 w nu (m/s)
+        self._w_heave = 0.0  # its low-pass: the identifier's heave regressor (m/s)
+        self._c_heave = 0.0  # the model's heave coefficient in use (rad/s per m/s, per tick)
         self._obs_theta: float | None = None
         self._q_hat = NAN
         self._th_hat = NAN
@@ -174,7 +187,7 @@ class SlidingModeController:
             self._xi = 0.0
         ident = self.identifier
         if ident is not None:
-            if (ident.n == 4) != cfg.identifier.estimate_bias:
+            if ident.n != self._id_size(cfg):
                 self.identifier = None  # regression changed shape: restart it from the prior
             else:
                 self._tune_identifier(ident, self._id_dt_s)
@@ -217,10 +230,16 @@ class SlidingModeController:
             b_min=dt_s * ic.beta_min_radps2,
         )
 
+    @staticmethod
+    def _id_size(cfg: ControlConfig) -> int:
+        """Parameters of the regression: ``[A11, A12, B1 (, c_w) (, d)]``."""
+        ic = cfg.identifier
+        return 3 + int(ic.heave_regressor) + int(ic.estimate_bias)
+
     def _new_identifier(self, nominal: DiscreteModel) -> RlsIdentifier:
         ic = self.cfg.identifier
         dt_s = nominal.dt_s
-        prior: tuple[float, ...] = nominal.row + ((0.0,) if ic.estimate_bias else ())
+        prior: tuple[float, ...] = nominal.row + (0.0,) * (self._id_size(self.cfg) - 3)
         self._id_dt_s = dt_s
         self._id_speed_mps = self._nom_key[0] if self._nom_key is not None else NAN
         return RlsIdentifier(
@@ -295,6 +314,51 @@ class SlidingModeController:
                 h.fallback, h.good_s = False, 0.0
         return h.fallback
 
+    def _judge_restart(
+        self, ident: RlsIdentifier, eps: float, phi: tuple[float, ...], dt_s: float
+    ) -> None:
+        """Covariance restart when the a-priori error is persistently explained by a regressor.
+
+        A converged RLS leaves ``eps`` uncorrelated with its regressors over its memory; an
+        estimate left behind by a plant change does not: its error is a fixed combination of
+        ``q, theta, u`` (``eps = phi^T (p_true - p_hat)``), so it correlates with them while
+        it lasts. Over ``restart_window_s`` (EWMA) the normalised correlation
+        ``r_i = E[eps phi_i] / sqrt(E[eps^2] E[phi_i^2])`` of each of ``q, theta, u``; when
+        ``max |r_i| > restart_correlation`` for ``restart_after_s`` with the mean-square
+        error above twice the dead zone squared, ``P = restart_p*I`` (the estimate kept), so
+        the next seconds of data re-learn the row instead of creeping toward it through the
+        old information. No new restart for ``memory_s`` after one, nor in a new
+        identifier's first ``memory_s`` (it is learning from its prior at ``P = p0``).
+        """
+        ic = self.cfg.identifier
+        h = self._health
+        if ic.restart_correlation <= 0.0 or not math.isfinite(eps):
+            return
+        a = 1.0 - math.exp(-dt_s / ic.restart_window_s)
+        h.s_ee += a * (eps * eps - h.s_ee)
+        r_max = 0.0
+        for i in range(3):
+            f = phi[i]
+            h.s_ep[i] += a * (eps * f - h.s_ep[i])
+            h.s_pp[i] += a * (f * f - h.s_pp[i])
+            den = h.s_ee * h.s_pp[i]
+            if den > 0.0:
+                r = abs(h.s_ep[i]) / math.sqrt(den)
+                r_max = r if r > r_max else r_max
+        h.correlation = r_max
+        if h.holdoff_s > 0.0:
+            h.holdoff_s -= dt_s
+            h.biased_s = 0.0
+            return
+        floor = 2.0 * ic.dead_zone_radps * ic.dead_zone_radps
+        biased = r_max > ic.restart_correlation and h.s_ee > floor
+        h.biased_s = h.biased_s + dt_s if biased else 0.0
+        if h.biased_s >= ic.restart_after_s:
+            ident.restart_covariance(ic.restart_p)
+            h.restarts += 1
+            h.biased_s = 0.0
+            h.holdoff_s = ic.memory_s
+
     # -- stages of a tick ----------------------------------------------------------------------
     def _period(self, dt_s: float) -> _PeriodGains:
         """The period's constants (cached; see :class:`_PeriodGains`)."""
@@ -303,8 +367,7 @@ class SlidingModeController:
             return pg
         cfg = self.cfg
         oc = self.observer_cfg
-        tau = cfg.identifier.fin_tau_s
-        decay = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
+        decay, share = fin_lag_weights(dt_s, cfg.identifier.fin_tau_s)
         wd_t = oc.pitch_rate_bias_bandwidth_radps * dt_s
         wb = oc.bias_bandwidth_radps
         gc = cfg.governor
@@ -315,7 +378,7 @@ class SlidingModeController:
             dt_s=dt_s,
             switching_gain=self._switching_gain(dt_s),
             fin_decay=decay,
-            fin_share=tau / dt_s * (1.0 - decay) if tau > 0.0 else 0.0,
+            fin_share=share,
             alpha_lim=cfg.identifier.alpha_abs_max_per_s2 * dt_s,
             lq=1.0 - math.exp(-oc.pitch_rate_bandwidth_radps * dt_s),
             wd2=wd_t * wd_t,
@@ -344,10 +407,8 @@ class SlidingModeController:
         if self.cfg.identifier.fin_tau_s <= 0.0:
             return u_cmd
         f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
-        decay = pg.fin_decay
-        share = pg.fin_share
-        self._fin_hat = decay * f + (1.0 - decay) * u_cmd
-        return share * f + (1.0 - share) * u_cmd
+        self._fin_hat, mean = fin_mean_step(f, u_cmd, pg.fin_decay, pg.fin_share)
+        return mean
 
     def _identify(
         self, nom: DiscreteModel, q: float, th: float, u_fin: float, pg: _PeriodGains
@@ -366,6 +427,8 @@ class SlidingModeController:
         ident = self.identifier
         if ident is None:
             ident = self.identifier = self._new_identifier(nom)
+            # a fresh identifier learns from its prior at P = p0: no restart for memory_s
+            self._health.holdoff_s = self.cfg.identifier.memory_s
         elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
             self._rescale_identifier(ident, t)
         u0 = self._nom_key[0] if self._nom_key is not None else NAN
@@ -375,22 +438,41 @@ class SlidingModeController:
         updated = False
         prev = self._prev
         healthy = True
+        ic = self.cfg.identifier
         if prev is not None:
-            if ident.n == 4:
-                phi: tuple[float, ...] = (prev[0], prev[1], u_fin, 1.0)
-            else:
-                phi = (prev[0], prev[1], u_fin)
+            phi: tuple[float, ...] = (prev[0], prev[1], u_fin)
+            if ic.heave_regressor:
+                phi += (self._w_heave,)  # the previous tick's heave, paired with prev
+            if ic.estimate_bias:
+                phi += (1.0,)
             updated = ident.update(phi, q)
             pred_error = ident.pred_error
+            self._judge_restart(ident, pred_error, phi, t)
             e_nom = q - (nom.a11 * prev[0] + nom.a12 * prev[1] + nom.b1 * u_fin)
             healthy = not self._judge_health(pred_error, e_nom, t)
         self._prev = (q, th)  # the identifier's next regressor: raw samples
+        self._c_heave = 0.0
         if not healthy:
             return nom, 0.0, pred_error, updated, True
         p = ident.p
         a11, a12, b1 = p[0], p[1], p[2]
-        d = p[3] if ident.n == 4 else 0.0
-        lim_a = pg.alpha_lim
+        d = p[-1] if ic.estimate_bias else 0.0
+        if self._beyond_bound(a11, a12, b1, d, pg.alpha_lim, t):
+            return nom, 0.0, pred_error, updated, True
+        if ic.heave_regressor:
+            self._c_heave = p[3]
+        return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
+
+    def _beyond_bound(
+        self, a11: float, a12: float, b1: float, d: float, lim_a: float, dt_s: float
+    ) -> bool:
+        """The ``|alpha| <= alpha_abs_max`` guard, with hysteresis: True = use nominal.
+
+        Out as soon as an estimate leaves the bound (or the bias is not finite); back only
+        once every estimate has stayed within 0.9 of it for ``reengage_after_s``, so an
+        estimate hovering at the bound does not switch the law's model tick by tick.
+        """
+        h = self._health
         if not (
             abs(a11 - 1.0) <= lim_a
             and abs(a12) <= lim_a
@@ -398,8 +480,14 @@ class SlidingModeController:
             and math.isfinite(d)
             and abs(d) <= lim_a
         ):
-            return nom, 0.0, pred_error, updated, True
-        return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
+            h.bound_out, h.bound_in_s = True, 0.0
+        elif h.bound_out:
+            lim = 0.9 * lim_a
+            inside = abs(a11 - 1.0) <= lim and abs(a12) <= lim and abs(b1) <= lim
+            h.bound_in_s = h.bound_in_s + dt_s if inside and abs(d) <= lim else 0.0
+            if h.bound_in_s >= self.cfg.identifier.reengage_after_s - 0.5 * dt_s:  # round-off
+                h.bound_out = False
+        return h.bound_out
 
     def _observe_pitch(
         self, q_m: float, th_m: float, model: DiscreteModel, u_fin: float, pg: _PeriodGains
@@ -448,8 +536,26 @@ class SlidingModeController:
             self._z_hat = z_meas
             return z_meas
         self._z_hat = z_pred + pg.lz * nu
+        self._w_obs = self._w_b + pg.lz / pg.dt_s * nu
         self._w_b = _clamp(self._w_b + pg.lwb * nu, oc.bias_limit_mps)
         return self._z_hat
+
+    def _heave(self, dt_s: float) -> float:
+        """The heave regressor's update (``identifier.heave_regressor``); returns the law's
+        pitch-rate term ``c_w w_h`` for this tick (0 with the option off or on nominal).
+
+        ``w`` is not measured: the depth observer's vertical velocity ``w_b + 2 w nu`` (the
+        drift estimate plus the part of the depth change the kinematics ``-u0 sin(theta)``
+        do not explain), low-passed at ``heave_bandwidth_radps`` against the pressure
+        noise. It carries the current too (``w_b``), which the coefficient then also
+        absorbs as a constant moment.
+        """
+        ic = self.cfg.identifier
+        if not ic.heave_regressor:
+            return 0.0
+        a = 1.0 - math.exp(-ic.heave_bandwidth_radps * dt_s)
+        self._w_heave += a * (self._w_obs - self._w_heave)
+        return self._c_heave * self._w_heave
 
     def _reference(
         self,
@@ -688,6 +794,8 @@ class SlidingModeController:
         q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, model, u_fin, pg)
         g = self._surface(u0, dt_s)
         z = self._observe(meas.depth_m, u0, pg)
+        if cfg.identifier.heave_regressor:
+            d += self._heave(dt_s)
         self._obs_theta = th
         w_b = self._w_b if self.observer_cfg.feedforward else 0.0
         ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), model, u0, w_b, pg)

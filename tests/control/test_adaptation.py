@@ -142,3 +142,138 @@ def test_smc_keeps_its_own_observer_setting() -> None:
     assert not np.array_equal(runs["default"], runs["smc observer tuned"])
     assert CFG.smc_observer.pitch_rate_bandwidth_radps != CFG.observer.pitch_rate_bandwidth_radps
     assert np.isfinite(runs["default"]).all()
+
+
+def fin_x4(cfg: ControlConfig) -> tuple[list[tuple[float, bool]], list[float]]:
+    """The reliability case in-process: fin effectiveness x4 at 6 s (coefficients scaled,
+    added mass not) against an estimate bound of 2.2 /s^2, depth steps for excitation.
+    Returns the fallback transitions and the times of the covariance restarts."""
+    events = [
+        {"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0},
+        {"time_s": 6.0, "kind": "scale_coefficients", "factor": 4.0, "added_mass": False},
+        {"time_s": 6.0, "kind": "depth_target", "depth_m": 7.0},
+        {"time_s": 16.0, "kind": "depth_target", "depth_m": 5.0},
+    ]
+    sc = scenario_from_mapping(
+        {
+            "name": "fin4",
+            "duration_s": 40.0,
+            "noise": True,
+            "initial": {"depth_m": 5.0, "pitch_rad": 0.0, "speed_mps": 1.5},
+            "events": events,
+        },
+        "<test>",
+    )
+    ctl = make_controller(replace_path(cfg, "identifier.alpha_abs_max_per_s2", 2.2), "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    log: list[tuple[float, bool]] = []
+    restarts: list[float] = []
+    seen = [0]
+
+    def hook(t: float, c) -> None:
+        log.append((t - T, c.status().fallback))  # the status of the tick before t
+        if c._health.restarts != seen[0]:
+            seen[0] = c._health.restarts
+            restarts.append(t - T)
+
+    run_closed_loop(ctl, VEHICLE.plant, VEHICLE.sensors, sc, 1, 20.0, hook)
+    return transitions(log), restarts
+
+
+def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None:
+    """The 3-parameter regression's effective fin over the 5 s after the change is still
+    within the 2.2 /s^2 bound (batch fit 6.5-12 s: alpha_q -2.0, beta -1.6 /s^2), so no
+    estimate of it can leave the bound within 5 s (docs/control.md section 10); the
+    restart removes the old information's drag: fallback 10.1 s after the change instead
+    of 27.2 s (in-process, seed 1), the restart itself 2.0-2.5 s after the change."""
+    on = replace_path(CFG, "identifier.restart_correlation", 0.5)
+    changes, restarts = fin_x4(on)
+    print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")
+    assert changes and changes[0][1] is True
+    assert changes[0][0] - 6.0 <= 12.0
+    assert len(changes) == 1  # the |alpha| guard's hysteresis: no flapping at the bound
+    assert restarts and 6.0 < restarts[0] <= 9.0
+    ctl = make_controller(on, "asmc")
+    restarted: list[int] = []
+    run_closed_loop(
+        ctl,
+        VEHICLE.plant,
+        VEHICLE.sensors,
+        paper_scenario(),
+        1,
+        20.0,
+        lambda t, c: restarted.append(c._health.restarts),
+    )
+    assert max(restarted) == 0  # quiet on the paper scenario (the start is armed only later)
+    changes_off, restarts_off = fin_x4(CFG)
+    print(f"restart off: fallback transitions {changes_off}")
+    assert not restarts_off  # off by default
+    assert changes_off and changes_off[0][0] - 6.0 >= 20.0
+    assert len(changes_off) == 1  # was 33.2 on / 33.3 off / 33.35 on before the hysteresis
+
+
+def test_the_alpha_guard_reengages_only_after_the_estimate_stayed_inside_with_margin() -> None:
+    """Out at the bound; back once every estimate has been within 0.9 of it for
+    reengage_after_s (3 s); an excursion back to 0.95 of the bound restarts the count."""
+    ctl = make_controller(CFG, "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    lim = CFG.identifier.alpha_abs_max_per_s2 * T
+    row = (1.0 - 0.36 * T, -0.70 * T)
+
+    def out(b1: float) -> bool:
+        return ctl._beyond_bound(row[0], row[1], b1, 0.0, lim, T)
+
+    assert not out(-1.66 * T)
+    assert out(-1.01 * lim)  # beyond: nominal at once
+    assert out(-0.95 * lim)  # inside, but not by the margin
+    flags = [out(-0.5 * lim) for _ in range(59)]  # 2.95 s inside the margin
+    assert all(flags)
+    assert out(-0.95 * lim)  # back near the bound: the count restarts
+    flags = [out(-0.5 * lim) for _ in range(60)]
+    assert all(flags[:-1]) and not flags[-1]  # 3.0 s inside: the estimate is used again
+
+
+def paper_b_errors(cfg: ControlConfig) -> tuple[float, float, bool]:
+    """asmc on the paper scenario (seed 1): the identified b's relative error against the
+    3-state truth at 25 s and at 50 s, and whether the fair spec is met."""
+    from auv_lab.estimation import convergence
+    from auv_lab.spec import Spec, plant_spec
+
+    sc = paper_scenario()
+    res = run_closed_loop(make_controller(cfg, "asmc"), VEHICLE.plant, VEHICLE.sensors, sc, 1)
+    c = res.columns
+    truth = np.column_stack([c["true_a1"], c["true_a2"], c["true_b"]])
+    before, after = convergence(c, truth, [25.0])
+    spec = Spec()
+    met = plant_spec(sc, VEHICLE.plant, cfg.governor.theta_max_rad, spec).judge(
+        spec.metrics(c, res.event_times_s)
+    )
+    return before.final_error_truth["b"], after.final_error_truth["b"], all(met.values())
+
+
+def test_the_heave_regressor_brings_b_closer_to_the_3_state_truth() -> None:
+    """identifier.heave_regressor (off by default): the depth observer's vertical velocity,
+    low-passed at 1 rad/s, as a 4th regressor, its term added to the law's d. On the paper
+    scenario b's error against the 3-state truth goes +39 -> +36 % at 25 s and +41 -> +30 %
+    at 50 s, the spec is still met (docs/control.md section 2; on the campaign, 100 cases,
+    seed 7: 75/100 against 76/100 off, so not the default)."""
+    off = paper_b_errors(CFG)
+    on_cfg = replace_path(CFG, "identifier.heave_regressor", True)
+    on = paper_b_errors(on_cfg)
+    print(f"\nb error vs truth at 25 / 50 s: off {off[0]:+.3f} / {off[1]:+.3f}, "
+          f"heave {on[0]:+.3f} / {on[1]:+.3f}")  # fmt: skip
+    assert off[2] and on[2]
+    assert abs(on[0]) < abs(off[0])
+    assert abs(on[1]) < abs(off[1]) - 0.08
+    # switching it live changes the regression's shape: the identifier restarts (4, then 5
+    # parameters with the bias), and the law keeps giving finite, limited commands
+    ctl = make_controller(CFG, "asmc")
+    assert isinstance(ctl, SlidingModeController)
+    meas = Measurement(5.0, 0.01, 0.0, 0.0, 1.5)
+    for cfg, n in ((on_cfg, 4), (replace_path(on_cfg, "identifier.estimate_bias", True), 5)):
+        ctl.step(meas, 6.0, T)
+        ctl.reconfigure(cfg)
+        for _ in range(3):
+            u = ctl.step(meas, 6.0, T)
+            assert np.isfinite(u) and abs(u) <= CFG.law.elevator_limit_rad
+        assert ctl.identifier is not None and ctl.identifier.n == n
