@@ -4,8 +4,11 @@ The monitor (:mod:`autopilot.control.authority`) is pure and lives in the depth
 controller as ``controller.authority``; this part reads its status every tick and does
 the I/O the verdict calls for:
 
-- each change of health is announced once: STATUSTEXT CRITICAL for ``lost``, WARNING for
-  ``degraded``, INFO back to ``ok``, with the monitor's reason, and logged;
+- each change of health is announced once: STATUSTEXT CRITICAL for ``lost`` (an alarm),
+  NOTICE for ``degraded`` (information: the law is rescaled to the weak fin, nothing for
+  the operator to do), INFO back to ``ok``, with the monitor's reason, and logged. The
+  monitor's ``degraded`` has hysteresis and a hold both ways (``degraded_hold_s``), so a
+  weak fin identified near the threshold is not announced over and over;
 - the health and the response-effectiveness estimate are published (NAMED_VALUE_FLOAT
   ``auth`` 0/1/2 and ``auth_eff``) and written to the flight record
   (``authority_health``, ``authority_effectiveness``);
@@ -32,7 +35,7 @@ from autopilot.link import mavlink
 
 SEVERITY = {
     "lost": mavlink.MAV_SEVERITY_CRITICAL,
-    "degraded": mavlink.MAV_SEVERITY_WARNING,
+    "degraded": mavlink.MAV_SEVERITY_NOTICE,
     "ok": mavlink.MAV_SEVERITY_INFO,
 }
 NO_MONITOR = AuthorityStatus()  # what a controller without a monitor reads as
@@ -120,7 +123,7 @@ class AuthorityAction:
         else:
             text = f"Authority degraded: {st.reason}"
         self.gcs.statustext(SEVERITY[st.health], text)
-        log = self.log.error if st.health == "lost" else self.log.warning
+        log = self.log.error if st.health == "lost" else self.log.info
         log(
             "authority",
             health=st.health,

@@ -97,7 +97,7 @@ _REJECTION_SET = frozenset(REJECTION_KEYS)
 # NAMED_VALUE_FLOAT name, at most 10 characters). NaN where there is no status yet.
 STATUS_FIELDS = (
     ("ref_depth_m", "ref_depth"), ("ref_pitch_rad", "ref_pitch"), ("s", "s"), ("a1", "a1"),
-    ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"),
+    ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"), ("law_scale", "law_scale"),
 )  # fmt: skip
 
 

@@ -36,6 +36,7 @@ FIELDS = (
     "a2",
     "b",
     "pred_error",
+    "law_scale",
     "controller",
     "mode",
     "failsafe_reason",

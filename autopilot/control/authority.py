@@ -135,7 +135,17 @@ class AuthorityConfig:
         lo=0.0,
         hi=600.0,
         unit="s",
-        doc="an identified effectiveness below degraded_effectiveness this long is confirmed",
+        doc="an identified effectiveness below degraded_effectiveness this long is confirmed; "
+        "degraded ends once it has been above degraded_exit_effectiveness this long",
+    )
+    degraded_exit_effectiveness: float = param(
+        0.35,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="degraded ends when the identified effectiveness has been above this for "
+        "degraded_hold_s (hysteresis: a weak plane identified near degraded_effectiveness "
+        "does not flicker between ok and degraded, nor its law between two scales)",
     )
     confident_variance_fraction: float = param(
         0.5,
@@ -147,6 +157,19 @@ class AuthorityConfig:
     scale_min: float = param(
         0.2, lo=0.01, hi=1.0, unit="1", doc="floor on the law scale of a degraded fin"
     )
+    rescale_law: bool = param(
+        True,
+        doc="while degraded, a law flying the nominal model (smc; asmc on an identifier "
+        "fallback) multiplies its B1 by law_scale (off: the verdict is only reported)",
+    )
+
+    def __post_init__(self) -> None:
+        if self.degraded_exit_effectiveness < self.degraded_effectiveness:
+            raise ValueError(
+                f"authority.degraded_exit_effectiveness ({self.degraded_exit_effectiveness:g}) "
+                f"must be at least authority.degraded_effectiveness "
+                f"({self.degraded_effectiveness:g}): the hysteresis"
+            )
 
 
 @dataclass(frozen=True)
@@ -205,6 +228,8 @@ class AuthorityMonitor:
         self._sat_s_abs = math.nan
         self._sat_run_s = 0.0
         self._weak_s = 0.0
+        self._strong_s = 0.0
+        self._degraded = False
         self._t_s = 0.0
         self._a11 = self._a12 = math.nan
         self._mk_key: tuple[float, float] | None = None
@@ -240,7 +265,7 @@ class AuthorityMonitor:
         else:
             if self._lost_reason:
                 health, reason, scale = "lost", self._lost_reason, 1.0
-            elif confident and ident_eff < cfg.degraded_effectiveness:
+            elif self._degraded:
                 health = "degraded"
                 scale = min(1.0, max(cfg.scale_min, ident_eff))
                 reason = f"identified fin effectiveness {ident_eff:.2f} of nominal: law scaled"
@@ -370,6 +395,17 @@ class AuthorityMonitor:
         confident = (isf(pv) and p0 > 0.0 and pv <= cfg.confident_variance_fraction * p0) or (
             self._weak_s > 0.0 and self._weak_s >= cfg.degraded_hold_s
         )
+        # degraded with hysteresis: entered on a confirmed low estimate, left only after
+        # the estimate has been above the exit level for degraded_hold_s
+        if not self._degraded:
+            self._degraded = confident and ident_eff < cfg.degraded_effectiveness
+            self._strong_s = 0.0
+        else:
+            self._strong_s = (
+                self._strong_s + dt_s if ident_eff > cfg.degraded_exit_effectiveness else 0.0
+            )
+            if self._strong_s >= cfg.degraded_hold_s:
+                self._degraded, self._strong_s = False, 0.0
 
         if not self._lost_reason:
             if self._below_s >= cfg.lost_hold_s and self._below_s > 0.0:

@@ -67,6 +67,7 @@ class _StepRecord:
     switching_saturated: bool
     estimator_frozen: bool
     fallback: bool
+    law_scale: float
 
 
 @dataclass(slots=True)
@@ -202,6 +203,7 @@ class SlidingModeController:
                 switching_saturated=r.switching_saturated,
                 estimator_frozen=r.estimator_frozen,
                 fallback=r.fallback,
+                law_scale=r.law_scale,
                 safe=False,
             )
         return st
@@ -354,14 +356,14 @@ class SlidingModeController:
     ) -> tuple[DiscreteModel, float, float, bool, bool]:
         """The model the law uses: ``(model, d, pred_error, updated, fallback)``.
 
-        Adaptive: one RLS step on the pitch-rate regression (raw samples, the fin the plant
-        had), then the guard -- an estimate implying ``|alpha| > alpha_abs_max`` (or a
+        One RLS step on the pitch-rate regression (raw samples, the fin the plant had).
+        Adaptive: then the guard -- an estimate implying ``|alpha| > alpha_abs_max`` (or a
         non-finite bias) is not used, the nominal model is (``fallback``). Fixed: the
-        nominal model. ``d`` is the estimated pitch-rate bias per tick (0 if none).
+        nominal model; the identifier runs all the same, as the authority monitor's
+        evidence of a weak fin (its ``B1`` rescales the law only through a ``degraded``
+        verdict, :meth:`_scaled`). ``d`` is the estimated pitch-rate bias per tick (0 if
+        none).
         """
-        if not self.adaptive:
-            self._prev = (q, th)
-            return nom, 0.0, NAN, False, False
         t = nom.dt_s
         ident = self.identifier
         if ident is None:
@@ -385,6 +387,8 @@ class SlidingModeController:
             e_nom = q - (nom.a11 * prev[0] + nom.a12 * prev[1] + nom.b1 * u_fin)
             healthy = not self._judge_health(pred_error, e_nom, t)
         self._prev = (q, th)  # the identifier's next regressor: raw samples
+        if not self.adaptive:  # the law flies the nominal model; the estimate is evidence
+            return nom, 0.0, pred_error, updated, False
         if not healthy:
             return nom, 0.0, pred_error, updated, True
         p = ident.p
@@ -642,20 +646,24 @@ class SlidingModeController:
         identifier's ``P_bb`` and ``p0`` (NaN without one), and the law's saturation and
         ``s`` from the previous tick (none after a safe tick).
 
-        Its ``law_scale`` is not applied here: the adaptive law's identified ``B1`` already
-        carries the fin's effectiveness (applying both would count it twice).
+        The identified fin effectiveness is the running identifier's ``B1`` (smc runs one
+        as evidence only; asmc's is the law's own unless it fell back), so a weak fin is
+        found whichever model the law flies; :meth:`_scaled` applies the verdict.
         """
         if not self.cfg.authority.enabled:
             return
         ident = self.identifier
         last = self._record
+        # the row the response test predicts with: the law's model for asmc, the
+        # identifier's (evidence only) for smc, whose law flies the nominal one
+        row = ident.p if ident is not None and not self.adaptive else model.row
         self.authority.observe(
             q,
             th,
             u_eff,
-            model.a11,
-            model.a12,
-            model.b1,
+            row[0],
+            row[1],
+            ident.p[2] if ident is not None else nom.b1,
             nom.b1,
             ident.cov[2][2] if ident is not None else NAN,
             ident.p0 if ident is not None else NAN,
@@ -663,6 +671,23 @@ class SlidingModeController:
             last.s if last is not None else NAN,
             dt_s,
         )
+
+    def _scaled(self, model: DiscreteModel, fallback: bool) -> DiscreteModel:
+        """The law's model with a ``degraded`` fin's ``B1`` rescaled (issue 12).
+
+        A law flying the nominal model (smc; asmc on an identifier fallback) multiplies its
+        ``B1`` by the monitor's ``law_scale`` while the monitor says ``degraded``: the
+        equivalent control, the switching term and the governor's authority limits then
+        plan with the weak fin. asmc's identified ``B1`` already is the weak fin's (the
+        monitor's verdict is built from it), so it is not scaled again.
+        """
+        ac = self.cfg.authority
+        if (self.adaptive and not fallback) or not (ac.enabled and ac.rescale_law):
+            return model
+        st = self.authority.status()
+        if st.health != "degraded":
+            return model
+        return DiscreteModel(model.a11, model.a12, model.b1 * st.law_scale, model.dt_s)
 
     # -- the tick ------------------------------------------------------------------------------
     def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
@@ -677,6 +702,7 @@ class SlidingModeController:
             nom, meas.pitch_rate_radps, meas.pitch_rad, u_fin, pg
         )
         self._check_authority(meas.pitch_rate_radps, meas.pitch_rad, u_fin, model, nom, dt_s)
+        model = self._scaled(model, fallback)
         # observers: the law sees q_hat, theta_hat (on the model just chosen) and z_hat
         q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, model, u_fin, pg)
         g = self._surface(u0, dt_s)
@@ -724,6 +750,7 @@ class SlidingModeController:
             switching_saturated=abs(sw) >= 1.0,
             estimator_frozen=self.adaptive and not updated,
             fallback=fallback,
+            law_scale=model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
         )
         return u
 

@@ -55,6 +55,7 @@ class ControlStatus:
     switching_saturated: bool = False
     estimator_frozen: bool = False
     fallback: bool = False
+    law_scale: float = NAN  # the law's B1 over the nominal model's at this speed
     safe: bool = False  # the output is the safe position (non-finite input or result)
 
 

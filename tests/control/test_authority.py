@@ -128,7 +128,7 @@ def test_a_safe_tick_is_a_gap_for_the_monitor_and_leaves_no_law_record() -> None
 
 
 def test_a_weak_fin_confirmed_is_degraded_with_the_law_scale() -> None:
-    cfg = AuthorityConfig(degraded_effectiveness=0.6)
+    cfg = AuthorityConfig(degraded_effectiveness=0.6, degraded_exit_effectiveness=0.6)
     weak = (ROW[0], ROW[1], 0.4 * ROW[2])
     mon = AuthorityMonitor(cfg)
     sample = AuthoritySample(0.0, 0.0, 0.0, weak, ROW[2], b_variance=0.01, b_prior_variance=0.1)
@@ -149,8 +149,33 @@ def test_a_low_identified_effectiveness_that_lasts_is_confirmed() -> None:
     first = healths.index("degraded")
     assert first * T == pytest.approx(cfg.degraded_hold_s, abs=2 * T)
     assert mon.status().law_scale == pytest.approx(cfg.scale_min)  # 0.15 clamped to 0.2
-    mon.step(dataclasses.replace(sample, row=ROW), T)  # the estimate recovers
-    assert mon.status().health == "ok" and mon.status().law_scale == 1.0
+
+
+def test_degraded_ends_only_after_the_estimate_has_held_above_the_exit_level() -> None:
+    """Hysteresis: a weak fin identified around the threshold does not flicker (and its
+    law does not switch scales); degraded ends after degraded_hold_s above the exit level."""
+    cfg = AuthorityConfig()  # enter < 0.2 for 3 s, leave > 0.35 for 3 s
+    mon = AuthorityMonitor(cfg)
+    weak = AuthoritySample(0.0, 0.0, 0.0, (ROW[0], ROW[1], 0.15 * ROW[2]), ROW[2])
+    for _ in range(int(3.5 / T)):
+        mon.step(weak, T)
+    assert mon.status().health == "degraded"
+    # the estimate wanders between 0.15 and 0.3 (below the exit level): stays degraded
+    wander = [0.15 if (k // 7) % 2 else 0.3 for k in range(int(10.0 / T))]
+    healths = set()
+    for r in wander:
+        healths.add(mon.step(dataclasses.replace(weak, row=(ROW[0], ROW[1], r * ROW[2])), T).health)
+    assert healths == {"degraded"}
+    assert mon.status().law_scale == pytest.approx(0.3)  # the scale follows the estimate
+    healthy = dataclasses.replace(weak, row=ROW)
+    after = [mon.step(healthy, T).health for _ in range(int(4.0 / T))]
+    assert after.index("ok") * T == pytest.approx(cfg.degraded_hold_s, abs=2 * T)
+    assert mon.status().law_scale == 1.0
+
+
+def test_the_exit_level_below_the_entry_level_is_refused() -> None:
+    with pytest.raises(ValueError, match="degraded_exit_effectiveness"):
+        AuthorityConfig(degraded_effectiveness=0.3, degraded_exit_effectiveness=0.2)
 
 
 def test_disabled_monitor_always_reports_ok() -> None:
@@ -266,39 +291,86 @@ def test_no_alarm_across_100_varied_plants() -> None:
     assert degraded == 0  # healthy planes are not reported weak either
 
 
-@pytest.mark.timeout(120)
-def test_a_plane_at_30_percent_stays_in_control_with_a_relaxed_spec() -> None:
-    """Relaxed spec for fin_gain 0.3 (from 5 s) and a 5 m -> 10 m step at 20 s, 1.5 m/s:
-    never ``lost``; reported ``degraded`` (law scale at its 0.2 floor by the end);
-    overshoot <= 0.2 m; within +-0.2 m of the target by 20 s after the step; final RMS
-    (50-60 s) <= 0.05 m."""
+GAIN_STEP_S = 30.0  # fin_gain 0.3 at 5 s; the 5 -> 10 m step at 30 s
+
+
+def _weak_fin_flight(name: str, cfg=CFG, seed: int = 1) -> dict:
+    """``fin_gain 0.3`` from 5 s, hold 5 m, a 5 -> 10 m step at 30 s, 1.5 m/s; the figures
+    the relaxed spec judges, and what the monitor and the law said every tick."""
     events = [
         {"time_s": 0, "kind": "depth_target", "depth_m": 5.0},
         {"time_s": 5, "kind": "fin_gain", "factor": 0.3},
-        {"time_s": 20, "kind": "depth_target", "depth_m": 10.0},
+        {"time_s": GAIN_STEP_S, "kind": "depth_target", "depth_m": 10.0},
     ]
     sc = scenario_from_mapping(
-        {"duration_s": 60, "initial": {"depth_m": 5.0, "speed_mps": 1.5}, "events": events}, "g"
+        {"duration_s": 70, "initial": {"depth_m": 5.0, "speed_mps": 1.5}, "events": events}, "g"
     )
-    cols, states = _run(sc)
-    t, z = cols["t_s"], cols["true_depth_m"]
+    ctl = make_controller(cfg, name)
+    ticks: list = []  # (t, monitor verdict, law scale) after the previous tick
+    res = run_closed_loop(
+        ctl, VEHICLE.plant, VEHICLE.sensors, sc, seed, 20.0,
+        lambda t, c: ticks.append((t, c.authority.status(), c.status().law_scale)),
+    )  # fmt: skip
+    t, z = res.columns["t_s"], res.columns["true_depth_m"]
     err = z - 10.0
+    after = t >= GAIN_STEP_S
     late = np.nonzero(np.abs(err) > 0.2)[0]
-    last_out = t[late[-1]] if len(late) else 0.0
-    healths = [s.health for _, s in states]
-    end = states[-1][1]
+    healths = [h.health for _, h, _ in ticks]
+    return {
+        "overshoot_m": max(0.0, float(z[after].max()) - 10.0),
+        "settled_s": float(t[late[-1]]) - GAIN_STEP_S if len(late) else 0.0,
+        "rms_m": float(np.sqrt(np.mean(err[t >= GAIN_STEP_S + 30.0] ** 2))),
+        "healths": healths,
+        "lost_at_s": next((tk for tk, h, _ in ticks if h.health == "lost"), None),
+        "degraded_at_s": next((tk for tk, h, _ in ticks if h.health == "degraded"), None),
+        "scale": float(np.median([sc for tk, _, sc in ticks if tk >= GAIN_STEP_S])),
+        "end": ticks[-1][1],
+    }
+
+
+def _print_weak(label: str, f: dict) -> None:
     print(
-        f"\nfin_gain 0.3: overshoot {max(0.0, z[t >= 20].max() - 10.0):.3f} m, last outside "
-        f"+-0.2 m at {last_out:.2f} s, final RMS {np.sqrt(np.mean(err[t >= 50] ** 2)):.3f} m, "
-        f"degraded {healths.count('degraded') / len(healths):.0%} of ticks, end: {end.health} "
-        f"scale {end.law_scale:.2f} ({end.reason})"
+        f"\n{label}: overshoot {f['overshoot_m']:.3f} m, within +-0.2 m {f['settled_s']:.2f} s "
+        f"after the step, RMS (last 10 s) {f['rms_m']:.4f} m, degraded from "
+        f"{f['degraded_at_s']} s, lost {f['lost_at_s']}, law scale (median after the step) "
+        f"{f['scale']:.3f}, end {f['end'].health} ({f['end'].reason})"
     )
-    assert "lost" not in healths
-    assert z[t >= 20].max() - 10.0 <= 0.2
-    assert last_out <= 40.0
-    assert np.sqrt(np.mean(err[t >= 50] ** 2)) <= 0.05
-    assert "degraded" in healths and end.health == "degraded"
-    assert end.law_scale < 0.3
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("name", ["asmc", "smc"])
+def test_a_plane_at_30_percent_stays_in_control_with_the_law_rescaled(name: str) -> None:
+    """Relaxed spec for ``fin_gain 0.3`` (from 5 s; the 5 -> 10 m step at 30 s, 1.5 m/s):
+    never ``lost``; ``degraded`` before the step and at the end; the law plans with a weak
+    fin (its B1 at 0.1-0.35 of nominal: the identified b, biased low by the unmodelled
+    heave, is 0.13-0.2 for a 0.3 fin; smc's law_scale floors at 0.2); overshoot <= 0.2 m;
+    within +-0.2 m of 10 m by 20 s after the step; RMS over the last 10 s <= 0.05 m.
+
+    The step comes 25 s after the fault because the identifier needs 15-17 s of the hold to
+    confirm the weak fin (degraded at 20-22 s): until then smc flies its nominal law on a
+    0.3 fin (docs/control.md section 11)."""
+    f = _weak_fin_flight(name)
+    _print_weak(f"fin_gain 0.3, {name}", f)
+    assert f["lost_at_s"] is None
+    assert f["degraded_at_s"] is not None and f["degraded_at_s"] < GAIN_STEP_S
+    assert f["end"].health == "degraded"
+    assert 0.1 <= f["scale"] <= 0.35
+    assert f["overshoot_m"] <= 0.2
+    assert f["settled_s"] <= 20.0
+    assert f["rms_m"] <= 0.05
+
+
+@pytest.mark.timeout(120)
+def test_without_the_rescale_smc_loses_the_weak_plane() -> None:
+    """The same case, smc with ``rescale_law: false`` (the verdict only reported): its
+    nominal law drives a 0.3 fin into a limit cycle at the hold, the monitor then reads the
+    weak fin as dead (``lost``), and the depth is not held: the rescale is what keeps it."""
+    off = dataclasses.replace(CFG, authority=dataclasses.replace(CFG.authority, rescale_law=False))
+    f = _weak_fin_flight("smc", cfg=off)
+    _print_weak("fin_gain 0.3, smc without the rescale", f)
+    assert f["scale"] == pytest.approx(1.0)  # the law planned with the nominal fin
+    assert f["lost_at_s"] is not None or f["rms_m"] > 0.1
+    assert f["rms_m"] > 0.1 and f["overshoot_m"] > 0.3  # the rescaled law: < 0.05 and 0.2
 
 
 @pytest.mark.timeout(120)

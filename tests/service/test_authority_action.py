@@ -104,7 +104,7 @@ def test_each_health_change_is_announced_once_with_its_severity_and_recorded(
     ms = _ticks(s, make_decoded, ms, 5)
     sev = [(sv, t.split(":")[0].split(" (")[0]) for sv, t in _auth_texts(s)]
     assert sev == [
-        (mavlink.MAV_SEVERITY_WARNING, "Authority degraded"),
+        (mavlink.MAV_SEVERITY_NOTICE, "Authority degraded"),
         (mavlink.MAV_SEVERITY_INFO, "Authority ok"),
         (mavlink.MAV_SEVERITY_CRITICAL, "Authority lost"),
     ]

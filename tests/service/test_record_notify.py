@@ -33,6 +33,7 @@ def test_contract_fields_are_all_there() -> None:
         "a2",
         "b",
         "pred_error",
+        "law_scale",
         "controller",
         "mode",
         "failsafe_reason",

@@ -17,7 +17,7 @@ import time
 import pytest
 
 from autopilot.record import FlightRecord
-from auv_common.record import FIELDS, read, record_files, segment_path
+from auv_common.record import FIELDS, json_line, read, record_files, segment_path
 
 ROW = {"t_s": 0.0, "depth_m": 5.0, "mode": "control", "controller": "asmc"}
 
@@ -123,20 +123,23 @@ def test_rotation_keeps_every_tick_in_order_within_the_budget(tmp_path) -> None:
 def test_keep_deletes_the_oldest_files_and_a_restart_goes_on_in_the_last(tmp_path) -> None:
     path = tmp_path / "flight.jsonl"
     rec = FlightRecord(str(path), flush_s=0.05, max_mb=0.01, keep=3)
-    for i in range(1000):
+    # about 40 files' worth, ending half-way through one (room left for the restart's row)
+    per_file = 10_000 // (len(json_line(_row(500))) + 1)
+    n = 40 * per_file + per_file // 2
+    for i in range(n):
         rec.write(_row(i))
     rec.close()
     files = record_files(path)
     assert len(files) == 3 and path not in files  # the first file went over the budget
     t = [r["t_s"] for r in read(path)]
-    assert t == [_row(i)["t_s"] for i in range(1000 - len(t), 1000)]  # the newest, gapless
+    assert t == [_row(i)["t_s"] for i in range(n - len(t), n)]  # the newest, gapless
     last = files[-1]
     size = last.stat().st_size
     rec = FlightRecord(str(path), flush_s=0.05, max_mb=0.01, keep=3)  # same path again
-    rec.write(_row(1000))
+    rec.write(_row(n))
     rec.close()
     assert record_files(path)[-1] == last and last.stat().st_size > size
-    assert read(path)[-1]["t_s"] == _row(1000)["t_s"]
+    assert read(path)[-1]["t_s"] == _row(n)["t_s"]
 
 
 @pytest.mark.timeout(60)
