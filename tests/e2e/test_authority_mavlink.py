@@ -214,37 +214,56 @@ def test_surface_action_puts_the_vehicle_in_surface_mode_and_it_rises(
     assert 0.0 < z1 < peak - 5.0  # (the plant has no free surface: the run ends below it)
 
 
-@pytest.mark.timeout(120)
-def test_a_plane_at_30_percent_stays_in_control_over_mavlink(loop: Any, tools: Any) -> None:
-    """Relaxed spec for ``fin_gain 0.3`` from 5 s and a 5 -> 10 m step at 20 s, 1.5 m/s
-    (the law is not rescaled: the identified b carries the weakness, docs/control.md 11):
-    never ``lost``; truth overshoot <= 0.2 m; within +-0.2 m of 10 m from 20 s after the
-    step on; RMS error over 50-60 s <= 0.05 m."""
+@pytest.mark.timeout(180)
+@pytest.mark.parametrize("name", ["asmc", "smc"])
+def test_a_plane_at_30_percent_stays_in_control_over_mavlink(
+    loop: Any, tools: Any, name: str
+) -> None:
+    """Relaxed spec for ``fin_gain 0.3`` from 5 s and a 5 -> 10 m step at 30 s, 1.5 m/s
+    (as tests/control/test_authority.py): never ``lost``; ``degraded`` before the step,
+    announced once as NOTICE (information, not an alarm) and in force at the end; the law
+    plans with the weak fin (record ``law_scale`` and NAMED_VALUE_FLOAT ``law_scale`` at
+    0.1-0.35 after the step: asmc's identified B1, smc's nominal B1 times the monitor's
+    scale); truth overshoot <= 0.2 m; within +-0.2 m of 10 m by 20 s after the step; RMS
+    error over the last 10 s <= 0.05 m."""
+    step_s = 30.0
     events = [
         {"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0},
         {"time_s": 5.0, "kind": "fin_gain", "factor": 0.3},
-        {"time_s": 20.0, "kind": "depth_target", "depth_m": 10.0},
+        {"time_s": step_s, "kind": "depth_target", "depth_m": 10.0},
     ]
-    scen = _scenario(loop.tmp, "fin-gain", 60.0, 5.0, 1.5, events)
-    run = _fly(loop, tools, scen, {})
-    health = [r["authority_health"] for r in run["rows"]]
+    scen = _scenario(loop.tmp, f"fin-gain-{name}", 70.0, 5.0, 1.5, events)
+    run = _fly(loop, tools, scen, {"control": {"controller": name}})
+    rows = run["rows"]
+    assert {r["controller"] for r in rows if r["mode"] == "control"} == {name}
+    health = [r["authority_health"] for r in rows]
     assert 2 not in health
-    truth = [r for r in run["truth"] if r["t_s"] >= 20.0]
+    t_degraded = next((r["t_s"] for r in rows if r["authority_health"] == 1), None)
+    truth = [r for r in run["truth"] if r["t_s"] >= step_s]
     z = [r["depth_m"] for r in truth]
     overshoot = max(z) - 10.0
     outside = [r["t_s"] for r in truth if abs(r["depth_m"] - 10.0) > 0.2]
-    last_out = outside[-1] if outside else 20.0
-    tail = [r["depth_m"] - 10.0 for r in truth if r["t_s"] >= 50.0]
+    settled = (outside[-1] if outside else step_s) - step_s
+    tail = [r["depth_m"] - 10.0 for r in truth if r["t_s"] >= step_s + 30.0]
     rms = math.sqrt(sum(e * e for e in tail) / len(tail))
-    degraded = health.count(1) / len(health)
+    scales = sorted(r["law_scale"] for r in rows if r["t_s"] >= step_s and r["mode"] == "control")
+    scale = scales[len(scales) // 2]
+    published = [m.value for m in run["msgs"]
+                 if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == "law_scale"]  # fmt: skip
+    texts = _texts(run["msgs"], "Authority degraded")
     print(
-        f"\nfin_gain 0.3 over MAVLink: overshoot {overshoot:.3f} m, last outside +-0.2 m at "
-        f"{last_out:.2f} s, RMS(50-60 s) {rms:.4f} m, degraded {degraded:.0%} of ticks, "
-        f"degraded texts {len(_texts(run['msgs'], 'Authority degraded'))}"
+        f"\nfin_gain 0.3 over MAVLink, {name}: degraded from {t_degraded} s, overshoot "
+        f"{overshoot:.3f} m, within +-0.2 m {settled:.2f} s after the step, RMS (last 10 s) "
+        f"{rms:.4f} m, law scale (median after the step) {scale:.3f}, last published "
+        f"{published[-1]:.3f}, degraded texts {len(texts)}"
     )
+    assert t_degraded is not None and t_degraded < step_s
+    assert health[-1] == 1
+    assert 0.1 <= scale <= 0.35 and 0.1 <= published[-1] <= 0.35
     assert overshoot <= 0.2
-    assert last_out <= 40.0
+    assert settled <= 20.0
     assert rms <= 0.05
-    # each change announced once: as many WARNINGs as entries into degraded
+    # each change announced once, as information: as many NOTICEs as entries into degraded
     entries = sum(1 for a, b in itertools.pairwise(health) if b == 1 and a != 1)
-    assert len(_texts(run["msgs"], "Authority degraded")) == entries
+    assert entries == 1 and len(texts) == entries
+    assert all(m.severity == mavutil.mavlink.MAV_SEVERITY_NOTICE for m in texts)
