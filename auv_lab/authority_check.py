@@ -3,10 +3,11 @@
 Not a test (500 plants take a few minutes): it prints the count and each alarm (plant,
 speed, time), for docs/control.md section 11. The plants are the test's draw
 (``draw_variation`` from ``random.Random(seed)``: coefficients +-40 %, net buoyancy +-5 N,
-speed 1-2 m/s) on the paper scenario, asmc at 20 Hz, case ``i`` with noise seed
-``100 + i`` (the first 100 are ``tests/control/test_authority.py``'s).
+speed 1-2 m/s) on the paper scenario, asmc (or ``--controller smc``) at 20 Hz, case ``i``
+with noise seed ``100 + i`` (the first 100 are ``tests/control/test_authority.py``'s).
 
-Usage: ``python -m auv_lab.authority_check [--cases 500] [--seed 7] [--model-memory-s S]``.
+Usage: ``python -m auv_lab.authority_check [--cases 500] [--seed 7] [--controller asmc]
+[--model-memory-s S]``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ VEHICLE_FILE = Path(__file__).resolve().parents[1] / "config" / "vehicles" / "re
 
 
 def false_alarms(
-    cases: int, seed: int = 7, cfg: ControlConfig | None = None
+    cases: int, seed: int = 7, cfg: ControlConfig | None = None, controller: str = "asmc"
 ) -> tuple[list[tuple[int, float, float]], int]:
     """``([(plant, speed m/s, time of lost s), ...], plants ever degraded)`` over ``cases``."""
     cfg = cfg or ControlConfig()
@@ -36,7 +37,7 @@ def false_alarms(
     for i in range(cases):
         var = draw_variation(rng)
         plant, sc = varied_case(vehicle.plant, var)
-        ctl = make_controller(cfg, "asmc")
+        ctl = make_controller(cfg, controller)
         seen: dict[str, float] = {}
 
         def hook(t_s: float, c: object, seen: dict[str, float] = seen) -> None:
@@ -56,6 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", type=int, default=500, help="healthy plants (default 500)")
     ap.add_argument("--seed", type=int, default=7, help="seed of the plant draw (default 7)")
     ap.add_argument(
+        "--controller",
+        choices=("asmc", "smc"),
+        default="asmc",
+        help="the sliding-mode law to fly (default asmc)",
+    )
+    ap.add_argument(
         "--model-memory-s",
         type=float,
         default=None,
@@ -68,9 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.model_memory_s is not None:
         auth = dataclasses.replace(cfg.authority, model_memory_s=args.model_memory_s)
         cfg = dataclasses.replace(cfg, authority=auth)
-    alarms, degraded = false_alarms(args.cases, args.seed, cfg)
+    alarms, degraded = false_alarms(args.cases, args.seed, cfg, args.controller)
     share = 100.0 * len(alarms) / args.cases
-    print(f"false lost alarms: {len(alarms)}/{args.cases} ({share:.1f} %), seed {args.seed}")
+    print(
+        f"false lost alarms ({args.controller}): {len(alarms)}/{args.cases} ({share:.1f} %), "
+        f"seed {args.seed}"
+    )
     for i, speed, t_s in alarms:
         print(f"  plant {i}: {speed:.2f} m/s, lost at {t_s:.2f} s")
     print(f"plants ever degraded: {degraded}/{args.cases}")

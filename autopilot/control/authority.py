@@ -56,12 +56,14 @@ class AuthorityConfig:
         doc="window of the fin-response regression (exponential forgetting)",
     )
     response_horizon_s: float = param(
-        0.2,
+        0.3,
         lo=0.0,
         hi=2.0,
         unit="s",
-        doc="the response is compared over this many seconds (q(k) - q(k-n)): longer "
-        "dilutes the closed-loop correlation of the fin with one sample's gyro noise",
+        doc="the response is compared over this many seconds (q(k) - q(k-n)): the fin's "
+        "pitch-rate change grows with it against the same two gyro samples' noise, but so "
+        "does the unmodelled heave's (healthy planes read weak from 0.4-0.5 s on; "
+        "docs/control.md section 11)",
     )
     model_memory_s: float = param(
         0.0,
@@ -85,24 +87,24 @@ class AuthorityConfig:
         2.0, lo=0.0, hi=10.0, unit="1", doc="the effectiveness bound is estimate + n std"
     )
     max_std: float = param(
-        0.09,
+        0.12,
         lo=0.01,
         hi=10.0,
         unit="1",
         doc="no decision while the effectiveness estimate's std is above this (too little "
-        "fin motion in the window); keep it below lost_effectiveness/confidence_sigmas: "
-        "above that the bound clears only on a negative estimate, which a dead fin (0) "
-        "does not give but a healthy plane's stale window does (docs/control.md section 11)",
+        "fin motion in the window; it grows as 1/u0^2); above lost_effectiveness/"
+        "confidence_sigmas the bound clears only on a negative estimate, which a dead fin "
+        "(0) rarely gives but a healthy plane's stale window can (docs/control.md section 11)",
     )
     lost_effectiveness: float = param(
-        0.2,
+        0.225,
         lo=0.0,
         hi=1.0,
         unit="1",
         doc="fin effectiveness (of nominal) below which the stern plane counts as lost",
     )
     lost_s_min_radps: float = param(
-        0.6,
+        0.8,
         lo=0.0,
         hi=10.0,
         unit="rad/s",

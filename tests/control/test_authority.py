@@ -225,23 +225,65 @@ def _first_lost(states) -> float | None:
     return next((t for t, s in states if s.health == "lost"), None)
 
 
-@pytest.mark.timeout(120)
-@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
-def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_at_three_speeds(kind: str) -> None:
-    times: dict[tuple[float, float], float | None] = {}
-    for speed in (1.0, 1.5, 2.0):
-        for target in (10.0, 2.0):  # a dive and a climb
-            _, states = _run(_fault_case(speed, kind, target))
+SEEDS = range(1, 11)  # sensor-noise seeds
+
+
+def _detections(kind: str, speed: float) -> dict[tuple[float, int], float | None]:
+    """Time from the fault and depth change to ``lost``, per (target, seed): a dive to 10 m
+    and a climb to 2 m from a 5 m hold, on each noise seed (None: not found in 10 s)."""
+    out: dict[tuple[float, int], float | None] = {}
+    for target in (10.0, 2.0):
+        for seed in SEEDS:
+            _, states = _run(_fault_case(speed, kind, target), seed=seed)
             t = _first_lost(states)
-            times[speed, target] = None if t is None else round(t - 15.0, 2)
-    print(f"\n{kind}: detection time after the depth change (s): {times}")
-    for (speed, _), dt in times.items():
-        assert dt is None or dt >= 0.0  # never before the fault
-        if speed >= 1.5:
-            assert dt is not None and dt <= 3.0
-    # at 1.0 m/s the fin's authority (beta ~ u0^2) is 0.44x that at 1.5 m/s; the
-    # response test's bound does not clear the healthy family's (docs/control.md 10)
-    assert all(times[1.0, tg] is None or times[1.0, tg] > 3.0 for tg in (10.0, 2.0))
+            out[target, seed] = None if t is None else round(t - 15.0, 2)
+    return out
+
+
+def _figures(times: dict[tuple[float, int], float | None]) -> str:
+    found = [v for v in times.values() if v is not None]
+    if not found:
+        return f"found 0/{len(times)}"
+    n = f"{len(found)}/{len(times)}"
+    return f"found {n}, max {max(found):.2f} s, median {np.median(found):.2f} s"
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
+def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_on_every_noise_seed(kind: str) -> None:
+    """At 1.5 and 2.0 m/s, a dive and a climb, 10 noise seeds each: ``lost`` within 3 s of
+    the fault and the depth change, never before (docs/control.md section 11)."""
+    for speed in (1.5, 2.0):
+        times = _detections(kind, speed)
+        print(f"\n{kind} at {speed} m/s: {_figures(times)}")
+        assert all(v is not None and 0.0 <= v <= 3.0 for v in times.values()), times
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
+def test_at_1_25_m_s_most_dead_fins_are_found_and_none_early(kind: str) -> None:
+    """At 1.25 m/s the fin's authority (beta ~ u0^2) is 0.69x that at 1.5 m/s, so the
+    window needs more fin motion to be informative: most cases are found (the figures
+    are in docs/control.md section 11), some take longer than 3 s, and a few not within
+    the 10 s the run allows; never before the fault."""
+    times = _detections(kind, 1.25)
+    print(f"\n{kind} at 1.25 m/s: {_figures(times)}")
+    found = [v for v in times.values() if v is not None]
+    assert all(v >= 0.0 for v in found)
+    assert len(found) >= 16  # of 20
+    assert np.median(found) <= 3.0
+
+
+@pytest.mark.timeout(240)
+def test_at_1_m_s_a_dead_fin_is_not_decided_and_never_early() -> None:
+    """At 1.0 m/s (0.44x the fin authority of 1.5 m/s) the response estimate's std stays
+    above max_std for most dead fins, and the horizons that would gather enough fin motion
+    make healthy slow planes read as weak as a dead one (docs/control.md section 11): the
+    monitor mostly does not decide. The figure is printed; it is never a false early alarm."""
+    for kind in ("fin_stuck", "fin_disconnected"):
+        times = _detections(kind, 1.0)
+        print(f"\n{kind} at 1.0 m/s: {_figures(times)}")
+        assert all(v is None or v >= 0.0 for v in times.values())
 
 
 def _speed_change() -> object:

@@ -95,14 +95,13 @@ def _first_lost_s(rows: list[dict[str, Any]]) -> float | None:
 
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
-def test_a_dead_fin_is_found_over_mavlink_within_3_s_at_1_5_and_2_m_s(
-    loop: Any, tools: Any, kind: str
-) -> None:
-    """Three speeds, one lockstep flight each: ``lost`` never before the fault; within 3 s
-    of the fault and the dive at 1.5 and 2.0 m/s; at 1.0 m/s the monitor does not decide by
-    design (docs/control.md section 11), so the figure is reported, only never early."""
+def test_a_dead_fin_is_found_over_mavlink_at_three_speeds(loop: Any, tools: Any, kind: str) -> None:
+    """One lockstep flight per speed: ``lost`` never before the fault; within 3 s of the
+    fault and the dive at 1.5 and 2.0 m/s, within 5 s at 1.25 m/s (0.69x the fin authority:
+    the window needs more fin motion); at 1.0 m/s the monitor mostly does not decide
+    (docs/control.md section 11), so that figure is reported, only never early."""
     found: dict[float, float | None] = {}
-    for speed in (1.0, 1.5, 2.0):
+    for speed in (1.0, 1.25, 1.5, 2.0):
         run = _fly(loop, tools, _fault_scenario(loop.tmp, kind, speed), {})
         rows = run["rows"]
         t = _first_lost_s(rows)
@@ -128,6 +127,7 @@ def test_a_dead_fin_is_found_over_mavlink_within_3_s_at_1_5_and_2_m_s(
     print(f"\n{kind} over MAVLink: detection after the fault and dive (s): {found}")
     for speed in (1.5, 2.0):
         assert found[speed] is not None and found[speed] <= 3.0, found
+    assert found[1.25] is not None and found[1.25] <= 5.0, found
 
 
 def _speed_change(tmp: Path) -> Path:
