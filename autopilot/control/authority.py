@@ -23,14 +23,15 @@ Pure: ``step(sample, dt_s) -> AuthorityStatus``, no I/O, no clock; :meth:`reset`
 3. **The identifier's b** (slow, decides ``degraded``): ``B1_hat / B1_nom`` below
    ``degraded_effectiveness``, confirmed by the identifier
    (``P_bb <= confident_variance_fraction * p0``) or by lasting ``degraded_hold_s``: a
-   weak plane that still acts. The law is then to be
-   rescaled, not alarmed: ``law_scale`` is that ratio (clamped to ``[scale_min, 1]``),
-   for a fixed-model law to multiply its ``B1`` by; the adaptive law's identified ``B1``
-   already carries it.
+   weak plane that still acts. The law is then rescaled, not alarmed: ``law_scale`` is
+   that ratio (clamped to ``[scale_min, 1]``), which a law flying the nominal model
+   multiplies its ``B1`` by (the controller does it, ``rescale_law``); the adaptive law's
+   identified ``B1`` already is the weak fin's.
 
 ``lost`` latches until :meth:`reset` (the service decides what to do with it);
-``degraded`` follows the estimate. See docs/control.md section 11 for the reasoning,
-the parameters and the measured detection times.
+``degraded`` has hysteresis: it ends once the estimate has been above
+``degraded_exit_effectiveness`` for ``degraded_hold_s``. See docs/control.md section 11
+for the reasoning, the parameters and the measured detection times.
 """
 
 from __future__ import annotations

@@ -178,6 +178,30 @@ def test_the_exit_level_below_the_entry_level_is_refused() -> None:
         AuthorityConfig(degraded_effectiveness=0.3, degraded_exit_effectiveness=0.2)
 
 
+def _degraded_controller(name: str, cfg=CFG):
+    """A controller whose monitor has confirmed a fin at 0.15 of nominal (scale 0.2)."""
+    ctl = make_controller(cfg, name)
+    weak = AuthoritySample(0.0, 0.0, 0.0, (ROW[0], ROW[1], 0.15 * ROW[2]), ROW[2])
+    for _ in range(int(3.5 / T)):
+        ctl.authority.step(weak, T)
+    assert ctl.authority.status().health == "degraded"
+    return ctl
+
+
+def test_degraded_scales_a_nominal_model_law_and_not_the_identified_one() -> None:
+    from autopilot.control.model import DiscreteModel
+
+    model = DiscreteModel(ROW[0], ROW[1], ROW[2], T)
+    smc = _degraded_controller("smc")
+    assert smc._scaled(model, fallback=False).b1 == pytest.approx(0.2 * ROW[2])  # scale_min
+    asmc = _degraded_controller("asmc")
+    assert asmc._scaled(model, fallback=False) is model  # its identified B1 is the weak fin's
+    assert asmc._scaled(model, fallback=True).b1 == pytest.approx(0.2 * ROW[2])  # on nominal
+    off = dataclasses.replace(CFG, authority=dataclasses.replace(CFG.authority, rescale_law=False))
+    assert _degraded_controller("smc", off)._scaled(model, fallback=False) is model
+    assert make_controller(CFG, "smc")._scaled(model, fallback=False) is model  # ok: unscaled
+
+
 def test_disabled_monitor_always_reports_ok() -> None:
     mon = AuthorityMonitor(AuthorityConfig(enabled=False))
     for k in range(100):
