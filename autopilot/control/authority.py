@@ -23,14 +23,15 @@ Pure: ``step(sample, dt_s) -> AuthorityStatus``, no I/O, no clock; :meth:`reset`
 3. **The identifier's b** (slow, decides ``degraded``): ``B1_hat / B1_nom`` below
    ``degraded_effectiveness``, confirmed by the identifier
    (``P_bb <= confident_variance_fraction * p0``) or by lasting ``degraded_hold_s``: a
-   weak plane that still acts. The law is then to be
-   rescaled, not alarmed: ``law_scale`` is that ratio (clamped to ``[scale_min, 1]``),
-   for a fixed-model law to multiply its ``B1`` by; the adaptive law's identified ``B1``
-   already carries it.
+   weak plane that still acts. The law is then rescaled, not alarmed: ``law_scale`` is
+   that ratio (clamped to ``[scale_min, 1]``), which a law flying the nominal model
+   multiplies its ``B1`` by (the controller does it, ``rescale_law``); the adaptive law's
+   identified ``B1`` already is the weak fin's.
 
 ``lost`` latches until :meth:`reset` (the service decides what to do with it);
-``degraded`` follows the estimate. See docs/control.md section 11 for the reasoning,
-the parameters and the measured detection times.
+``degraded`` has hysteresis: it ends once the estimate has been above
+``degraded_exit_effectiveness`` for ``degraded_hold_s``. See docs/control.md section 11
+for the reasoning, the parameters and the measured detection times.
 """
 
 from __future__ import annotations
@@ -56,12 +57,14 @@ class AuthorityConfig:
         doc="window of the fin-response regression (exponential forgetting)",
     )
     response_horizon_s: float = param(
-        0.2,
+        0.3,
         lo=0.0,
         hi=2.0,
         unit="s",
-        doc="the response is compared over this many seconds (q(k) - q(k-n)): longer "
-        "dilutes the closed-loop correlation of the fin with one sample's gyro noise",
+        doc="the response is compared over this many seconds (q(k) - q(k-n)): the fin's "
+        "pitch-rate change grows with it against the same two gyro samples' noise, but so "
+        "does the unmodelled heave's (healthy planes read weak from 0.4-0.5 s on; "
+        "docs/control.md section 11)",
     )
     model_memory_s: float = param(
         0.0,
@@ -85,24 +88,24 @@ class AuthorityConfig:
         2.0, lo=0.0, hi=10.0, unit="1", doc="the effectiveness bound is estimate + n std"
     )
     max_std: float = param(
-        0.09,
+        0.12,
         lo=0.01,
         hi=10.0,
         unit="1",
         doc="no decision while the effectiveness estimate's std is above this (too little "
-        "fin motion in the window); keep it below lost_effectiveness/confidence_sigmas: "
-        "above that the bound clears only on a negative estimate, which a dead fin (0) "
-        "does not give but a healthy plane's stale window does (docs/control.md section 11)",
+        "fin motion in the window; it grows as 1/u0^2); above lost_effectiveness/"
+        "confidence_sigmas the bound clears only on a negative estimate, which a dead fin "
+        "(0) rarely gives but a healthy plane's stale window can (docs/control.md section 11)",
     )
     lost_effectiveness: float = param(
-        0.2,
+        0.225,
         lo=0.0,
         hi=1.0,
         unit="1",
         doc="fin effectiveness (of nominal) below which the stern plane counts as lost",
     )
     lost_s_min_radps: float = param(
-        0.6,
+        0.8,
         lo=0.0,
         hi=10.0,
         unit="rad/s",
@@ -135,7 +138,17 @@ class AuthorityConfig:
         lo=0.0,
         hi=600.0,
         unit="s",
-        doc="an identified effectiveness below degraded_effectiveness this long is confirmed",
+        doc="an identified effectiveness below degraded_effectiveness this long is confirmed; "
+        "degraded ends once it has been above degraded_exit_effectiveness this long",
+    )
+    degraded_exit_effectiveness: float = param(
+        0.35,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="degraded ends when the identified effectiveness has been above this for "
+        "degraded_hold_s (hysteresis: a weak plane identified near degraded_effectiveness "
+        "does not flicker between ok and degraded, nor its law between two scales)",
     )
     confident_variance_fraction: float = param(
         0.5,
@@ -147,6 +160,19 @@ class AuthorityConfig:
     scale_min: float = param(
         0.2, lo=0.01, hi=1.0, unit="1", doc="floor on the law scale of a degraded fin"
     )
+    rescale_law: bool = param(
+        True,
+        doc="while degraded, a law flying the nominal model (smc; asmc on an identifier "
+        "fallback) multiplies its B1 by law_scale (off: the verdict is only reported)",
+    )
+
+    def __post_init__(self) -> None:
+        if self.degraded_exit_effectiveness < self.degraded_effectiveness:
+            raise ValueError(
+                f"authority.degraded_exit_effectiveness ({self.degraded_exit_effectiveness:g}) "
+                f"must be at least authority.degraded_effectiveness "
+                f"({self.degraded_effectiveness:g}): the hysteresis"
+            )
 
 
 @dataclass(frozen=True)
@@ -205,6 +231,8 @@ class AuthorityMonitor:
         self._sat_s_abs = math.nan
         self._sat_run_s = 0.0
         self._weak_s = 0.0
+        self._strong_s = 0.0
+        self._degraded = False
         self._t_s = 0.0
         self._a11 = self._a12 = math.nan
         self._mk_key: tuple[float, float] | None = None
@@ -240,7 +268,7 @@ class AuthorityMonitor:
         else:
             if self._lost_reason:
                 health, reason, scale = "lost", self._lost_reason, 1.0
-            elif confident and ident_eff < cfg.degraded_effectiveness:
+            elif self._degraded:
                 health = "degraded"
                 scale = min(1.0, max(cfg.scale_min, ident_eff))
                 reason = f"identified fin effectiveness {ident_eff:.2f} of nominal: law scaled"
@@ -370,6 +398,17 @@ class AuthorityMonitor:
         confident = (isf(pv) and p0 > 0.0 and pv <= cfg.confident_variance_fraction * p0) or (
             self._weak_s > 0.0 and self._weak_s >= cfg.degraded_hold_s
         )
+        # degraded with hysteresis: entered on a confirmed low estimate, left only after
+        # the estimate has been above the exit level for degraded_hold_s
+        if not self._degraded:
+            self._degraded = confident and ident_eff < cfg.degraded_effectiveness
+            self._strong_s = 0.0
+        else:
+            self._strong_s = (
+                self._strong_s + dt_s if ident_eff > cfg.degraded_exit_effectiveness else 0.0
+            )
+            if self._strong_s >= cfg.degraded_hold_s:
+                self._degraded, self._strong_s = False, 0.0
 
         if not self._lost_reason:
             if self._below_s >= cfg.lost_hold_s and self._below_s > 0.0:

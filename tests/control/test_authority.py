@@ -128,7 +128,7 @@ def test_a_safe_tick_is_a_gap_for_the_monitor_and_leaves_no_law_record() -> None
 
 
 def test_a_weak_fin_confirmed_is_degraded_with_the_law_scale() -> None:
-    cfg = AuthorityConfig(degraded_effectiveness=0.6)
+    cfg = AuthorityConfig(degraded_effectiveness=0.6, degraded_exit_effectiveness=0.6)
     weak = (ROW[0], ROW[1], 0.4 * ROW[2])
     mon = AuthorityMonitor(cfg)
     sample = AuthoritySample(0.0, 0.0, 0.0, weak, ROW[2], b_variance=0.01, b_prior_variance=0.1)
@@ -149,8 +149,57 @@ def test_a_low_identified_effectiveness_that_lasts_is_confirmed() -> None:
     first = healths.index("degraded")
     assert first * T == pytest.approx(cfg.degraded_hold_s, abs=2 * T)
     assert mon.status().law_scale == pytest.approx(cfg.scale_min)  # 0.15 clamped to 0.2
-    mon.step(dataclasses.replace(sample, row=ROW), T)  # the estimate recovers
-    assert mon.status().health == "ok" and mon.status().law_scale == 1.0
+
+
+def test_degraded_ends_only_after_the_estimate_has_held_above_the_exit_level() -> None:
+    """Hysteresis: a weak fin identified around the threshold does not flicker (and its
+    law does not switch scales); degraded ends after degraded_hold_s above the exit level."""
+    cfg = AuthorityConfig()  # enter < 0.2 for 3 s, leave > 0.35 for 3 s
+    mon = AuthorityMonitor(cfg)
+    weak = AuthoritySample(0.0, 0.0, 0.0, (ROW[0], ROW[1], 0.15 * ROW[2]), ROW[2])
+    for _ in range(int(3.5 / T)):
+        mon.step(weak, T)
+    assert mon.status().health == "degraded"
+    # the estimate wanders between 0.15 and 0.3 (below the exit level): stays degraded
+    wander = [0.15 if (k // 7) % 2 else 0.3 for k in range(int(10.0 / T))]
+    healths = set()
+    for r in wander:
+        healths.add(mon.step(dataclasses.replace(weak, row=(ROW[0], ROW[1], r * ROW[2])), T).health)
+    assert healths == {"degraded"}
+    assert mon.status().law_scale == pytest.approx(0.3)  # the scale follows the estimate
+    healthy = dataclasses.replace(weak, row=ROW)
+    after = [mon.step(healthy, T).health for _ in range(int(4.0 / T))]
+    assert after.index("ok") * T == pytest.approx(cfg.degraded_hold_s, abs=2 * T)
+    assert mon.status().law_scale == 1.0
+
+
+def test_the_exit_level_below_the_entry_level_is_refused() -> None:
+    with pytest.raises(ValueError, match="degraded_exit_effectiveness"):
+        AuthorityConfig(degraded_effectiveness=0.3, degraded_exit_effectiveness=0.2)
+
+
+def _degraded_controller(name: str, cfg=CFG):
+    """A controller whose monitor has confirmed a fin at 0.15 of nominal (scale 0.2)."""
+    ctl = make_controller(cfg, name)
+    weak = AuthoritySample(0.0, 0.0, 0.0, (ROW[0], ROW[1], 0.15 * ROW[2]), ROW[2])
+    for _ in range(int(3.5 / T)):
+        ctl.authority.step(weak, T)
+    assert ctl.authority.status().health == "degraded"
+    return ctl
+
+
+def test_degraded_scales_a_nominal_model_law_and_not_the_identified_one() -> None:
+    from autopilot.control.model import DiscreteModel
+
+    model = DiscreteModel(ROW[0], ROW[1], ROW[2], T)
+    smc = _degraded_controller("smc")
+    assert smc._scaled(model, fallback=False).b1 == pytest.approx(0.2 * ROW[2])  # scale_min
+    asmc = _degraded_controller("asmc")
+    assert asmc._scaled(model, fallback=False) is model  # its identified B1 is the weak fin's
+    assert asmc._scaled(model, fallback=True).b1 == pytest.approx(0.2 * ROW[2])  # on nominal
+    off = dataclasses.replace(CFG, authority=dataclasses.replace(CFG.authority, rescale_law=False))
+    assert _degraded_controller("smc", off)._scaled(model, fallback=False) is model
+    assert make_controller(CFG, "smc")._scaled(model, fallback=False) is model  # ok: unscaled
 
 
 def test_disabled_monitor_always_reports_ok() -> None:
@@ -200,23 +249,65 @@ def _first_lost(states) -> float | None:
     return next((t for t, s in states if s.health == "lost"), None)
 
 
-@pytest.mark.timeout(120)
-@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
-def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_at_three_speeds(kind: str) -> None:
-    times: dict[tuple[float, float], float | None] = {}
-    for speed in (1.0, 1.5, 2.0):
-        for target in (10.0, 2.0):  # a dive and a climb
-            _, states = _run(_fault_case(speed, kind, target))
+SEEDS = range(1, 11)  # sensor-noise seeds
+
+
+def _detections(kind: str, speed: float) -> dict[tuple[float, int], float | None]:
+    """Time from the fault and depth change to ``lost``, per (target, seed): a dive to 10 m
+    and a climb to 2 m from a 5 m hold, on each noise seed (None: not found in 10 s)."""
+    out: dict[tuple[float, int], float | None] = {}
+    for target in (10.0, 2.0):
+        for seed in SEEDS:
+            _, states = _run(_fault_case(speed, kind, target), seed=seed)
             t = _first_lost(states)
-            times[speed, target] = None if t is None else round(t - 15.0, 2)
-    print(f"\n{kind}: detection time after the depth change (s): {times}")
-    for (speed, _), dt in times.items():
-        assert dt is None or dt >= 0.0  # never before the fault
-        if speed >= 1.5:
-            assert dt is not None and dt <= 3.0
-    # at 1.0 m/s the fin's authority (beta ~ u0^2) is 0.44x that at 1.5 m/s; the
-    # response test's bound does not clear the healthy family's (docs/control.md 10)
-    assert all(times[1.0, tg] is None or times[1.0, tg] > 3.0 for tg in (10.0, 2.0))
+            out[target, seed] = None if t is None else round(t - 15.0, 2)
+    return out
+
+
+def _figures(times: dict[tuple[float, int], float | None]) -> str:
+    found = [v for v in times.values() if v is not None]
+    if not found:
+        return f"found 0/{len(times)}"
+    n = f"{len(found)}/{len(times)}"
+    return f"found {n}, max {max(found):.2f} s, median {np.median(found):.2f} s"
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
+def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_on_every_noise_seed(kind: str) -> None:
+    """At 1.5 and 2.0 m/s, a dive and a climb, 10 noise seeds each: ``lost`` within 3 s of
+    the fault and the depth change, never before (docs/control.md section 11)."""
+    for speed in (1.5, 2.0):
+        times = _detections(kind, speed)
+        print(f"\n{kind} at {speed} m/s: {_figures(times)}")
+        assert all(v is not None and 0.0 <= v <= 3.0 for v in times.values()), times
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
+def test_at_1_25_m_s_most_dead_fins_are_found_and_none_early(kind: str) -> None:
+    """At 1.25 m/s the fin's authority (beta ~ u0^2) is 0.69x that at 1.5 m/s, so the
+    window needs more fin motion to be informative: most cases are found (the figures
+    are in docs/control.md section 11), some take longer than 3 s, and a few not within
+    the 10 s the run allows; never before the fault."""
+    times = _detections(kind, 1.25)
+    print(f"\n{kind} at 1.25 m/s: {_figures(times)}")
+    found = [v for v in times.values() if v is not None]
+    assert all(v >= 0.0 for v in found)
+    assert len(found) >= 16  # of 20
+    assert np.median(found) <= 3.0
+
+
+@pytest.mark.timeout(240)
+def test_at_1_m_s_a_dead_fin_is_not_decided_and_never_early() -> None:
+    """At 1.0 m/s (0.44x the fin authority of 1.5 m/s) the response estimate's std stays
+    above max_std for most dead fins, and the horizons that would gather enough fin motion
+    make healthy slow planes read as weak as a dead one (docs/control.md section 11): the
+    monitor mostly does not decide. The figure is printed; it is never a false early alarm."""
+    for kind in ("fin_stuck", "fin_disconnected"):
+        times = _detections(kind, 1.0)
+        print(f"\n{kind} at 1.0 m/s: {_figures(times)}")
+        assert all(v is None or v >= 0.0 for v in times.values())
 
 
 def _speed_change() -> object:
@@ -266,39 +357,86 @@ def test_no_alarm_across_100_varied_plants() -> None:
     assert degraded == 0  # healthy planes are not reported weak either
 
 
-@pytest.mark.timeout(120)
-def test_a_plane_at_30_percent_stays_in_control_with_a_relaxed_spec() -> None:
-    """Relaxed spec for fin_gain 0.3 (from 5 s) and a 5 m -> 10 m step at 20 s, 1.5 m/s:
-    never ``lost``; reported ``degraded`` (law scale at its 0.2 floor by the end);
-    overshoot <= 0.2 m; within +-0.2 m of the target by 20 s after the step; final RMS
-    (50-60 s) <= 0.05 m."""
+GAIN_STEP_S = 30.0  # fin_gain 0.3 at 5 s; the 5 -> 10 m step at 30 s
+
+
+def _weak_fin_flight(name: str, cfg=CFG, seed: int = 1) -> dict:
+    """``fin_gain 0.3`` from 5 s, hold 5 m, a 5 -> 10 m step at 30 s, 1.5 m/s; the figures
+    the relaxed spec judges, and what the monitor and the law said every tick."""
     events = [
         {"time_s": 0, "kind": "depth_target", "depth_m": 5.0},
         {"time_s": 5, "kind": "fin_gain", "factor": 0.3},
-        {"time_s": 20, "kind": "depth_target", "depth_m": 10.0},
+        {"time_s": GAIN_STEP_S, "kind": "depth_target", "depth_m": 10.0},
     ]
     sc = scenario_from_mapping(
-        {"duration_s": 60, "initial": {"depth_m": 5.0, "speed_mps": 1.5}, "events": events}, "g"
+        {"duration_s": 70, "initial": {"depth_m": 5.0, "speed_mps": 1.5}, "events": events}, "g"
     )
-    cols, states = _run(sc)
-    t, z = cols["t_s"], cols["true_depth_m"]
+    ctl = make_controller(cfg, name)
+    ticks: list = []  # (t, monitor verdict, law scale) after the previous tick
+    res = run_closed_loop(
+        ctl, VEHICLE.plant, VEHICLE.sensors, sc, seed, 20.0,
+        lambda t, c: ticks.append((t, c.authority.status(), c.status().law_scale)),
+    )  # fmt: skip
+    t, z = res.columns["t_s"], res.columns["true_depth_m"]
     err = z - 10.0
+    after = t >= GAIN_STEP_S
     late = np.nonzero(np.abs(err) > 0.2)[0]
-    last_out = t[late[-1]] if len(late) else 0.0
-    healths = [s.health for _, s in states]
-    end = states[-1][1]
+    healths = [h.health for _, h, _ in ticks]
+    return {
+        "overshoot_m": max(0.0, float(z[after].max()) - 10.0),
+        "settled_s": float(t[late[-1]]) - GAIN_STEP_S if len(late) else 0.0,
+        "rms_m": float(np.sqrt(np.mean(err[t >= GAIN_STEP_S + 30.0] ** 2))),
+        "healths": healths,
+        "lost_at_s": next((tk for tk, h, _ in ticks if h.health == "lost"), None),
+        "degraded_at_s": next((tk for tk, h, _ in ticks if h.health == "degraded"), None),
+        "scale": float(np.median([sc for tk, _, sc in ticks if tk >= GAIN_STEP_S])),
+        "end": ticks[-1][1],
+    }
+
+
+def _print_weak(label: str, f: dict) -> None:
     print(
-        f"\nfin_gain 0.3: overshoot {max(0.0, z[t >= 20].max() - 10.0):.3f} m, last outside "
-        f"+-0.2 m at {last_out:.2f} s, final RMS {np.sqrt(np.mean(err[t >= 50] ** 2)):.3f} m, "
-        f"degraded {healths.count('degraded') / len(healths):.0%} of ticks, end: {end.health} "
-        f"scale {end.law_scale:.2f} ({end.reason})"
+        f"\n{label}: overshoot {f['overshoot_m']:.3f} m, within +-0.2 m {f['settled_s']:.2f} s "
+        f"after the step, RMS (last 10 s) {f['rms_m']:.4f} m, degraded from "
+        f"{f['degraded_at_s']} s, lost {f['lost_at_s']}, law scale (median after the step) "
+        f"{f['scale']:.3f}, end {f['end'].health} ({f['end'].reason})"
     )
-    assert "lost" not in healths
-    assert z[t >= 20].max() - 10.0 <= 0.2
-    assert last_out <= 40.0
-    assert np.sqrt(np.mean(err[t >= 50] ** 2)) <= 0.05
-    assert "degraded" in healths and end.health == "degraded"
-    assert end.law_scale < 0.3
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("name", ["asmc", "smc"])
+def test_a_plane_at_30_percent_stays_in_control_with_the_law_rescaled(name: str) -> None:
+    """Relaxed spec for ``fin_gain 0.3`` (from 5 s; the 5 -> 10 m step at 30 s, 1.5 m/s):
+    never ``lost``; ``degraded`` before the step and at the end; the law plans with a weak
+    fin (its B1 at 0.1-0.35 of nominal: the identified b, biased low by the unmodelled
+    heave, is 0.13-0.2 for a 0.3 fin; smc's law_scale floors at 0.2); overshoot <= 0.2 m;
+    within +-0.2 m of 10 m by 20 s after the step; RMS over the last 10 s <= 0.05 m.
+
+    The step comes 25 s after the fault because the identifier needs 15-17 s of the hold to
+    confirm the weak fin (degraded at 20-22 s): until then smc flies its nominal law on a
+    0.3 fin (docs/control.md section 11)."""
+    f = _weak_fin_flight(name)
+    _print_weak(f"fin_gain 0.3, {name}", f)
+    assert f["lost_at_s"] is None
+    assert f["degraded_at_s"] is not None and f["degraded_at_s"] < GAIN_STEP_S
+    assert f["end"].health == "degraded"
+    assert 0.1 <= f["scale"] <= 0.35
+    assert f["overshoot_m"] <= 0.2
+    assert f["settled_s"] <= 20.0
+    assert f["rms_m"] <= 0.05
+
+
+@pytest.mark.timeout(120)
+def test_without_the_rescale_smc_loses_the_weak_plane() -> None:
+    """The same case, smc with ``rescale_law: false`` (the verdict only reported): its
+    nominal law drives a 0.3 fin into a limit cycle at the hold, the monitor then reads the
+    weak fin as dead (``lost``), and the depth is not held: the rescale is what keeps it."""
+    off = dataclasses.replace(CFG, authority=dataclasses.replace(CFG.authority, rescale_law=False))
+    f = _weak_fin_flight("smc", cfg=off)
+    _print_weak("fin_gain 0.3, smc without the rescale", f)
+    assert f["scale"] == pytest.approx(1.0)  # the law planned with the nominal fin
+    assert f["lost_at_s"] is not None or f["rms_m"] > 0.1
+    assert f["rms_m"] > 0.1 and f["overshoot_m"] > 0.3  # the rescaled law: < 0.05 and 0.2
 
 
 @pytest.mark.timeout(120)
