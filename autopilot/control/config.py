@@ -306,7 +306,7 @@ class GovernorConfig:
         2.0, lo=0.1, hi=20.0, unit="rad/s", doc="natural frequency of the theta_r follower"
     )
     fin_authority_fraction: float = param(
-        0.5,
+        0.7,
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -371,7 +371,7 @@ class GovernorConfig:
         1.5, lo=0.1, hi=10.0, unit="m/s", doc="speed at which braking_pitch_rate_radps holds"
     )
     leash_m: float = param(
-        0.2,
+        0.12,
         lo=0.0,
         hi=100.0,
         unit="m",

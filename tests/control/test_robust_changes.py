@@ -40,7 +40,7 @@ def test_the_leash_brings_a_displaced_slow_vehicle_back_within_the_recovery_limi
         f"\nrecovery: leash {with_leash.recovery_time_s:.2f} s, "
         f"none {without.recovery_time_s:.2f} s"
     )
-    # 8.1 s without (the law saturated for 2.5 s), 7.5 s with
+    # 8.1 s without (the law saturated for 2.5 s), 6.7 s with
     assert without.recovery_time_s > spec.recovery_max_s >= with_leash.recovery_time_s
 
 

@@ -89,17 +89,19 @@ def paper() -> list[estimation.Convergence]:
 def test_paper_scenario_estimates_against_the_effective_parameters(paper) -> None:
     """Measured, in-process, 20 Hz, seed 1 (docs/control.md section 2): a1 and a2 stay
     within 5 % of the effective values from each segment's start (0 s after the start and
-    after the 25 s change); b does not converge into 5 % of its effective value in either
-    segment (-52 % at 25 s, -10 % at 50 s; the fit itself pins b only to about +-8 %, one
-    standard error), but after the change it is 4x closer to the effective b than to the
-    3-state truth (+41 %): the estimate means the effective parameters, not the truth."""
+    after the 25 s change); b does not converge into 5 % of its effective value before the
+    change (-47 % at 25 s; the fit itself pins b only to about +-10 %, one standard error)
+    and does after it, 22.75 s after the change (-1 % at 50 s), 30x closer to the effective
+    b than to the 3-state truth (+39 %): the estimate means the effective parameters, not
+    the truth."""
     before, after = paper
     assert (before.segment.start_s, after.segment.start_s) == (0.0, 25.0)
     for cv in paper:
         assert cv.to_effective_s["a1"] == 0.0 and cv.to_effective_s["a2"] == 0.0
-        assert math.isinf(cv.to_effective_s["b"])  # not within 5 %: stated, not hidden
         assert 0.05 < cv.segment.b_std / abs(cv.segment.paper[2]) < 0.12
         assert abs(cv.final_error_truth["b"]) > 0.3  # heave coupling: truth out of reach
-    assert abs(after.final_error_effective["b"]) < 0.15
+    assert math.isinf(before.to_effective_s["b"])  # not within 5 %: stated, not hidden
+    assert after.to_effective_s["b"] <= 24.0
+    assert abs(after.final_error_effective["b"]) < 0.05
     assert abs(after.final_error_effective["b"]) < abs(after.final_error_truth["b"]) / 3
     assert -0.6 < before.final_error_effective["b"] < -0.4
