@@ -36,7 +36,8 @@ import numpy as np
 from auv_common.settings import param
 from auv_lab.metrics import Metrics, compute_metrics
 from sitl.scenario import Scenario, disturbance_times_s
-from sitl.vehicle_config import PlantConfig
+from sitl.simulation import Simulation
+from sitl.vehicle_config import PlantConfig, SensorConfig
 
 #: Criterion name -> (metric it reads, the Spec field holding its limit).
 CRITERIA: dict[str, tuple[str, str]] = {
@@ -218,6 +219,53 @@ def fair_case(
         duration_s=t_event + spec.tail_s,
     )
     return shifted, plant_spec(shifted, plant, theta_max_rad, spec)
+
+
+def pitch_limited_settling_s(
+    scenario: Scenario,
+    plant: PlantConfig,
+    theta_max_rad: float,
+    spec: Spec = Spec(),
+    dt_s: float = 0.02,
+) -> float:
+    """How soon this plant can reach its settling band at all within the pitch limit (s).
+
+    The bound ``T`` leaves net buoyancy (and the angle of attack it costs) out, so on a
+    slow, buoyant plant no controller that keeps the pitch within ``theta_max`` can settle
+    by ``settle_factor x T``. To tell those plants apart, the plant is flown (noise-free,
+    the scenario's events) with its pitch held at ``-/+theta_max`` toward the target from
+    the step on by a tight PD on the *true* pitch and pitch rate, with no pull-out, until
+    it is within ``settle_fraction`` of the step of the target. That is no slower than
+    any pitch-limited way in, so a settling limit below it cannot be met by any controller
+    (returns ``inf`` if the band is not reached within three times the limit).
+    """
+    ps = plant_spec(scenario, plant, theta_max_rad, spec)
+    quiet = dataclasses.replace(scenario, noise=False)
+    sim = Simulation(plant, SensorConfig(), quiet, 0)
+    toward = 1.0 if ps.step_size_m >= 0.0 else -1.0  # down +: a dive pitches nose-down
+    theta_ref = -toward * theta_max_rad
+    z_target = None
+    band = spec.settle_fraction * abs(ps.step_size_m)
+    t_end = ps.step_time_s + 3.0 * (
+        ps.settling_limit_s if math.isfinite(ps.settling_limit_s) else 60.0
+    )
+    t = 0.0
+    while t < t_end:
+        for ev in sim.take_events():
+            if ev.kind == "depth_target":
+                z_target = float(ev.params["depth_m"])
+        truth = sim.truth()
+        if t >= ps.step_time_s and z_target is not None:
+            if abs(truth["depth_m"] - z_target) <= band:
+                return t - ps.step_time_s
+            # positive fin = nose-down moment: pitch toward theta_ref, damp the rate
+            u = 8.0 * (truth["pitch_rad"] - theta_ref) + 4.0 * truth["pitch_rate_radps"]
+        else:
+            u = 0.0
+        sim.command_fin(max(-plant.fin_limit_rad, min(plant.fin_limit_rad, u)))
+        sim.advance(dt_s)
+        t += dt_s
+    return math.inf
 
 
 def describe(spec: Spec, plant: PlantSpec | None = None) -> str:

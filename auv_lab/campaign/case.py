@@ -30,7 +30,7 @@ from auv_common.settings import replace_path
 from auv_lab.campaign.config import Campaign, Varied, dump_yaml, plain
 from auv_lab.closed_loop import HYDRO_FIELDS, run_closed_loop
 from auv_lab.metrics import Metrics
-from auv_lab.spec import CRITERIA, PlantSpec, fair_case
+from auv_lab.spec import CRITERIA, PlantSpec, fair_case, pitch_limited_settling_s
 from sitl.scenario import Event, Scenario, disturbance_times_s
 from sitl.vehicle_config import PlantConfig, SensorConfig
 
@@ -247,6 +247,8 @@ def columns(campaign: Campaign) -> list[str]:
         "settling_bound_s",
         "settling_limit_s",
         "event_time_s",
+        "attainable_settling_s",
+        "attainable",
         *METRIC_NAMES,
         "settling_ratio",
         *(f"pass_{c}" for c in CRITERIA),
@@ -287,6 +289,11 @@ def run_case(campaign: Campaign, index: int, mode: str = "inprocess") -> list[di
             for c in campaign.controllers
         ]
     ps = case.plant_spec
+    # the plant's own best pitch-limited way in (auv_lab.spec): a settling limit below it
+    # is the spec's, not the controller's, failure
+    best = pitch_limited_settling_s(
+        case.scenario, case.plant, case.control.governor.theta_max_rad, campaign.spec
+    )
     run = run_inprocess if mode == "inprocess" else run_mavlink
     rows = []
     for controller in campaign.controllers:
@@ -297,6 +304,8 @@ def run_case(campaign: Campaign, index: int, mode: str = "inprocess") -> list[di
             "settling_bound_s": ps.settling_bound_s,
             "settling_limit_s": ps.settling_limit_s,
             "event_time_s": ps.event_time_s,
+            "attainable_settling_s": best,
+            "attainable": best <= ps.settling_limit_s,
         }
         try:
             m, row["authority_lost"] = run(campaign, case, controller)

@@ -70,7 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"  {name:<5} {s['passed']:>5}/{s['cases']:<5} {100 * share:5.1f} % "
             f"(95 % {100 * lo:.1f}-{100 * hi:.1f}), errors {s['errors']}, "
-            f"authority lost (false alarms) {s['authority_lost']}"
+            f"authority lost (false alarms) {s['authority_lost']}; "
+            f"{s['passed_of_attainable']}/{s['cases'] - s['unattainable']} of the plants "
+            "that can settle in time at the pitch limit"
         )
     print(f"report: {out / 'report.md'}")
     return 0

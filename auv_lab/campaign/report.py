@@ -149,16 +149,19 @@ def _pct(x: float | None) -> str:
 
 
 def share_table(summary: Mapping[str, Any]) -> str:
-    """Markdown: controller, cases, passed, share and its 95 % Wilson interval, errors."""
+    """Markdown: controller, cases, passed, share and its 95 % Wilson interval, errors, and
+    the passes among the plants that can settle in time within the pitch limit at all."""
     lines = [
-        "| controller | cases | passed | share | 95 % interval | errors |",
-        "|---|---:|---:|---:|---|---:|",
+        "| controller | cases | passed | share | 95 % interval | errors | passed of attainable |",
+        "|---|---:|---:|---:|---|---:|---:|",
     ]
     for name, s in summary["controllers"].items():
         lo, hi = s["wilson95"] or (None, None)
+        attainable = s["cases"] - s.get("unattainable", 0)
         lines.append(
             f"| {name} | {s['cases']} | {s['passed']} | {_pct(s['share'])} | "
-            f"{_pct(lo)} - {_pct(hi)} | {s['errors']} |"
+            f"{_pct(lo)} - {_pct(hi)} | {s['errors']} | "
+            f"{s.get('passed_of_attainable', s['passed'])}/{attainable} |"
         )
     return "\n".join(lines)
 

@@ -102,8 +102,10 @@ def number(text: str) -> float:
 
 def summarize(rows: Sequence[Mapping[str, str]], controllers: Sequence[str]) -> dict[str, Any]:
     """Per controller: cases, passed, share with its 95 % Wilson interval, errors, how
-    many runs failed each criterion, and how many raised the authority monitor's ``lost``
-    (every campaign plant is healthy, so each one is a false alarm)."""
+    many runs failed each criterion, how many raised the authority monitor's ``lost``
+    (every campaign plant is healthy, so each one is a false alarm), and how many plants
+    cannot meet their settling limit within the pitch limit at all (``attainable`` false:
+    auv_lab.spec.pitch_limited_settling_s) with the passes among the others."""
     out: dict[str, Any] = {}
     for name in controllers:
         mine = [r for r in rows if r["controller"] == name]
@@ -117,6 +119,10 @@ def summarize(rows: Sequence[Mapping[str, str]], controllers: Sequence[str]) -> 
             "wilson95": [lo, hi] if n else None,
             "errors": sum(bool(r["error"]) for r in mine),
             "authority_lost": sum(r.get("authority_lost") == "true" for r in mine),
+            "unattainable": sum(r.get("attainable") == "false" for r in mine),
+            "passed_of_attainable": sum(
+                r["passed"] == "true" for r in mine if r.get("attainable") == "true"
+            ),
             "failed": {
                 c: sum(r.get(f"pass_{c}") == "false" for r in mine if not r["error"])
                 for c in CRITERIA

@@ -10,7 +10,7 @@ import pytest
 from autopilot.control.config import ControlConfig, make_controller
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from auv_lab.metrics import Metrics
-from auv_lab.spec import CRITERIA, Spec, fair_case, settling_bound_s
+from auv_lab.spec import CRITERIA, Spec, fair_case, pitch_limited_settling_s, settling_bound_s
 from sitl.vehicle_config import load_vehicle
 
 VEHICLE = load_vehicle("config/vehicles/remus100.yaml")
@@ -94,3 +94,30 @@ def test_spec_rejects_windows_that_do_not_fit() -> None:
         Spec(settled_window_s=1.0, steady_window_s=3.0)
     with pytest.raises(ValueError, match="tail_s"):
         Spec(tail_s=5.0)
+
+
+def test_a_slow_buoyant_plant_cannot_settle_in_time_even_at_the_pitch_limit() -> None:
+    """The bound leaves net buoyancy out: held at the pitch limit from the step, the nominal
+    plant at 1.5 m/s reaches the band at 1.18 T (limit 1.35 T); at 1.0 m/s and 4.7 N
+    buoyant it takes 1.54 T, so no pitch-limited controller can meet its limit."""
+    nominal, spec = fair_case(paper_scenario(), VEHICLE.plant, THETA)
+    best = pitch_limited_settling_s(nominal, VEHICLE.plant, THETA)
+    assert best <= spec.settling_limit_s
+    assert 1.05 * spec.settling_bound_s < best < 1.25 * spec.settling_bound_s
+    base = paper_scenario()
+    initial = dataclasses.replace(base.initial, speed_mps=1.0)
+    events = tuple(
+        dataclasses.replace(e, params={**e.params, "net_buoyancy_n": -4.7})
+        if e.kind == "buoyancy"
+        else e
+        for e in base.events
+    )
+    buoyant, slow_spec = fair_case(
+        dataclasses.replace(base, initial=initial, events=events), VEHICLE.plant, THETA
+    )
+    slow_best = pitch_limited_settling_s(buoyant, VEHICLE.plant, THETA)
+    print(
+        f"\nbest pitch-limited settling: nominal {best / spec.settling_bound_s:.2f} T, "
+        f"1.0 m/s and -4.7 N {slow_best / slow_spec.settling_bound_s:.2f} T (limit 1.35 T)"
+    )
+    assert slow_best > slow_spec.settling_limit_s
