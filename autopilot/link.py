@@ -410,9 +410,16 @@ class Link:
             self._loop.call_soon(self._drain)
         return trusted
 
-    def _parse(self, data: bytes, sender: tuple[str, int] | None = None) -> int:
+    def _parse(
+        self,
+        data: bytes,
+        sender: tuple[str, int] | None = None,
+        spans: list[tuple[int, int]] | None = None,
+    ) -> int:
         """Decode ``data`` (within the budget) and hand on every good message.
 
+        ``spans``: the frames of ``data`` when it is known to be whole MAVLink 2 frames
+        (:func:`whole_frames`, computed here when not given and the parser holds nothing).
         ``sender`` (udpin: the datagram's source) becomes the peer replies go to as soon as
         one of its messages can be trusted, before that message is handed on, so an answer
         to it goes back to it."""
@@ -423,33 +430,35 @@ class Link:
         try:
             # Whole frames (every vehicle datagram) are decoded one by one, as parse_buffer
             # would after its byte-wise framing (about a fifth of the parse, per tick).
-            spans = whole_frames(data) if self.parser.buf_len() == 0 else None
+            if spans is None and self.parser.buf_len() == 0:
+                spans = whole_frames(data)
             if spans is None:
-                msgs = self.parser.parse_buffer(data)
+                msgs = self.parser.parse_buffer(data) or []
             else:
-                msgs = [self._decode(bytearray(data[a:b])) for a, b in spans]
+                decode = self._decode
+                msgs = [decode(bytearray(data[a:b])) for a, b in spans]
         except Exception:
             self.stats["parse_error"] += 1
             self.parser.buf = bytearray()
             self.parser.buf_index = 0
             return 0
-        if not msgs:
-            return 0
+        stats, signed, tlog = self.stats, self._signing is not None, self.tlog
+        deliver = self._on_message
         trusted = 0
         for msg in msgs:
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 reason = str(getattr(msg, "reason", ""))
                 key = "bad_signature" if "signature" in reason.lower() else "bad_data"
-                self.stats[key] += 1
+                stats[key] += 1
                 continue
             if kind.startswith("UNKNOWN"):
-                self.stats["unknown_msg"] += 1
+                stats["unknown_msg"] += 1
                 continue
-            self.stats["rx_msgs"] += 1
-            if self._signing is not None:
+            stats["rx_msgs"] += 1
+            if signed:
                 state = signature_state(msg)
-                self.stats[f"rx_{state}"] += 1
+                stats[f"rx_{state}"] += 1
                 ok = state == "signed"
             else:
                 ok = True
@@ -457,11 +466,11 @@ class Link:
                 trusted += 1
                 if sender is not None and self._peer != sender:
                     if self._peer is not None:
-                        self.stats["peer_changed"] += 1
+                        stats["peer_changed"] += 1
                     self._peer = sender
-            if self.tlog is not None:
-                self.tlog.write(msg.get_msgbuf())
-            self._on_message(msg, t_rx)
+            if tlog is not None:
+                tlog.write(msg.get_msgbuf())
+            deliver(msg, t_rx)
         return trusted
 
     def _decode(self, frame: bytearray) -> Any:
@@ -478,6 +487,9 @@ class Link:
         At most :data:`RX_FRAMES_PER_TURN` frames / :data:`RX_BYTES_PER_TURN` bytes of it
         are parsed (cut at a frame boundary, found from the headers alone); the rest is
         dropped before parsing and counted (``rx_over_budget``, ``rx_budget_dropped_bytes``).
+        The budget is the datagram's own: asyncio's datagram transport reads one datagram
+        per readiness of its socket, so each event-loop turn feeds at most one (no timer
+        renews a per-turn budget: that cost an extra event-loop pass per frame).
         A frame cut short at the end of a datagram is dropped and counted
         (``rx_truncated``) instead of staying in the parser, where it would swallow the
         start of the next datagram (a genuine ATTITUDE or the lockstep SYSTEM_TIME) as its
@@ -487,11 +499,15 @@ class Link:
             self.stats["rx_empty"] += 1
             return 0
         self.stats["rx_bytes"] += len(data)
-        now = self._within_budget(data)
-        if len(now) < len(data):  # a datagram is not a stream: the rest is dropped, counted
-            self.stats["rx_over_budget"] += 1
-            self.stats["rx_budget_dropped_bytes"] += len(data) - len(now)
-        result = self._parse(now, sender) if now else 0
+        spans = whole_frames(data)
+        if spans is None or len(spans) > RX_FRAMES_PER_TURN or len(data) > RX_BYTES_PER_TURN:
+            size, _ = frame_span(data, RX_FRAMES_PER_TURN, RX_BYTES_PER_TURN)
+            if size < len(data):  # a datagram is not a stream: the rest is dropped, counted
+                self.stats["rx_over_budget"] += 1
+                self.stats["rx_budget_dropped_bytes"] += len(data) - size
+                data = data[:size]
+                spans = whole_frames(data)
+        result = self._parse(data, sender, spans) if data else 0
         parser = self.parser
         if parser.buf_len() > 0:
             self.stats["rx_truncated"] += 1

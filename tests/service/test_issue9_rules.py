@@ -180,6 +180,25 @@ def test_a_datagram_beyond_the_budget_is_cut_before_parsing_and_counted() -> Non
     assert link.stats["rx_truncated"] == 0  # cut at a frame boundary
 
 
+@pytest.mark.timeout(10)
+def test_each_datagram_has_its_own_budget_and_schedules_no_loop_callback() -> None:
+    import asyncio
+
+    got: list = []
+    hb = mavlink.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 0).pack(mavlink.MAVLink(None, 9, 1))
+
+    async def main() -> int:
+        link = Link("udpin:127.0.0.1:0", on_message=lambda m, t: got.append(m))
+        link._loop = loop = asyncio.get_running_loop()
+        link.feed_datagram(hb * 100)
+        link.feed_datagram(hb * 100)  # asyncio reads one datagram per turn: its own budget
+        return len(loop._ready)  # type: ignore[attr-defined]
+
+    pending = asyncio.run(main())
+    assert len(got) == 2 * RX_FRAMES_PER_TURN
+    assert pending == 0  # no timer renews a budget: no extra event-loop pass per frame
+
+
 # ------------------------------------------------------------- PARAM_SET types
 
 
