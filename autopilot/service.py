@@ -58,6 +58,7 @@ from autopilot.sdnotify import Notifier
 from autopilot.signing import key_fingerprint, open_signing_key, signature_state
 from autopilot.telemetry import Request, Telemetry, valid_value
 from autopilot.vehicle_params import (
+    BARO_CALIBRATION_KINDS,
     BARO_EXTERNAL,
     DepthReference,
     ParamClient,
@@ -91,6 +92,8 @@ REJECTION_KEYS = (
     "commands_unsupported", "ignored_msgs", "handler_error", "rx_over_budget",
 )  # fmt: skip
 _REJECTION_SET = frozenset(REJECTION_KEYS)
+# The vehicle messages _depth_reference_input reads (the rest skip the call).
+_REFERENCE_KINDS = frozenset(("PARAM_VALUE", "SCALED_PRESSURE2", *BARO_CALIBRATION_KINDS))
 
 
 # The controller status published every tick: (ControlStatus field = record column,
@@ -336,20 +339,23 @@ class Service:
     def dispatch(self, msg: Any, t_rx: float) -> None:
         """Route one decoded message."""
         kind = msg.get_type()
-        if self.telemetry.is_vehicle(msg):
+        tel = self.telemetry
+        if tel.is_vehicle(msg):
             if self.link.signing and not self._vehicle_trusted(msg):
                 return
-            first = kind == "HEARTBEAT" and self.telemetry.heartbeat_rx_s is None
-            self.telemetry.handle(msg, t_rx)
+            first = kind == "HEARTBEAT" and tel.heartbeat_rx_s is None
+            tel.handle_vehicle(msg, kind, t_rx)
             if first:
                 self.log.info("vehicle found", sysid=msg.get_srcSystem(), type=msg.type)
                 self._unacked_batches = 0
                 self._request_rates("vehicle found")
                 self._vehicle_seen.set()
-            self._depth_reference_input(msg, kind)
-            if kind == "SYSTEM_TIME" and self.vehicle_clock:
-                assert isinstance(self.clock, VehicleClock)
-                self.clock.on_frame(int(msg.time_boot_ms), t_rx)
+            if kind in _REFERENCE_KINDS:
+                self._depth_reference_input(msg, kind)
+            if kind == "SYSTEM_TIME":
+                if self.vehicle_clock:
+                    assert isinstance(self.clock, VehicleClock)
+                    self.clock.on_frame(int(msg.time_boot_ms), t_rx)
             elif kind == "HEARTBEAT":
                 self.authority.on_heartbeat(msg)
             elif kind == "COMMAND_ACK":

@@ -198,23 +198,28 @@ class Telemetry:
 
     def handle(self, msg: Any, t_rx_s: float) -> None:
         """Decode one message from the vehicle (others are ignored here)."""
-        if not self.is_vehicle(msg):
-            return
-        kind = msg.get_type()
+        if self.is_vehicle(msg):
+            self.handle_vehicle(msg, msg.get_type(), t_rx_s)
+
+    def handle_vehicle(self, msg: Any, kind: str, t_rx_s: float) -> None:
+        """:meth:`handle` for a message already known to come from the vehicle, of type
+        ``kind`` (the service's dispatch has checked both: no second look per message)."""
         self.last_rx_s[kind] = t_rx_s
         if kind == "HEARTBEAT":
             self._heartbeat(t_rx_s)
             return
         boot_ms = getattr(msg, "time_boot_ms", None)
-        if boot_ms is not None and kind != "SYSTEM_TIME" and self._ahead(int(boot_ms)):
-            boot_ms = None  # not believed: stamped with the clock's time instead
         if boot_ms is not None:
-            self._check_boot_time(kind, int(boot_ms))
-            self.vehicle_ms = int(boot_ms)
+            boot_ms = int(boot_ms)
+            if kind != "SYSTEM_TIME" and self._ahead(boot_ms):
+                boot_ms = None  # not believed: stamped with the clock's time instead
+        if boot_ms is not None:
+            self._check_boot_time(kind, boot_ms)
+            self.vehicle_ms = boot_ms
         if kind == "SYSTEM_TIME":
             self.frames += 1
             self.frame_ms = self.vehicle_ms
-        stamp = int(boot_ms) if boot_ms is not None else (self.vehicle_ms or 0)
+        stamp = boot_ms if boot_ms is not None else (self.vehicle_ms or 0)
         prev = self._stamp_ms.get(kind)
         if prev is not None and stamp > prev:
             self.step_ms[kind] = stamp - prev
@@ -224,6 +229,8 @@ class Telemetry:
             self.pitch = self._sample(msg.pitch, t_rx_s, stamp, -lim_p, lim_p, "pitch")
             lim = self.cfg.pitch_rate_valid_radps
             self.pitch_rate = self._sample(msg.pitchspeed, t_rx_s, stamp, -lim, lim, "pitch_rate")
+        elif kind == "SERVO_OUTPUT_RAW":
+            self._servo(msg, t_rx_s, stamp)
         if kind == self._depth_type:
             raw = self._depth(msg, t_rx_s, stamp)
             depth = self._gate_depth(raw) if raw is not None else None
@@ -233,8 +240,6 @@ class Telemetry:
             # no frozen check: a speed loop holds the speed, steady readings are genuine
             raw = msg.airspeed if self.cfg.speed_source == "vfr_hud_airspeed" else msg.groundspeed
             self.speed = self._sample(raw, t_rx_s, stamp, 0.0, self.cfg.speed_valid_max_mps)
-        if kind == "SERVO_OUTPUT_RAW":
-            self._servo(msg, t_rx_s, stamp)
 
     def _ahead(self, boot_ms: int) -> bool:
         """A stamp too far ahead of the vehicle clock (counted ``stamp_ahead``)."""
@@ -260,13 +265,13 @@ class Telemetry:
         self, value: float, t_rx: float, stamp: int, lo: float, hi: float, name: str = ""
     ) -> Sample:
         v = float(value)
-        at = {"frame": self.frames, "boot": self.boot}
+        frame, boot = self.frames, self.boot
         if not math.isfinite(v):
             self.rejected["non_finite"] += 1
-            return Sample(v, t_rx, stamp, False, "non-finite", **at)
+            return Sample(v, t_rx, stamp, False, "non-finite", frame, boot)
         if not lo <= v <= hi:
             self.rejected["out_of_range"] += 1
-            return Sample(v, t_rx, stamp, False, f"out of range ({v:.3g})", **at)
+            return Sample(v, t_rx, stamp, False, f"out of range ({v:.3g})", frame, boot)
         if name and self.cfg.frozen_samples > 0:
             last, run = self._repeats.get(name, (math.nan, 0))
             run = run + 1 if v == last else 1
@@ -274,8 +279,8 @@ class Telemetry:
             if run >= self.cfg.frozen_samples:
                 self.rejected[f"frozen_{name}"] += 1
                 text = f"frozen ({run} identical readings)"
-                return Sample(v, t_rx, stamp, False, text, **at)
-        return Sample(v, t_rx, stamp, **at)
+                return Sample(v, t_rx, stamp, False, text, frame, boot)
+        return Sample(v, t_rx, stamp, True, "", frame, boot)
 
     def _gate_depth(self, s: Sample) -> Sample | None:
         """The spike gate (module docstring): the sample to use, or None to keep the last."""

@@ -377,6 +377,10 @@ class SurfaceCalibration:
         return self.result
 
 
+# The message types that can report a barometer calibration (is_baro_calibration).
+BARO_CALIBRATION_KINDS = ("STATUSTEXT", "COMMAND_ACK")
+
+
 def is_baro_calibration(msg: Any) -> bool:
     """Whether a message from the flight controller reports a finished barometer
     calibration: the STATUSTEXT ArduPilot sends, or an accepted COMMAND_ACK of
