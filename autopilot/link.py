@@ -108,6 +108,70 @@ def whole_frames(data: bytes) -> list[tuple[int, int]] | None:
     return spans
 
 
+def _plain(cls: Any) -> bool:
+    """Whether pymavlink decodes message class ``cls`` without arrays or strings."""
+    return sum(cls.lengths) == len(cls.lengths) and not set(cls.unpacker.format) & set("cs")
+
+
+# Message classes decode_plain takes (no array or string fields), by message id.
+_PLAIN_TYPES: dict[int, Any] = {i: cls for i, cls in mavlink.mavlink_map.items() if _plain(cls)}
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C CRC, when pymavlink has it
+
+
+def _frame_crc(data: bytes, crc_extra: int) -> int:
+    """MAVLink's CRC-16/MCRF4XX over ``data`` (a frame after its magic byte) and
+    ``crc_extra``: with pymavlink's fastcrc function when there is one, else its x25crc."""
+    extra = bytes((crc_extra,))
+    if _MCRF4XX is not None:
+        return int(_MCRF4XX(extra, _MCRF4XX(data, 0xFFFF)))
+    crc = x25crc(data)
+    crc.accumulate(extra)
+    return int(crc.crc)
+
+
+def decode_plain(frame: bytes) -> Any:
+    """One whole unsigned MAVLink 2 frame of a message type without arrays or strings,
+    decoded into the message pymavlink's ``MAVLink.decode`` returns (the same class,
+    fields and attributes), or None where this path does not apply: signed or unknown
+    header flags, an id it does not take, a CRC that does not match. The caller then
+    hands the frame to pymavlink, which also names what is wrong.
+
+    Why it exists: every message of a lockstep frame is decoded before the elevator
+    command can leave, and pymavlink's general decode (MAVLink 1, signing, arrays,
+    strings, a header object built twice) takes about a third longer for these five.
+    ``tests/service/test_link_decode.py`` compares it with pymavlink for every type.
+    """
+    if frame[2]:
+        return None
+    msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+    cls = _PLAIN_TYPES.get(msg_id)
+    if cls is None:
+        return None
+    crc = frame[-2] | frame[-1] << 8
+    if _frame_crc(frame[1:-2], cls.crc_extra) != crc:
+        return None
+    unpacker = cls.unpacker
+    payload = frame[10:-2]
+    if len(payload) < unpacker.size:  # MAVLink 2 cuts the payload's trailing zero bytes
+        payload += bytes(unpacker.size - len(payload))
+    values = unpacker.unpack(payload[: unpacker.size])
+    msg = cls(*[values[i] for i in cls.orders])
+    buf = bytearray(frame)
+    msg._signed = False
+    msg._msgbuf = buf
+    msg._payload = buf[6:-2]  # as pymavlink sets it (from offset 6 in MAVLink 2 too)
+    msg._crc = crc
+    msg._header = mavlink.MAVLink_header(
+        msg_id, 0, frame[3], frame[1], frame[4], frame[5], frame[6]
+    )
+    return msg
+
+
+def _cut(data: bytes, spans: list[tuple[int, int]]) -> list[bytes]:
+    """The frames of ``data`` at ``spans`` (from :func:`whole_frames`)."""
+    return [data[a:b] for a, b in spans]
+
+
 @dataclass(frozen=True)
 class Endpoint:
     """A parsed connection string."""
@@ -434,9 +498,11 @@ class Link:
                 spans = whole_frames(data)
             if spans is None:
                 msgs = self.parser.parse_buffer(data) or []
-            else:
+            elif self.parser.signing.secret_key is None:
                 decode = self._decode
-                msgs = [decode(bytearray(data[a:b])) for a, b in spans]
+                msgs = [decode_plain(f) or decode(bytearray(f)) for f in _cut(data, spans)]
+            else:  # signing: pymavlink's decode checks the signature
+                msgs = [self._decode(bytearray(f)) for f in _cut(data, spans)]
         except Exception:
             self.stats["parse_error"] += 1
             self.parser.buf = bytearray()
@@ -529,10 +595,10 @@ class Link:
         """Send one unsigned MAVLink 2 frame from an already packed ``payload``.
 
         For the per-tick command: the frame pymavlink would write (header with our ids and
-        sequence, trailing zero bytes of the payload cut, CRC with ``crc_extra``), without
-        a message object and pymavlink's field-by-field pack. With signing set up, the
-        message ``build()`` returns goes through :meth:`send` instead: signing keeps its
-        one implementation. Whether it left, as :meth:`send`.
+        sequence, trailing zero bytes of the payload cut, CRC with ``crc_extra`` by
+        :func:`_frame_crc`), without a message object and pymavlink's field-by-field pack.
+        With signing set up, the message ``build()`` returns goes through :meth:`send`
+        instead: signing keeps its one implementation. Whether it left, as :meth:`send`.
         """
         mav = self.mav
         if self._signing is not None or mav.signing.sign_outgoing:
@@ -545,9 +611,7 @@ class Link:
             )
         )  # fmt: skip
         frame += body
-        crc = x25crc(frame[1:])
-        crc.accumulate(crc_extra.to_bytes(1, "little"))
-        frame += crc.crc.to_bytes(2, "little")
+        frame += _frame_crc(bytes(frame[1:]), crc_extra).to_bytes(2, "little")
         buf = bytes(frame)
         self._sent_ok = False
         self._write(buf)
