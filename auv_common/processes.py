@@ -1,8 +1,9 @@
-"""Child processes on loopback: free ports and children that are always cleaned up.
+"""Child processes on loopback: free ports, command lines, children always cleaned up.
 
 Used by the experiment runner, the benchmarks and the end-to-end tests, so that
-every place that starts ``auv-sitl`` or ``autopilot`` stops it the same way:
-SIGTERM to its process group, a grace period, then SIGKILL.
+every place that starts ``auv-sitl`` or ``autopilot`` builds its command line the same
+way (:func:`sitl_argv`, :func:`service_argv`) and stops it the same way: SIGTERM to its
+process group, a grace period, then SIGKILL.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import IO
 
+LOOPBACK = "127.0.0.1"
 
-def free_udp_port(host: str = "127.0.0.1") -> int:
+
+def free_udp_port(host: str = LOOPBACK) -> int:
     """A UDP port on ``host`` that was free a moment ago (the OS picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind((host, 0))
@@ -37,6 +40,57 @@ def console_script(name: str) -> list[str]:
         "auv-experiment": "auv_lab.experiment",
     }
     return [sys.executable, "-m", modules[name]]
+
+
+def sitl_argv(
+    port: int,
+    scenario: str | Path | None = None,
+    *args: str,
+    lockstep: bool = False,
+    config: str | Path | None = None,
+    seed: int | None = None,
+    truth: str | Path | None = None,
+    log_level: str | None = None,
+    host: str = LOOPBACK,
+) -> list[str]:
+    """``auv-sitl --listen udpin:HOST:PORT``, with a vehicle config (``--config``), a
+    scenario, a seed, ``--lockstep``, a ground-truth record (``--record``) and a log level
+    when asked, then ``args``."""
+    argv = [*console_script("auv-sitl"), "--listen", f"udpin:{host}:{port}"]
+    if config is not None:
+        argv += ["--config", str(config)]
+    if scenario is not None:
+        argv += ["--scenario", str(scenario)]
+    if seed is not None:
+        argv += ["--seed", str(seed)]
+    if lockstep:
+        argv.append("--lockstep")
+    if truth is not None:
+        argv += ["--record", str(truth)]
+    if log_level is not None:
+        argv += ["--log-level", log_level]
+    return [*argv, *args]
+
+
+def service_argv(
+    config_path: str | Path,
+    connect: str,
+    *,
+    clock: str = "vehicle",
+    record_path: str | Path | None = None,
+) -> list[str]:
+    """``autopilot run --config CONFIG --connect CONNECT --clock CLOCK [--record PATH]``
+    (``clock``: ``vehicle`` against ``auv-sitl --lockstep``, ``wall`` in real time)."""
+    argv = [*console_script("autopilot"), "run", "--config", str(config_path)]
+    argv += ["--connect", connect, "--clock", clock]
+    if record_path is not None:
+        argv += ["--record", str(record_path)]
+    return argv
+
+
+def udpout(port: int, host: str = LOOPBACK) -> str:
+    """The connection string a client of ``auv-sitl`` on ``port`` uses: ``udpout:HOST:PORT``."""
+    return f"udpout:{host}:{port}"
 
 
 class Child:

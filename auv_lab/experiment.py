@@ -33,7 +33,14 @@ import yaml
 
 from autopilot.config import load as load_service_config
 from autopilot.control.model import ContinuousParams, paper_from_continuous
-from auv_common.processes import children, console_script, free_udp_port, start
+from auv_common.processes import (
+    children,
+    free_udp_port,
+    service_argv,
+    sitl_argv,
+    start,
+    udpout,
+)
 from auv_common.record import read_columns
 from auv_common.settings import ConfigError
 from auv_common.shipped import shipped
@@ -135,29 +142,19 @@ def run_one(
         p.unlink(missing_ok=True)
     port = free_udp_port()
     cfg = _service_config_for(controller, service_config, run_dir / "autopilot.yaml")
-    sitl_argv = [
-        *console_script("auv-sitl"),
-        "--config", str(vehicle_config),
-        "--scenario", str(scenario_path),
-        "--listen", f"udpin:127.0.0.1:{port}",
-        "--seed", str(seed),
-        "--record", str(paths.truth),
-    ]  # fmt: skip
-    if not realtime:
-        sitl_argv.append("--lockstep")
-    service_argv = [
-        *console_script("autopilot"), "run",
-        "--config", str(cfg),
-        "--connect", f"udpout:127.0.0.1:{port}",
-        "--clock", "wall" if realtime else "vehicle",
-        "--record", str(paths.flight),
-    ]  # fmt: skip
+    sitl_cmd = sitl_argv(
+        port, scenario_path, lockstep=not realtime, config=vehicle_config, seed=seed,
+        truth=paths.truth,
+    )  # fmt: skip
+    service_cmd = service_argv(
+        cfg, udpout(port), clock="wall" if realtime else "vehicle", record_path=paths.flight
+    )
     total_s = scenario.duration_s
     # Lockstep runs far faster than real time; allow generously for a loaded machine.
     timeout_s = (total_s * 1.5 + 30.0) if realtime else (total_s + 120.0)
     with children(run_dir) as started:
-        sitl = start(started, "sitl", sitl_argv, run_dir)
-        service = start(started, "autopilot", service_argv, run_dir)
+        sitl = start(started, "sitl", sitl_cmd, run_dir)
+        service = start(started, "autopilot", service_cmd, run_dir)
         deadline = time.monotonic() + timeout_s
         bar = Progress(controller, total_s) if progress else None
         while sitl.poll() is None:

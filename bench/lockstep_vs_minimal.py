@@ -47,7 +47,15 @@ if __package__ in (None, ""):  # run as a script: make the repository root impor
 
 import yaml
 
-from auv_common.processes import Child, children, console_script, free_udp_port, start
+from auv_common.processes import (
+    Child,
+    children,
+    free_udp_port,
+    service_argv,
+    sitl_argv,
+    start,
+    udpout,
+)
 from auv_common.record import FIELDS
 from bench import Row, minimal_client
 from bench.sitl_lockstep import sitl_stats
@@ -79,12 +87,7 @@ def service_rates(config: Path, vehicle_clock: bool) -> list[tuple[int, float]]:
 
 
 def _start_sitl(kids: list[Child], tmp: Path, port: int, scenario: Path, lockstep: bool) -> Child:
-    argv = [
-        *console_script("auv-sitl"), "--scenario", str(scenario),
-        "--listen", f"udpin:127.0.0.1:{port}", "--log-level", "INFO",
-    ]  # fmt: skip
-    if lockstep:
-        argv.append("--lockstep")
+    argv = sitl_argv(port, scenario, lockstep=lockstep, log_level="INFO")
     sitl = start(kids, "sitl", argv, tmp)
     time.sleep(0.5)  # let it bind (the client's first message starts the scenario clock)
     return sitl
@@ -122,11 +125,7 @@ def _loop(
     with children(tmp) as kids:
         sitl = _start_sitl(kids, tmp, port, scenario, lockstep=True)
         if kind == "service":
-            argv = [
-                *console_script("autopilot"), "run", "--config", str(config),
-                "--connect", f"udpout:127.0.0.1:{port}", "--clock", "vehicle",
-                "--record", str(record),
-            ]  # fmt: skip
+            argv = service_argv(config, udpout(port), clock="vehicle", record_path=record)
         else:
             rates = service_rates(SERVICE_CONFIG, vehicle_clock=True)
             hb_s = 1.0 / _gcs(SERVICE_CONFIG)["heartbeat_hz"]
@@ -213,16 +212,8 @@ def cpu_share(
     record = tmp / "rt.jsonl"
     with children(tmp) as kids:
         sitl = _start_sitl(kids, tmp, port, scenario, lockstep=False)
-        svc = start(
-            kids, "service-rt",
-            [
-                *console_script("autopilot"), "run", "--config", str(config),
-                "--connect", f"udpout:127.0.0.1:{port}", "--clock", "wall",
-                "--record", str(record),
-            ],
-            tmp,
-            env,
-        )  # fmt: skip
+        argv = service_argv(config, udpout(port), clock="wall", record_path=record)
+        svc = start(kids, "service-rt", argv, tmp, env)
         time.sleep(warm_s)
         t0, c0, s0 = time.monotonic(), _cpu_s(svc.pid), _cpu_s(sitl.pid)
         time.sleep(window_s)

@@ -29,7 +29,7 @@ from autopilot import logs
 from autopilot.config import from_mapping
 from autopilot.service import Service
 from autopilot.service import run as service_run
-from auv_common.processes import Child, children, console_script, free_udp_port, start
+from auv_common.processes import Child, children, free_udp_port, sitl_argv, start, udpout
 from bench import Row
 
 
@@ -52,13 +52,10 @@ def _scenario(tmp: Path, duration_s: float) -> Path:
 
 
 def _start_sitl(
-    started: list[Child], tmp: Path, name: str, port: int, duration_s: float, *args: str
+    started: list[Child], tmp: Path, name: str, port: int, duration_s: float, lockstep: bool
 ) -> Child:
     """auv-sitl on ``port`` flying the bench scenario for ``duration_s`` (warnings only)."""
-    argv = [
-        *console_script("auv-sitl"), "--listen", f"udpin:127.0.0.1:{port}",
-        "--scenario", str(_scenario(tmp, duration_s)), "--log-level", "WARNING", *args,
-    ]  # fmt: skip
+    argv = sitl_argv(port, _scenario(tmp, duration_s), lockstep=lockstep, log_level="WARNING")
     return start(started, name, argv, tmp / "logs")
 
 
@@ -83,7 +80,7 @@ def _run_service(tmp: Path, port: int, clock: str, tick_hz: float, **kw: float |
             "tick_hz": tick_hz,
             "clock": clock,
             "target_depth_m": 5.0,
-            "link": {"connect": f"udpout:127.0.0.1:{port}"},
+            "link": {"connect": udpout(port)},
             "telemetry": {"attitude_hz": 50.0, "depth_hz": 50.0, "servo_hz": 50.0},
             "record": {"path": str(tmp / f"{clock}.jsonl")},
             "log_level": "error",
@@ -99,7 +96,7 @@ def _run_service(tmp: Path, port: int, clock: str, tick_hz: float, **kw: float |
 def realtime(tmp: Path, duration_s: float) -> list[Row]:
     port = free_udp_port()
     with children(tmp / "logs") as started:
-        _start_sitl(started, tmp, "sitl-rt", port, duration_s + 5.0)
+        _start_sitl(started, tmp, "sitl-rt", port, duration_s + 5.0, lockstep=False)
         svc = _run_service(tmp, port, "wall", 50.0, until_s=duration_s)
     from auv_common.record import read
 
@@ -130,7 +127,7 @@ def lockstep(tmp: Path, frames: int) -> list[Row]:
 
     port = free_udp_port()
     with children(tmp / "logs") as started:
-        _start_sitl(started, tmp, "sitl-ls", port, frames / 20.0 + 10.0, "--lockstep")
+        _start_sitl(started, tmp, "sitl-ls", port, frames / 20.0 + 10.0, lockstep=True)
         t0 = time.perf_counter()
         svc = _run_service(tmp, port, "vehicle", 20.0, frames=frames)
         wall = time.perf_counter() - t0

@@ -38,7 +38,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_common.processes import children, console_script, free_udp_port, start
+from auv_common.processes import children, free_udp_port, sitl_argv, start
 from bench import Row, minimal_client
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,23 +64,9 @@ def _one_run(sim_seconds: float, service_rates: bool, full_parse: bool) -> dict[
     """Start the SITL and a responder, wait for the scenario to end, return the figures."""
     port = free_udp_port()
     with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as tmp, children(Path(tmp)) as kids:
-        sitl = start(
-            kids,
-            "sitl",
-            [
-                *console_script("auv-sitl"),
-                "--lockstep",
-                "--scenario",
-                str(SCENARIO),
-                "--duration",
-                f"{sim_seconds:g}",
-                "--listen",
-                f"udpin:127.0.0.1:{port}",
-                "--log-level",
-                "WARNING",
-            ],
-            Path(tmp),
-        )
+        duration = ("--duration", f"{sim_seconds:g}")
+        argv = sitl_argv(port, SCENARIO, *duration, lockstep=True, log_level="WARNING")
+        sitl = start(kids, "sitl", argv, Path(tmp))
         time.sleep(0.5)  # let it bind (the responder's first packet starts the clock)
         rates = SERVICE_RATES if service_rates else []
         argv = minimal_client.argv(port, rates, full_parse=full_parse)

@@ -49,7 +49,7 @@ from autopilot import logs
 from autopilot.config import load
 from autopilot.service import Service
 from autopilot.service import run as service_run
-from auv_common.processes import children, free_udp_port
+from auv_common.processes import children, free_udp_port, udpout
 from bench import Row
 from bench.lockstep_vs_minimal import HOLD, SERVICE_CONFIG, _start_sitl, _write_yaml
 
@@ -140,7 +140,7 @@ def measure(tmp: Path, sim_s: float, wrapped: bool = True) -> tuple[Meter, int, 
     cfg = dataclasses.replace(
         cfg,
         clock="vehicle",
-        link=dataclasses.replace(cfg.link, connect=f"udpout:127.0.0.1:{port}"),
+        link=dataclasses.replace(cfg.link, connect=udpout(port)),
         record=dataclasses.replace(cfg.record, path=str(tmp / "flight.jsonl")),
     )
     meter = Meter()

@@ -24,7 +24,7 @@ import pytest
 import yaml
 
 from autopilot.control.config import ControlConfig
-from auv_common.processes import children, console_script, free_udp_port, start
+from auv_common.processes import children, free_udp_port, service_argv, sitl_argv, start, udpout
 from auv_common.record import read
 from auv_lab.metrics import compute_metrics
 from auv_lab.spec import Spec
@@ -80,14 +80,8 @@ def _fly(tmp: Path, source: str) -> tuple[list[dict], list[dict], str]:
     ))  # fmt: skip
     port = free_udp_port()
     with children(tmp / "logs") as started:
-        sitl = start(started, "sitl", [
-            *console_script("auv-sitl"), "--listen", f"udpin:127.0.0.1:{port}",
-            "--scenario", str(SCENARIO), "--lockstep", "--record", str(truth),
-        ], tmp)  # fmt: skip
-        svc = start(started, "autopilot", [
-            *console_script("autopilot"), "run", "--config", str(cfg), "--connect",
-            f"udpout:127.0.0.1:{port}", "--clock", "vehicle", "--record", str(record),
-        ], tmp)  # fmt: skip
+        sitl = start(started, "sitl", sitl_argv(port, SCENARIO, lockstep=True, truth=truth), tmp)
+        svc = start(started, "autopilot", service_argv(cfg, udpout(port), record_path=record), tmp)
         sitl.wait(150)
         svc.signal(signal.SIGTERM)
         assert svc.wait(10) == 0, svc.output()[-3000:]

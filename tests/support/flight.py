@@ -1,12 +1,12 @@
 """Starting a flight's two processes on loopback: ``auv-sitl`` and ``autopilot run``.
 
-The one place the tests build those command lines: :func:`sitl_argv` and
-:func:`service_argv` (for a test that starts a process itself, e.g. a supervisor that
-restarts the service), and :class:`Flight`, which starts them as children of a
-:func:`auv_common.processes.children` list (stopped by process group on the way out) on
-a free port: the SITL listens (``udpin``), the service connects (``udpout``) to it or to
-a relay in front of it. The end-to-end ``Loop`` and the reliability ``Rig`` are
-:class:`Flight` with their own extras.
+The command lines come from :func:`auv_common.processes.sitl_argv` and
+:func:`~auv_common.processes.service_argv` (imported here, also for a test that starts
+a process itself, e.g. a supervisor that restarts the service). :class:`Flight` starts
+them as children of a :func:`auv_common.processes.children` list (stopped by process
+group on the way out) on a free port: the SITL listens (``udpin``), the service connects
+(``udpout``) to it or to a relay in front of it. The end-to-end ``Loop`` and the
+reliability ``Rig`` are :class:`Flight` with their own extras.
 """
 
 from __future__ import annotations
@@ -22,45 +22,11 @@ from typing import Any
 import yaml
 
 from auv_common import record
-from auv_common.processes import Child, console_script, free_udp_port, start
+from auv_common.processes import LOOPBACK, Child, free_udp_port, service_argv, sitl_argv, start
 
-HOST = "127.0.0.1"
+HOST = LOOPBACK
 #: The elevator limit of the default configuration (20 deg): what the tests' flights use.
 LIMIT_RAD = math.radians(20.0)
-
-
-def sitl_argv(
-    port: int,
-    scenario: str | Path | None = None,
-    *args: str,
-    lockstep: bool = False,
-    truth: str | Path | None = None,
-) -> list[str]:
-    """``auv-sitl --listen udpin:127.0.0.1:PORT`` with a scenario, ``--lockstep`` and a
-    ground-truth record (``--record``) when asked, then ``args``."""
-    argv = [*console_script("auv-sitl"), "--listen", f"udpin:{HOST}:{port}"]
-    if scenario is not None:
-        argv += ["--scenario", str(scenario)]
-    if lockstep:
-        argv.append("--lockstep")
-    if truth is not None:
-        argv += ["--record", str(truth)]
-    return [*argv, *args]
-
-
-def service_argv(
-    config_path: str | Path,
-    connect: str,
-    *,
-    clock: str = "vehicle",
-    record_path: str | Path | None = None,
-) -> list[str]:
-    """``autopilot run --config CONFIG --connect CONNECT --clock CLOCK [--record PATH]``."""
-    argv = [*console_script("autopilot"), "run", "--config", str(config_path)]
-    argv += ["--connect", connect, "--clock", clock]
-    if record_path is not None:
-        argv += ["--record", str(record_path)]
-    return argv
 
 
 def write_config(path: Path, config: dict[str, Any] | None) -> Path:
