@@ -11,7 +11,7 @@ before the send returns). The whole run is
 measured in thread CPU time (``time.thread_time_ns``) once with the wrappers and once
 without. Stages (nested ones are printed indented and are included in their parent):
 
-- receive: ``Link.feed_datagram`` (receive budget, pymavlink decode, link counters);
+- receive: ``Link.feed_datagram`` (receive budget, decode, link counters);
   parse = receive minus the dispatch done inside it
 - dispatch: routing, telemetry validation and the lockstep clock's frame handling (inside
   receive since the inline dispatch; in a receive task before, so this also measures an
@@ -114,7 +114,9 @@ def instrument(svc: Service, meter: Meter) -> None:
     link = svc.link
     meter.wrap(link, "feed_datagram", "receive")
     meter.wrap(svc, "dispatch", "dispatch")  # in the link's callback, or a receive task
-    meter.wrap(svc.telemetry, "handle", "telemetry")
+    # the dispatch calls handle_vehicle (handle, in revisions before it existed)
+    tel_entry = "handle_vehicle" if hasattr(svc.telemetry, "handle_vehicle") else "handle"
+    meter.wrap(svc.telemetry, tel_entry, "telemetry")
     meter.wrap(svc.clock, "on_frame", "clock")
     meter.wrap(svc, "tick", "tick", cpu=True)
     meter.wrap(svc.failsafe, "assess", "assess")
