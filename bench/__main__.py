@@ -21,6 +21,7 @@ MODULES = (
     "sitl_lockstep",
     "control_step",
     "service_tick",
+    "frame_feed",
     "lockstep_vs_minimal",
     "tick_stages",
     "campaign",
