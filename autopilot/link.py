@@ -2,9 +2,11 @@
 
 pymavlink has no asyncio API, so the bytes are read by asyncio itself (a datagram
 protocol for UDP, a stream protocol for TCP, ``loop.add_reader`` on the serial
-file descriptor) and fed to one ``MAVLink.parse_buffer()`` parser: nothing polls
-and nothing sleeps. Each decoded message is handed to ``on_message(msg, t_rx_s)``
-with its monotonic arrival time. MAVLink 2, ``ardupilotmega`` dialect.
+file descriptor): nothing polls and nothing sleeps. A datagram of whole MAVLink 2
+frames is decoded frame by frame (:func:`decode_plain`, else pymavlink's decode);
+anything else is fed to one ``MAVLink.parse_buffer()`` parser. Each decoded message is
+handed to ``on_message(msg, t_rx_s)`` with its monotonic arrival time. MAVLink 2,
+``ardupilotmega`` dialect.
 
 Connection strings (as pymavlink and MAVProxy spell them):
 
