@@ -2,9 +2,11 @@
 
 pymavlink has no asyncio API, so the bytes are read by asyncio itself (a datagram
 protocol for UDP, a stream protocol for TCP, ``loop.add_reader`` on the serial
-file descriptor) and fed to one ``MAVLink.parse_buffer()`` parser: nothing polls
-and nothing sleeps. Each decoded message is handed to ``on_message(msg, t_rx_s)``
-with its monotonic arrival time. MAVLink 2, ``ardupilotmega`` dialect.
+file descriptor): nothing polls and nothing sleeps. A datagram of whole MAVLink 2
+frames is decoded frame by frame (:func:`decode_plain`, else pymavlink's decode);
+anything else is fed to one ``MAVLink.parse_buffer()`` parser. Each decoded message is
+handed to ``on_message(msg, t_rx_s)`` with its monotonic arrival time. MAVLink 2,
+``ardupilotmega`` dialect.
 
 Connection strings (as pymavlink and MAVProxy spell them):
 
@@ -106,6 +108,70 @@ def whole_frames(data: bytes) -> list[tuple[int, int]] | None:
         spans.append((pos, end))
         pos = end
     return spans
+
+
+def _plain(cls: Any) -> bool:
+    """Whether pymavlink decodes message class ``cls`` without arrays or strings."""
+    return sum(cls.lengths) == len(cls.lengths) and not set(cls.unpacker.format) & set("cs")
+
+
+# Message classes decode_plain takes (no array or string fields), by message id.
+_PLAIN_TYPES: dict[int, Any] = {i: cls for i, cls in mavlink.mavlink_map.items() if _plain(cls)}
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C CRC, when pymavlink has it
+
+
+def _frame_crc(data: bytes, crc_extra: int) -> int:
+    """MAVLink's CRC-16/MCRF4XX over ``data`` (a frame after its magic byte) and
+    ``crc_extra``: with pymavlink's fastcrc function when there is one, else its x25crc."""
+    extra = bytes((crc_extra,))
+    if _MCRF4XX is not None:
+        return int(_MCRF4XX(extra, _MCRF4XX(data, 0xFFFF)))
+    crc = x25crc(data)
+    crc.accumulate(extra)
+    return int(crc.crc)
+
+
+def decode_plain(frame: bytes) -> Any:
+    """One whole unsigned MAVLink 2 frame of a message type without arrays or strings,
+    decoded into the message pymavlink's ``MAVLink.decode`` returns (the same class,
+    fields and attributes), or None where this path does not apply: signed or unknown
+    header flags, an id it does not take, a CRC that does not match. The caller then
+    hands the frame to pymavlink, which also names what is wrong.
+
+    Why it exists: every message of a lockstep frame is decoded before the elevator
+    command can leave, and pymavlink's general decode (MAVLink 1, signing, arrays,
+    strings, a header object built twice) takes about a third longer for these five.
+    ``tests/service/test_link_decode.py`` compares it with pymavlink for every type.
+    """
+    if frame[2]:
+        return None
+    msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
+    cls = _PLAIN_TYPES.get(msg_id)
+    if cls is None:
+        return None
+    crc = frame[-2] | frame[-1] << 8
+    if _frame_crc(frame[1:-2], cls.crc_extra) != crc:
+        return None
+    unpacker = cls.unpacker
+    payload = frame[10:-2]
+    if len(payload) < unpacker.size:  # MAVLink 2 cuts the payload's trailing zero bytes
+        payload += bytes(unpacker.size - len(payload))
+    values = unpacker.unpack(payload[: unpacker.size])
+    msg = cls(*[values[i] for i in cls.orders])
+    buf = bytearray(frame)
+    msg._signed = False
+    msg._msgbuf = buf
+    msg._payload = buf[6:-2]  # as pymavlink sets it (from offset 6 in MAVLink 2 too)
+    msg._crc = crc
+    msg._header = mavlink.MAVLink_header(
+        msg_id, 0, frame[3], frame[1], frame[4], frame[5], frame[6]
+    )
+    return msg
+
+
+def _cut(data: bytes, spans: list[tuple[int, int]]) -> list[bytes]:
+    """The frames of ``data`` at ``spans`` (from :func:`whole_frames`)."""
+    return [data[a:b] for a, b in spans]
 
 
 @dataclass(frozen=True)
@@ -410,9 +476,16 @@ class Link:
             self._loop.call_soon(self._drain)
         return trusted
 
-    def _parse(self, data: bytes, sender: tuple[str, int] | None = None) -> int:
+    def _parse(
+        self,
+        data: bytes,
+        sender: tuple[str, int] | None = None,
+        spans: list[tuple[int, int]] | None = None,
+    ) -> int:
         """Decode ``data`` (within the budget) and hand on every good message.
 
+        ``spans``: the frames of ``data`` when it is known to be whole MAVLink 2 frames
+        (:func:`whole_frames`, computed here when not given and the parser holds nothing).
         ``sender`` (udpin: the datagram's source) becomes the peer replies go to as soon as
         one of its messages can be trusted, before that message is handed on, so an answer
         to it goes back to it."""
@@ -423,33 +496,37 @@ class Link:
         try:
             # Whole frames (every vehicle datagram) are decoded one by one, as parse_buffer
             # would after its byte-wise framing (about a fifth of the parse, per tick).
-            spans = whole_frames(data) if self.parser.buf_len() == 0 else None
+            if spans is None and self.parser.buf_len() == 0:
+                spans = whole_frames(data)
             if spans is None:
-                msgs = self.parser.parse_buffer(data)
-            else:
-                msgs = [self._decode(bytearray(data[a:b])) for a, b in spans]
+                msgs = self.parser.parse_buffer(data) or []
+            elif self.parser.signing.secret_key is None:
+                decode = self._decode
+                msgs = [decode_plain(f) or decode(bytearray(f)) for f in _cut(data, spans)]
+            else:  # signing: pymavlink's decode checks the signature
+                msgs = [self._decode(bytearray(f)) for f in _cut(data, spans)]
         except Exception:
             self.stats["parse_error"] += 1
             self.parser.buf = bytearray()
             self.parser.buf_index = 0
             return 0
-        if not msgs:
-            return 0
+        stats, signed, tlog = self.stats, self._signing is not None, self.tlog
+        deliver = self._on_message
         trusted = 0
         for msg in msgs:
             kind = msg.get_type()
             if kind == "BAD_DATA":
                 reason = str(getattr(msg, "reason", ""))
                 key = "bad_signature" if "signature" in reason.lower() else "bad_data"
-                self.stats[key] += 1
+                stats[key] += 1
                 continue
             if kind.startswith("UNKNOWN"):
-                self.stats["unknown_msg"] += 1
+                stats["unknown_msg"] += 1
                 continue
-            self.stats["rx_msgs"] += 1
-            if self._signing is not None:
+            stats["rx_msgs"] += 1
+            if signed:
                 state = signature_state(msg)
-                self.stats[f"rx_{state}"] += 1
+                stats[f"rx_{state}"] += 1
                 ok = state == "signed"
             else:
                 ok = True
@@ -457,11 +534,11 @@ class Link:
                 trusted += 1
                 if sender is not None and self._peer != sender:
                     if self._peer is not None:
-                        self.stats["peer_changed"] += 1
+                        stats["peer_changed"] += 1
                     self._peer = sender
-            if self.tlog is not None:
-                self.tlog.write(msg.get_msgbuf())
-            self._on_message(msg, t_rx)
+            if tlog is not None:
+                tlog.write(msg.get_msgbuf())
+            deliver(msg, t_rx)
         return trusted
 
     def _decode(self, frame: bytearray) -> Any:
@@ -478,6 +555,9 @@ class Link:
         At most :data:`RX_FRAMES_PER_TURN` frames / :data:`RX_BYTES_PER_TURN` bytes of it
         are parsed (cut at a frame boundary, found from the headers alone); the rest is
         dropped before parsing and counted (``rx_over_budget``, ``rx_budget_dropped_bytes``).
+        The budget is the datagram's own: asyncio's datagram transport reads one datagram
+        per readiness of its socket, so each event-loop turn feeds at most one (no timer
+        renews a per-turn budget: that cost an extra event-loop pass per frame).
         A frame cut short at the end of a datagram is dropped and counted
         (``rx_truncated``) instead of staying in the parser, where it would swallow the
         start of the next datagram (a genuine ATTITUDE or the lockstep SYSTEM_TIME) as its
@@ -487,11 +567,15 @@ class Link:
             self.stats["rx_empty"] += 1
             return 0
         self.stats["rx_bytes"] += len(data)
-        now = self._within_budget(data)
-        if len(now) < len(data):  # a datagram is not a stream: the rest is dropped, counted
-            self.stats["rx_over_budget"] += 1
-            self.stats["rx_budget_dropped_bytes"] += len(data) - len(now)
-        result = self._parse(now, sender) if now else 0
+        spans = whole_frames(data)
+        if spans is None or len(spans) > RX_FRAMES_PER_TURN or len(data) > RX_BYTES_PER_TURN:
+            size, _ = frame_span(data, RX_FRAMES_PER_TURN, RX_BYTES_PER_TURN)
+            if size < len(data):  # a datagram is not a stream: the rest is dropped, counted
+                self.stats["rx_over_budget"] += 1
+                self.stats["rx_budget_dropped_bytes"] += len(data) - size
+                data = data[:size]
+                spans = whole_frames(data)
+        result = self._parse(data, sender, spans) if data else 0
         parser = self.parser
         if parser.buf_len() > 0:
             self.stats["rx_truncated"] += 1
@@ -513,10 +597,10 @@ class Link:
         """Send one unsigned MAVLink 2 frame from an already packed ``payload``.
 
         For the per-tick command: the frame pymavlink would write (header with our ids and
-        sequence, trailing zero bytes of the payload cut, CRC with ``crc_extra``), without
-        a message object and pymavlink's field-by-field pack. With signing set up, the
-        message ``build()`` returns goes through :meth:`send` instead: signing keeps its
-        one implementation. Whether it left, as :meth:`send`.
+        sequence, trailing zero bytes of the payload cut, CRC with ``crc_extra`` by
+        :func:`_frame_crc`), without a message object and pymavlink's field-by-field pack.
+        With signing set up, the message ``build()`` returns goes through :meth:`send`
+        instead: signing keeps its one implementation. Whether it left, as :meth:`send`.
         """
         mav = self.mav
         if self._signing is not None or mav.signing.sign_outgoing:
@@ -529,9 +613,7 @@ class Link:
             )
         )  # fmt: skip
         frame += body
-        crc = x25crc(frame[1:])
-        crc.accumulate(crc_extra.to_bytes(1, "little"))
-        frame += crc.crc.to_bytes(2, "little")
+        frame += _frame_crc(bytes(frame[1:]), crc_extra).to_bytes(2, "little")
         buf = bytes(frame)
         self._sent_ok = False
         self._write(buf)
