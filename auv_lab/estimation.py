@@ -114,8 +114,13 @@ def effective_parameters(
 
 
 def relative_error(est: np.ndarray, ref: np.ndarray | float) -> np.ndarray:
-    """``(est - ref)/|ref|``."""
-    return (np.asarray(est, dtype=float) - ref) / np.abs(ref)
+    """``(est - ref)/|ref|``; NaN where ``ref`` is 0 (a disconnected fin's true ``b``: no
+    relative error is defined, and the plot leaves a gap instead of an infinity)."""
+    est = np.asarray(est, dtype=float)
+    ref = np.broadcast_to(np.asarray(ref, dtype=float), est.shape)
+    out = np.full(est.shape, np.nan)
+    np.divide(est - ref, np.abs(ref), out=out, where=ref != 0.0)
+    return out
 
 
 def convergence_time(
