@@ -135,13 +135,18 @@ def settling_bound_s(
 
 def _step(scenario: Scenario, plant: PlantConfig) -> tuple[float, float]:
     """(time, size) of the scenario's first depth target, from its initial depth."""
+    z0 = scenario.initial.depth_m
+    z0 = plant.initial_depth_m if z0 is None else z0
+    t_s, z_target = _first_target(scenario)
+    return t_s, z_target - z0
+
+
+def _first_target(scenario: Scenario) -> tuple[float, float]:
+    """(time, depth) of the scenario's first depth target; ValueError if it has none."""
     targets = [e for e in scenario.events if e.kind == "depth_target"]
     if not targets:
         raise ValueError(f"scenario {scenario.name!r} has no depth_target event: nothing to judge")
-    first = targets[0]
-    z0 = scenario.initial.depth_m
-    z0 = plant.initial_depth_m if z0 is None else z0
-    return first.time_s, float(first.params["depth_m"]) - z0
+    return targets[0].time_s, float(targets[0].params["depth_m"])
 
 
 def _current_at(scenario: Scenario, t_s: float) -> float:
@@ -244,27 +249,21 @@ def pitch_limited_settling_s(
     sim = Simulation(plant, SensorConfig(), quiet, 0)
     toward = 1.0 if ps.step_size_m >= 0.0 else -1.0  # down +: a dive pitches nose-down
     theta_ref = -toward * theta_max_rad
-    z_target = None
+    _, z_target = _first_target(scenario)
     band = spec.settle_fraction * abs(ps.step_size_m)
     t_end = ps.step_time_s + 3.0 * (
         ps.settling_limit_s if math.isfinite(ps.settling_limit_s) else 60.0
     )
-    t = 0.0
-    while t < t_end:
-        for ev in sim.take_events():
-            if ev.kind == "depth_target":
-                z_target = float(ev.params["depth_m"])
+    while sim.time_s < t_end:
         truth = sim.truth()
-        if t >= ps.step_time_s and z_target is not None:
+        u = 0.0
+        if sim.time_s >= ps.step_time_s:
             if abs(truth["depth_m"] - z_target) <= band:
-                return t - ps.step_time_s
+                return sim.time_s - ps.step_time_s
             # positive fin = nose-down moment: pitch toward theta_ref, damp the rate
             u = 8.0 * (truth["pitch_rad"] - theta_ref) + 4.0 * truth["pitch_rate_radps"]
-        else:
-            u = 0.0
         sim.command_fin(max(-plant.fin_limit_rad, min(plant.fin_limit_rad, u)))
         sim.advance(dt_s)
-        t += dt_s
     return math.inf
 
 
