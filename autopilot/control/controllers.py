@@ -545,8 +545,8 @@ class SlidingModeController:
         return self._z_hat
 
     def _heave(self, dt_s: float) -> float:
-        """The heave regressor's update (``identifier.heave_regressor``); returns the law's
-        pitch-rate term ``c_w w_h`` for this tick (0 with the option off or on nominal).
+        """The heave regressor's update (called only with ``identifier.heave_regressor``
+        on); returns the law's pitch-rate term ``c_w w_h`` for this tick (0 on nominal).
 
         ``w`` is not measured: the depth observer's vertical velocity ``w_b + 2 w nu`` (the
         drift estimate plus the part of the depth change the kinematics ``-u0 sin(theta)``
@@ -554,10 +554,7 @@ class SlidingModeController:
         noise. It carries the current too (``w_b``), which the coefficient then also
         absorbs as a constant moment.
         """
-        ic = self.cfg.identifier
-        if not ic.heave_regressor:
-            return 0.0
-        a = 1.0 - math.exp(-ic.heave_bandwidth_radps * dt_s)
+        a = 1.0 - math.exp(-self.cfg.identifier.heave_bandwidth_radps * dt_s)
         self._w_heave += a * (self._w_obs - self._w_heave)
         return self._c_heave * self._w_heave
 
