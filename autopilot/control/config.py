@@ -425,6 +425,15 @@ class ObserverConfig:
         doc="an innovation above this is a depth jump (displacement): z_hat re-seeded to "
         "the measurement, w_b left alone, so a jump is not read as drift (0 = off)",
     )
+    cruise_drift_time_s: float = param(
+        1.0,
+        lo=0.0,
+        hi=100.0,
+        unit="s",
+        doc="cruise drift learning: a vehicle running ahead of its reference in the "
+        "pitch-limited cruise takes z_r along and its lead goes into w_b with this time "
+        "constant (the drift the slow estimate has not caught yet; 0 = off)",
+    )
     pitch_enabled: bool = param(
         True, doc="estimate q and theta (pitch observer) instead of using the raw samples"
     )
@@ -469,6 +478,15 @@ class FixedModelObserverConfig(ObserverConfig):
         unit="rad/s",
         doc="drift correction: w_b gain wb^2 on nu (w = wb: critically damped; wb < w: "
         "w_b follows only slow drift such as currents and buoyancy, not manoeuvres)",
+    )
+    cruise_drift_time_s: float = param(
+        0.0,
+        lo=0.0,
+        hi=100.0,
+        unit="s",
+        doc="cruise drift learning: a vehicle running ahead of its reference in the "
+        "pitch-limited cruise takes z_r along and its lead goes into w_b with this time "
+        "constant (the drift the slow estimate has not caught yet; 0 = off)",
     )
     pitch_rate_bandwidth_radps: float = param(
         10.0,

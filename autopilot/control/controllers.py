@@ -558,6 +558,31 @@ class SlidingModeController:
         self._w_heave += a * (self._w_obs - self._w_heave)
         return self._c_heave * self._w_heave
 
+    def _learn_cruise_drift(
+        self, z: float, target_depth_m: float, u0: float, pg: _PeriodGains
+    ) -> None:
+        """Cruise drift learning (``observer.cruise_drift_time_s``).
+
+        The drift estimate ``w_b`` converges with the depth observer's slow pole
+        (``wb^2 / 2w``, 33 s at the defaults): a 10 m step is over before it has the
+        current. In the pitch-limited cruise the governor moves ``z_r`` to a vehicle
+        running ahead of it (:meth:`ReferenceGovernor.pull_ahead`), so the fin keeps the
+        pitch at the limit instead of holding the vehicle back to the model's rate, and the
+        lead (m per tick) is added to ``w_b`` with the time constant ``tau``: an integrator
+        on the rate the vehicle outruns the model's kinematics by. One estimate, so the law's
+        ``d``, the reference and the hold after the arrival all get the drift, and nothing is
+        counted twice when the slow correction goes on.
+        """
+        oc = self.observer_cfg
+        tau = oc.cruise_drift_time_s
+        if tau <= 0.0 or not oc.enabled or not self.governor.started:
+            return
+        lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
+        w_b = self._w_b if oc.feedforward else 0.0
+        lead = self.governor.pull_ahead(z, target_depth_m, u0, w_b, lim)
+        if lead != 0.0 and oc.feedforward:
+            self._w_b = _clamp(self._w_b + lead / tau, oc.bias_limit_mps)
+
     def _reference(
         self,
         target_depth_m: float,
@@ -820,6 +845,7 @@ class SlidingModeController:
         if cfg.identifier.heave_regressor:
             d += self._heave(dt_s)
         self._obs_theta = th
+        self._learn_cruise_drift(z, target_depth_m, u0, pg)
         w_b = self._w_b if self.observer_cfg.feedforward else 0.0
         ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), model, u0, w_b, pg)
         use_xi = cfg.surface.integral and cfg.surface.design == "poles"

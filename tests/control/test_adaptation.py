@@ -15,6 +15,7 @@ from autopilot.control.controllers import SlidingModeController
 from autopilot.control.types import Measurement
 from auv_common.settings import replace_path
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
+from auv_lab.spec import Spec, fair_case
 from sitl.scenario import Scenario, scenario_from_mapping
 from sitl.vehicle_config import load_vehicle
 
@@ -204,7 +205,18 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
         20.0,
         lambda t, c: restarted.append(c._health.restarts),
     )
-    assert max(restarted) == 0  # quiet on the paper scenario (the start is armed only later)
+    # on the paper scenario it fires once, at 6.1 s (the cruise at the full pitch limit,
+    # section 10, gives the first memory_s's estimate a correlated error), and costs
+    # nothing that the spec or the chatter bound sees
+    assert max(restarted) <= 1
+    spec = Spec()
+    scenario, plant_spec = fair_case(
+        paper_scenario(), VEHICLE.plant, CFG.governor.theta_max_rad, spec
+    )
+    res = run_closed_loop(make_controller(on, "asmc"), VEHICLE.plant, VEHICLE.sensors, scenario, 1)
+    m = spec.metrics(res.columns, res.event_times_s)
+    assert all(plant_spec.judge(m).values())
+    assert m.elevator_tv_radps < 0.4
     changes_off, restarts_off = fin_x4(CFG)
     print(f"restart off: fallback transitions {changes_off}")
     assert not restarts_off  # off by default

@@ -155,16 +155,22 @@ def test_chatter_is_sensor_noise_through_the_law_and_the_observers_remove_most_o
 def test_offset_from_buoyancy_and_current_is_removed_by_the_integral() -> None:
     _, with_integral = run("asmc")
     no_int = replace_path(CFG, "surface.integral", False)
-    res, without = run("asmc", cfg=no_int)
+    no_learning = replace_path(no_int, "observer.cruise_drift_time_s", 0.0)
+    res, without = run("asmc", cfg=no_learning)
     tail = res.columns["true_depth_m"][-60:] - 10.0
+    res_learnt, _ = run("asmc", cfg=no_int)
+    tail_learnt = res_learnt.columns["true_depth_m"][-60:] - 10.0
     print(
-        f"\nfinal offset without integral: {tail.mean():+.3f} m; "
+        f"\nfinal offset without integral: {tail.mean():+.3f} m; with the cruise drift "
+        f"learning alone {tail_learnt.mean():+.3f} m; "
         f"steady RMS with {with_integral.steady_rms_final_m:.3f} m"
     )
     # the 0.1 m/s current and +2 N leave an offset: +0.17 m with the small-angle reference,
     # +0.10 m now that the drift estimate sets the reference pitch (section 10)
     assert abs(tail.mean()) > 0.08
     assert without.steady_rms_final_m > 0.1
+    # the drift learnt in the dive's cruise (section 10) takes most of it, not all: +0.03 m
+    assert 0.01 < abs(tail_learnt.mean()) < abs(tail.mean()) / 2
     assert with_integral.steady_rms_final_m <= 0.05
 
 

@@ -48,8 +48,12 @@ def test_the_leash_brings_a_displaced_slow_vehicle_back_within_the_recovery_limi
 def test_no_integration_in_the_pull_out_leaves_no_undershoot_after_the_arrival() -> None:
     # case 14: 1.06 m/s, +1.3 N; integrated, the pull-out's depth lag wound the integral to
     # 3x its hold value and came back as a 0.1 m undershoot in the window before the event
-    gated, spec = fly(14)
-    always, _ = fly(14, surface__integral_max_ref_pitch_rate_radps=10.0)
+    # (measured before the cruise drift learning, which is off in both arms: it learns
+    # the drift in the dive and leaves the pull-out's lag less to wind up, 0.040 m always)
+    gated, spec = fly(14, observer__cruise_drift_time_s=0.0)
+    always, _ = fly(
+        14, observer__cruise_drift_time_s=0.0, surface__integral_max_ref_pitch_rate_radps=10.0
+    )
     print(
         f"\nsteady RMS before the event: gated {gated.steady_rms_before_m:.3f} m, "
         f"always {always.steady_rms_before_m:.3f} m"
@@ -62,8 +66,28 @@ def test_no_integration_in_the_pull_out_leaves_no_undershoot_after_the_arrival()
 @pytest.mark.timeout(120)
 def test_speed_scaled_braking_stops_a_slow_heavy_plant_inside_the_overshoot_limit() -> None:
     # case 88: 1.03 m/s, +3.2 N (heavy): it sank through the target with the fixed rate
-    scaled, spec = fly(88)
-    fixed, _ = fly(88, governor__braking_speed_exponent=0.0)
+    # (measured before the cruise drift learning, off in both arms: with it the fixed rate
+    # overshoots 0.195 m, at the limit)
+    scaled, spec = fly(88, observer__cruise_drift_time_s=0.0)
+    fixed, _ = fly(88, observer__cruise_drift_time_s=0.0, governor__braking_speed_exponent=0.0)
     print(f"\novershoot: scaled {scaled.overshoot_m:.3f} m, fixed {fixed.overshoot_m:.3f} m")
     assert fixed.overshoot_m > spec.overshoot_max_m
     assert scaled.overshoot_m <= spec.overshoot_max_m
+
+
+@pytest.mark.timeout(120)
+def test_cruise_drift_learning_lets_a_sinking_plant_dive_at_its_own_rate() -> None:
+    # case 3: 1.22 m/s, -3.5 N (sinks) and the 0.1 m/s current down: held to the model's
+    # kinematics the vehicle dived at 23.5 deg instead of the 30 deg limit, 0.63 m/s
+    # against the 0.71 m/s of the bound, while the integral wound up to 0.5 m s
+    learnt, spec = fly(3)
+    held, _ = fly(3, observer__cruise_drift_time_s=0.0)
+    print(
+        f"\nsettling: learnt {learnt.settling_time_s:.2f} s, held {held.settling_time_s:.2f} s "
+        f"(bound {spec.settling_bound_s:.2f} s); overshoot {learnt.overshoot_m:.3f} / "
+        f"{held.overshoot_m:.3f} m"
+    )
+    # 17.7 s (1.26 T) held, 16.6 s (1.18 T) learnt
+    assert held.settling_time_s - learnt.settling_time_s > 0.8
+    assert learnt.settling_time_s < 1.2 * spec.settling_bound_s
+    assert learnt.overshoot_m <= spec.overshoot_max_m
