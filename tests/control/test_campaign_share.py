@@ -35,9 +35,10 @@ def test_asmc_leads_both_baselines_on_a_seeded_campaign() -> None:
     print(f"\n{CASES} cases, seed {SEED}, fair spec:")
     for c, k in passed.items():
         print(f"  {c:5s} {k}/{CASES} = {k / CASES:.0%}  95 % [{ci[c][0]:.1%}, {ci[c][1]:.1%}]")
-    # 49/50 = 98 % [89.5, 99.6]; smc 47/50 = 94 % [83.8, 97.9]; pid 0/50 [0, 7.1] (before
-    # the leash, the integral gate and the speed-scaled braking of docs/control.md section
-    # 10: asmc 43/50, smc 31/50). At 50 cases asmc and smc are 2 cases apart, inside each
+    # 48/50 = 96 % [86.5, 98.9] (49/50 before the cruise drift learning); smc 47/50 = 94 %
+    # [83.8, 97.9]; pid 0/50 [0, 7.1] (before the leash, the integral gate and the
+    # speed-scaled braking of docs/control.md section 10: asmc 43/50, smc 31/50). At 50
+    # cases asmc and smc are 1 case apart, inside each
     # other's intervals; on the 500 cases they are apart (section 10).
     assert passed["asmc"] / CASES >= 0.95
     assert passed["asmc"] > passed["smc"] and passed["asmc"] > passed["pid"]
