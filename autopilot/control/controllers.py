@@ -575,12 +575,12 @@ class SlidingModeController:
         """
         oc = self.observer_cfg
         tau = oc.cruise_drift_time_s
-        if tau <= 0.0 or not oc.enabled or not self.governor.started:
+        # without the feed-forward w_b would not reach the reference: nothing to learn into
+        if tau <= 0.0 or not oc.enabled or not oc.feedforward or not self.governor.started:
             return
         lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
-        w_b = self._w_b if oc.feedforward else 0.0
-        lead = self.governor.pull_ahead(z, target_depth_m, u0, w_b, lim)
-        if lead != 0.0 and oc.feedforward:
+        lead = self.governor.pull_ahead(z, target_depth_m, u0, self._w_b, lim)
+        if lead != 0.0:
             self._w_b = _clamp(self._w_b + lead / tau, oc.bias_limit_mps)
 
     def _reference(
