@@ -7,8 +7,9 @@ start in ``wall``), ``depth_m``, ``pitch_rad``, ``pitch_rate_radps`` (the
 measurement used, ``null`` in failsafe when it was unusable), ``target_depth_m``,
 ``ref_depth_m``, ``ref_pitch_rad``, ``elevator_cmd_rad`` (what was sent, after
 clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
-``s``, ``a1``, ``a2``, ``b``, ``pred_error``, ``law_scale`` (controller internals; the
-last is the law's ``B1`` over the nominal model's), ``controller``,
+``s``, ``a1``, ``a2``, ``b``, ``pred_error``, ``law_scale``, ``drift_mps`` (controller
+internals; ``law_scale`` is the law's ``B1`` over the nominal model's, ``drift_mps`` the
+depth observer's vertical drift ``w_b``), ``controller``,
 ``mode`` (``control``, ``failsafe``, ``off``, ``authority_lost``), ``failsafe_reason``
 (``""`` unless failsafe), ``lateness_s`` (tick start minus its deadline; in ``vehicle``
 mode, minus the frame's arrival), plus ``fallback`` (identifier fell back to the

@@ -101,6 +101,7 @@ _REFERENCE_KINDS = frozenset(("PARAM_VALUE", "SCALED_PRESSURE2", *BARO_CALIBRATI
 STATUS_FIELDS = (
     ("ref_depth_m", "ref_depth"), ("ref_pitch_rad", "ref_pitch"), ("s", "s"), ("a1", "a1"),
     ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"), ("law_scale", "law_scale"),
+    ("drift_mps", "drift"),
 )  # fmt: skip
 
 

@@ -37,6 +37,7 @@ FIELDS = (
     "b",
     "pred_error",
     "law_scale",
+    "drift_mps",
     "controller",
     "mode",
     "failsafe_reason",

@@ -113,6 +113,7 @@ def run_closed_loop(
             "a2": st.a2,
             "b": st.b,
             "pred_error": st.pred_error,
+            "drift_mps": st.drift_mps,
             "true_depth_m": truth["depth_m"],
             "true_pitch_rad": truth["pitch_rad"],
         }

@@ -68,6 +68,7 @@ class _StepRecord:
     estimator_frozen: bool
     fallback: bool
     law_scale: float
+    drift_mps: float
 
 
 @dataclass(slots=True)
@@ -217,6 +218,7 @@ class SlidingModeController:
                 estimator_frozen=r.estimator_frozen,
                 fallback=r.fallback,
                 law_scale=r.law_scale,
+                drift_mps=r.drift_mps,
                 safe=False,
             )
         return st
@@ -889,6 +891,7 @@ class SlidingModeController:
             estimator_frozen=self.adaptive and not updated,
             fallback=fallback,
             law_scale=model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
+            drift_mps=self._w_b if self.observer_cfg.enabled else NAN,
         )
         return u
 

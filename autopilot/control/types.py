@@ -56,6 +56,7 @@ class ControlStatus:
     estimator_frozen: bool = False
     fallback: bool = False
     law_scale: float = NAN  # the law's B1 over the nominal model's at this speed
+    drift_mps: float = NAN  # depth observer's vertical drift w_b (current, sink), + down
     safe: bool = False  # the output is the safe position (non-finite input or result)
 
 

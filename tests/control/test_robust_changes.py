@@ -13,9 +13,11 @@ from typing import Any
 
 import pytest
 
+from autopilot.control.config import make_controller
 from auv_common.settings import replace_path
 from auv_lab.campaign.case import draw, run_inprocess, setup
 from auv_lab.campaign.config import load_campaign
+from auv_lab.closed_loop import run_closed_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMPAIGN = load_campaign(ROOT / "config" / "campaigns" / "monte-carlo.yaml")
@@ -91,3 +93,25 @@ def test_cruise_drift_learning_lets_a_sinking_plant_dive_at_its_own_rate() -> No
     assert held.settling_time_s - learnt.settling_time_s > 0.8
     assert learnt.settling_time_s < 1.2 * spec.settling_bound_s
     assert learnt.overshoot_m <= spec.overshoot_max_m
+
+
+@pytest.mark.timeout(120)
+def test_the_drift_learnt_in_the_cruise_is_the_status_drift() -> None:
+    # case 3 again: the drift the status (and the flight record's drift_mps) reports at the
+    # end of the cruise, with the learning and without it (the observer's slow pole alone)
+    def drift_at_13_s(**changes: Any) -> float:
+        case = setup(CAMPAIGN, 3, draw(CAMPAIGN, 3))
+        control = case.control
+        for key, value in changes.items():
+            control = replace_path(control, key.replace("__", "."), value, "test")
+        res = run_closed_loop(
+            make_controller(control, "asmc"), case.plant, case.sensors, case.scenario,
+            case.noise_seed, case.tick_hz,
+        )  # fmt: skip
+        t = res.columns["t_s"]
+        return float(res.columns["drift_mps"][t.searchsorted(13.0)])
+
+    learnt, held = drift_at_13_s(), drift_at_13_s(observer__cruise_drift_time_s=0.0)
+    print(f"\ndrift at 13 s: learnt {learnt:.3f} m/s, slow estimate alone {held:.3f} m/s")
+    # 0.105 against 0.027 m/s: the 0.1 m/s current plus the sink, less the angle of attack
+    assert learnt > 0.08 and learnt > 3.0 * held

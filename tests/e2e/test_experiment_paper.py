@@ -60,6 +60,12 @@ def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
     limit = ControlConfig().law.elevator_limit_rad
     u = rec["elevator_cmd_rad"]
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= limit + 1e-9)
+    # the drift the law flies with is in the record: learnt in the dive's cruise, the 0.1 m/s
+    # current down less the +2 N vehicle's rise (about 0.06 m/s in-process; 0.00-0.01 by
+    # 10 s without the cruise learning)
+    t, drift = rec["t_s"], rec["drift_mps"]
+    cruise_end = drift[(t > 8.0) & (t < 12.0)]
+    assert len(cruise_end) and np.all((cruise_end > 0.03) & (cruise_end < 0.15)), cruise_end
 
 
 @pytest.mark.e2e

@@ -34,6 +34,7 @@ def test_contract_fields_are_all_there() -> None:
         "b",
         "pred_error",
         "law_scale",
+        "drift_mps",
         "controller",
         "mode",
         "failsafe_reason",

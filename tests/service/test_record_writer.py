@@ -123,9 +123,14 @@ def test_rotation_keeps_every_tick_in_order_within_the_budget(tmp_path) -> None:
 def test_keep_deletes_the_oldest_files_and_a_restart_goes_on_in_the_last(tmp_path) -> None:
     path = tmp_path / "flight.jsonl"
     rec = FlightRecord(str(path), flush_s=0.05, max_mb=0.01, keep=3)
-    # about 40 files' worth, ending half-way through one (room left for the restart's row)
-    per_file = 10_000 // (len(json_line(_row(500))) + 1)
-    n = 40 * per_file + per_file // 2
+    # about 40 files' worth, ending half-way through one (room left for the restart's row):
+    # the rows differ in length, so the end is found by filling 10 kB files as the writer does
+    files_done, used, n = 0, 0, 0
+    while files_done < 40 or used < 5_000:
+        size = len(json_line(_row(n))) + 1
+        if used + size > 10_000:
+            files_done, used = files_done + 1, 0
+        used, n = used + size, n + 1
     for i in range(n):
         rec.write(_row(i))
     rec.close()
@@ -261,8 +266,9 @@ def test_the_size_budget_defaults_hold_a_day_at_50_hz(tmp_path) -> None:
     rec.write(full)
     rec.close()
     row_bytes = path.stat().st_size
-    assert 450 < row_bytes < 760  # ~575 B a tick in issue 14; ~720 B with speed, identifier
-    # change and the two authority fields (every float at full precision: the worst case)
+    assert 450 < row_bytes < 820  # ~575 B a tick in issue 14; ~720 B with speed, identifier
+    # change and the two authority fields, ~790 B with law_scale and drift_mps (every float
+    # at full precision: the worst case)
     cfg = RecordConfig()
     day_mb = row_bytes * 50 * 86400 / 1e6
     assert cfg.max_mb * cfg.keep >= day_mb, (cfg.max_mb, cfg.keep, day_mb)
