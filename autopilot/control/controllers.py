@@ -891,7 +891,7 @@ class SlidingModeController:
             estimator_frozen=self.adaptive and not updated,
             fallback=fallback,
             law_scale=model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
-            drift_mps=self._w_b if self.observer_cfg.enabled else NAN,
+            drift_mps=w_b if self.observer_cfg.enabled else NAN,
         )
         return u
 

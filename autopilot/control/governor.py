@@ -113,11 +113,15 @@ class ReferenceGovernor:
         err = target_depth_m - self.z_m
         if not self.started or lead * err <= 0.0 or abs(lead) >= abs(err):
             return 0.0
-        v_lim = speed_mps * math.sin(min(self.cfg.theta_max_rad, pitch_limit_rad))
-        if self.cfg.braking_pitch_rate_radps > 0.0:
-            if self._braking_rate(err, speed_mps, depth_bias_mps) <= v_lim + abs(depth_bias_mps):
+        c = self.cfg
+        # the rate limit toward the target, as advance() applies it
+        cap = speed_mps * math.sin(min(c.theta_max_rad, pitch_limit_rad))
+        if c.drift_in_rate_limit:
+            cap += depth_bias_mps if err > 0.0 else -depth_bias_mps
+        if c.braking_pitch_rate_radps > 0.0:
+            if self._braking_rate(err, speed_mps, depth_bias_mps) <= cap:
                 return 0.0
-        elif abs(err) / self.cfg.depth_time_constant_s <= v_lim + abs(depth_bias_mps):
+        elif abs(err) / c.depth_time_constant_s <= cap:
             return 0.0
         self.z_m = depth_m
         return lead
