@@ -23,13 +23,19 @@ ROOT = Path(__file__).resolve().parents[2]
 CAMPAIGN = load_campaign(ROOT / "config" / "campaigns" / "monte-carlo.yaml")
 
 
-def fly(index: int, **changes: Any) -> tuple[Any, Any]:
-    """(metrics, plant spec) of campaign case ``index`` (asmc) with control ``changes``."""
+def changed_case(index: int, **changes: Any) -> Any:
+    """Campaign case ``index`` with control ``changes`` (``section__field=value``)."""
     case = setup(CAMPAIGN, index, draw(CAMPAIGN, index))
     control = case.control
     for key, value in changes.items():
         control = replace_path(control, key.replace("__", "."), value, "test")
-    metrics, _ = run_inprocess(CAMPAIGN, dataclasses.replace(case, control=control), "asmc")
+    return dataclasses.replace(case, control=control)
+
+
+def fly(index: int, **changes: Any) -> tuple[Any, Any]:
+    """(metrics, plant spec) of campaign case ``index`` (asmc) with control ``changes``."""
+    case = changed_case(index, **changes)
+    metrics, _ = run_inprocess(CAMPAIGN, case, "asmc")
     return metrics, case.plant_spec
 
 
@@ -100,12 +106,9 @@ def test_the_drift_learnt_in_the_cruise_is_the_status_drift() -> None:
     # case 3 again: the drift the status (and the flight record's drift_mps) reports at the
     # end of the cruise, with the learning and without it (the observer's slow pole alone)
     def drift_at_13_s(**changes: Any) -> float:
-        case = setup(CAMPAIGN, 3, draw(CAMPAIGN, 3))
-        control = case.control
-        for key, value in changes.items():
-            control = replace_path(control, key.replace("__", "."), value, "test")
+        case = changed_case(3, **changes)
         res = run_closed_loop(
-            make_controller(control, "asmc"), case.plant, case.sensors, case.scenario,
+            make_controller(case.control, "asmc"), case.plant, case.sensors, case.scenario,
             case.noise_seed, case.tick_hz,
         )  # fmt: skip
         t = res.columns["t_s"]
