@@ -153,6 +153,7 @@ class SlidingModeController:
         self._xi = 0.0
         self._z_hat = NAN
         self._w_b = 0.0
+        self._depth_jump = False  # the depth observer's jump gate fired this tick
         self._w_obs = 0.0  # the depth observer's vertical velocity w_b + 2 w nu (m/s)
         self._w_heave = 0.0  # its low-pass: the identifier's heave regressor (m/s)
         self._c_heave = 0.0  # the model's heave coefficient in use (rad/s per m/s, per tick)
@@ -527,6 +528,7 @@ class SlidingModeController:
     def _observe(self, z_meas: float, u0: float, pg: _PeriodGains) -> float:
         """Depth observer step (see ObserverConfig); returns the depth the law uses."""
         oc = self.observer_cfg
+        self._depth_jump = False
         if not oc.enabled:
             self._w_b = 0.0
             return z_meas
@@ -540,6 +542,7 @@ class SlidingModeController:
         nu = z_meas - z_pred
         if oc.jump_gate_m > 0.0 and abs(nu) > oc.jump_gate_m:
             self._z_hat = z_meas
+            self._depth_jump = True  # read by the cruise drift learning: a jump is not drift
             return z_meas
         self._z_hat = z_pred + pg.lz * nu
         self._w_obs = self._w_b + pg.lz / pg.dt_s * nu
@@ -574,6 +577,11 @@ class SlidingModeController:
         on the rate the vehicle outruns the model's kinematics by. One estimate, so the law's
         ``d``, the reference and the hold after the arrival all get the drift, and nothing is
         counted twice when the slow correction goes on.
+
+        A jump is not drift, as in the observer: on a tick its jump gate fired nothing is
+        learnt, and a lead is learnt only up to what the pitch-limited rate ``u0 sin(limit)``
+        covers in one tick (a displacement toward the target below the gate, or a pressure
+        step, would otherwise be read as metres per tick of drift).
         """
         oc = self.observer_cfg
         tau = oc.cruise_drift_time_s
@@ -582,8 +590,9 @@ class SlidingModeController:
             return
         lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
         lead = self.governor.pull_ahead(z, target_depth_m, u0, self._w_b, lim)
-        if lead != 0.0:
-            self._w_b = _clamp(self._w_b + lead / tau, oc.bias_limit_mps)
+        if lead != 0.0 and not self._depth_jump:
+            most = pg.dt_s * u0 * math.sin(min(self.cfg.governor.theta_max_rad, lim))
+            self._w_b = _clamp(self._w_b + _clamp(lead, most) / tau, oc.bias_limit_mps)
 
     def _reference(
         self,

@@ -24,7 +24,7 @@ from auv_lab.campaign.results import as_cells, summarize
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from auv_lab.metrics import Metrics
 from auv_lab.spec import Spec, fair_case
-from sitl.scenario import load_scenario
+from sitl.scenario import load_scenario, scenario_from_mapping
 from sitl.vehicle_config import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -220,3 +220,40 @@ def test_monte_carlo_share_of_plants_meeting_the_spec() -> None:
     assert share["asmc"] >= 0.5  # 27/50 with the controllers of issue 11
     assert share["asmc"] >= share["smc"]
     assert share["asmc"] > share["pid"]
+
+
+def test_a_displacement_toward_the_target_in_the_cruise_is_not_learnt_as_drift() -> None:
+    """The cruise drift learning (docs/control.md section 10) takes the vehicle's lead over
+    its reference as drift; a 0.5 m displacement toward the target in the cruise of a 20 m
+    dive was read as 0.54 m/s of drift (the learnt drift is otherwise 0.06-0.08 m/s here).
+    The observer's jump gate now stops the learning on that tick, and a lead is learnt only
+    up to what the pitch-limited rate covers in one tick."""
+
+    def dive(delta_m: float) -> tuple[float, float]:
+        events = [
+            {"time_s": 0.0, "kind": "depth_target", "depth_m": 20.0},
+            {"time_s": 0.0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0},
+            {"time_s": 6.0, "kind": "displace_depth", "delta_m": delta_m},
+        ]
+        scenario = scenario_from_mapping(
+            {
+                "name": "cruise-jump",
+                "duration_s": 45.0,
+                "noise": True,
+                "initial": {"depth_m": 0.0, "pitch_rad": 0.0, "speed_mps": 1.5},
+                "events": events,
+            },
+            "<test>",
+        )
+        res, _ = run("asmc", scenario=scenario)
+        return float(max(res.columns["drift_mps"])), float(max(res.columns["true_depth_m"])) - 20.0
+
+    drift_05, overshoot_05 = dive(0.5)
+    drift_02, overshoot_02 = dive(0.2)  # below the 0.25 m gate: only the cap holds it
+    print(
+        f"\npeak learnt drift: 0.5 m jump {drift_05:.3f} m/s, 0.2 m jump {drift_02:.3f} m/s; "
+        f"overshoot {overshoot_05:.3f} / {overshoot_02:.3f} m"
+    )
+    assert drift_05 < 0.1  # 0.078 (was 0.544)
+    assert drift_02 < 0.25  # 0.196: a 0.2 m step still reads as drift for a while
+    assert max(overshoot_05, overshoot_02) <= 0.2
