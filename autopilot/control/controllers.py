@@ -586,11 +586,11 @@ class SlidingModeController:
         oc = self.observer_cfg
         tau = oc.cruise_drift_time_s
         # without the feed-forward w_b would not reach the reference: nothing to learn into
-        if tau <= 0.0 or not oc.enabled or not oc.feedforward or not self.governor.started:
+        if tau <= 0.0 or not oc.enabled or not oc.feedforward:
             return
-        lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
-        lead = self.governor.pull_ahead(z, target_depth_m, u0, self._w_b, lim)
+        lead = self.governor.pull_ahead(z, target_depth_m)
         if lead != 0.0 and not self._depth_jump:
+            lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
             most = pg.dt_s * u0 * math.sin(min(self.cfg.governor.theta_max_rad, lim))
             self._w_b = _clamp(self._w_b + _clamp(lead, most) / tau, oc.bias_limit_mps)
 

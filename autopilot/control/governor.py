@@ -51,6 +51,7 @@ class ReferenceGovernor:
     def reset(self) -> None:
         """Forget the reference; the next :meth:`start` (or step) re-seeds it."""
         self.started = False
+        self.cruising = False  # the last advance() ran at the pitch-limited rate
         self.z_m = 0.0
         self.theta_rad = 0.0
         self.q_radps = 0.0
@@ -70,6 +71,7 @@ class ReferenceGovernor:
         self.theta_rad = pitch_rad
         self.q_radps = _clamp(pitch_rate_radps, self.cfg.pitch_rate_max_radps)
         self.started = True
+        self.cruising = False
 
     def leash(self, depth_m: float, target_depth_m: float) -> None:
         """Keep ``z_r`` within ``leash_m`` of the vehicle's depth (``leash_m`` 0: off).
@@ -90,56 +92,26 @@ class ReferenceGovernor:
             pulled = target_depth_m
         self.z_m = pulled
 
-    def pull_ahead(
-        self,
-        depth_m: float,
-        target_depth_m: float,
-        speed_mps: float,
-        depth_bias_mps: float,
-        pitch_limit_rad: float = math.inf,
-    ) -> float:
+    def pull_ahead(self, depth_m: float, target_depth_m: float) -> float:
         """In the cruise, move ``z_r`` to a vehicle that runs ahead of it; return the lead (m).
 
         The cruise is where the reference dives or climbs at its pitch-limited rate, short
-        of its braking curve. A vehicle ahead of ``z_r`` there (between it and the target)
-        is faster than the model's kinematics say: a drift (current, buoyancy) the drift
-        estimate has not caught yet. Held back to ``z_r``, it would pitch below the limit
-        and lose that help; moved along, its pitch stays at the limit, and the lead it
-        had is the measure of the missed drift the caller can learn from (0 when nothing
-        was moved). Never past the target, never outside the cruise: braking and the hold
-        keep the reference as planned.
+        of its braking curve (:attr:`cruising`, set by the last :meth:`advance`). A vehicle
+        ahead of ``z_r`` there (between it and the target) is faster than the model's
+        kinematics say: a drift (current, buoyancy) the drift estimate has not caught yet.
+        Held back to ``z_r``, it would pitch below the limit and lose that help; moved
+        along, its pitch stays at the limit, and the lead it had is the measure of the
+        missed drift the caller can learn from (0 when nothing was moved). Never past the
+        target, never outside the cruise: braking and the hold keep the reference as planned.
         """
+        if not self.cruising:
+            return 0.0
         lead = depth_m - self.z_m
         err = target_depth_m - self.z_m
-        if not self.started or lead * err <= 0.0 or abs(lead) >= abs(err):
-            return 0.0
-        c = self.cfg
-        # the rate limit toward the target, as advance() applies it
-        cap = speed_mps * math.sin(min(c.theta_max_rad, pitch_limit_rad))
-        if c.drift_in_rate_limit:
-            cap += depth_bias_mps if err > 0.0 else -depth_bias_mps
-        if c.braking_pitch_rate_radps > 0.0:
-            if self._braking_rate(err, speed_mps, depth_bias_mps) <= cap:
-                return 0.0
-        elif abs(err) / c.depth_time_constant_s <= cap:
+        if lead * err <= 0.0 or abs(lead) >= abs(err):
             return 0.0
         self.z_m = depth_m
         return lead
-
-    def _braking_rate(self, err_m: float, speed_mps: float, depth_bias_mps: float) -> float:
-        """The depth rate a pitch-out at the braking pitch rate can stop within ``err_m``.
-
-        The distance is what is left once the pitch follower (lag ``2/w``) has caught up.
-        At another speed than the reference one the pitch-out is scaled: slower (and with
-        more heave lag) on a slow vehicle, whose fin has less authority.
-        """
-        c = self.cfg
-        climb_r = math.sin(self.theta_rad) if c.sine_kinematics else self.theta_rad
-        v_r = abs(depth_bias_mps - speed_mps * climb_r)
-        left = max(0.0, abs(err_m) - v_r * 2.0 / c.pitch_bandwidth_radps)
-        ratio = speed_mps / c.braking_reference_speed_mps
-        q_b = c.braking_pitch_rate_radps * ratio**c.braking_speed_exponent
-        return math.sqrt(2.0 * speed_mps * q_b * left)
 
     def current(self) -> Reference:
         """``r(k)``."""
@@ -180,11 +152,22 @@ class ReferenceGovernor:
         err = target_depth_m - self.z_m
         v_des = err / c.depth_time_constant_s
         if c.braking_pitch_rate_radps > 0.0:  # stop where the pitch-out can stop it
-            v_des = _clamp(v_des, self._braking_rate(err, speed_mps, depth_bias_mps))
+            # the distance left once the pitch follower (lag 2/w) has caught up
+            climb_r = math.sin(self.theta_rad) if sine else self.theta_rad
+            v_r = abs(depth_bias_mps - speed_mps * climb_r)
+            left = max(0.0, abs(err) - v_r * 2.0 / c.pitch_bandwidth_radps)
+            # at another speed than the reference one the pitch-out is scaled: slower (and
+            # with more heave lag) on a slow vehicle, whose fin has less authority
+            ratio = speed_mps / c.braking_reference_speed_mps
+            q_b = c.braking_pitch_rate_radps * ratio**c.braking_speed_exponent
+            brake = math.sqrt(2.0 * speed_mps * q_b * left)
+            v_des = _clamp(v_des, brake)
+        wanted = v_des
         if c.drift_in_rate_limit:  # the pitch limit bounds -u0*theta, the drift comes on top
             v_des = min(max(v_des, depth_bias_mps - v_lim), depth_bias_mps + v_lim)
         else:
             v_des = _clamp(v_des, v_lim)
+        self.cruising = v_des != wanted  # the rate limit, not braking or the approach, binds
         if v_des * depth_error_m < 0.0:  # the vehicle lags the reference on its way
             slow = abs(v_des) - c.tracking_feedback_per_s * abs(depth_error_m)
             v_des = math.copysign(max(0.0, slow), v_des)

@@ -149,18 +149,20 @@ def test_a_slow_vehicle_brakes_earlier_than_a_fast_one_per_unit_of_its_own_rate(
 def test_a_vehicle_ahead_in_the_cruise_takes_the_reference_along_but_not_in_braking() -> None:
     gov = ReferenceGovernor(GovernorConfig())
     gov.start(0.0, 0.0)
+    assert gov.pull_ahead(0.05, 20.0) == 0.0  # not cruising before the first advance
     for _ in range(int(6.0 / T)):  # into the cruise of a 20 m dive: z_r about 3 m
         gov.advance(20.0, 1.5, T)
     z_r = gov.z_m
-    assert 2.0 < z_r < 5.0
-    assert gov.pull_ahead(z_r + 0.05, 20.0, 1.5, 0.0) == pytest.approx(0.05)
+    assert 2.0 < z_r < 5.0 and gov.cruising
+    assert gov.pull_ahead(z_r + 0.05, 20.0) == pytest.approx(0.05)
     assert gov.z_m == pytest.approx(z_r + 0.05)  # moved to the vehicle
     # a vehicle behind the reference, or beyond the target, leaves it where it is
-    assert gov.pull_ahead(z_r - 0.2, 20.0, 1.5, 0.0) == 0.0
-    assert gov.pull_ahead(20.5, 20.0, 1.5, 0.0) == 0.0
+    assert gov.pull_ahead(z_r - 0.2, 20.0) == 0.0
+    assert gov.pull_ahead(20.5, 20.0) == 0.0
     assert gov.z_m == pytest.approx(z_r + 0.05)
-    # on the braking curve (1.5 m short of the target) the plan is kept
-    near = ReferenceGovernor(GovernorConfig())
-    near.start(18.5, -0.5)
-    assert near.pull_ahead(18.6, 20.0, 1.5, 0.0) == 0.0
-    assert near.z_m == 18.5
+    # on the braking curve the plan is kept
+    while gov.z_m < 18.5:
+        gov.advance(20.0, 1.5, T)
+    assert not gov.cruising
+    z_r = gov.z_m
+    assert gov.pull_ahead(z_r + 0.1, 20.0) == 0.0 and gov.z_m == z_r
