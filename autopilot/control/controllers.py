@@ -590,8 +590,9 @@ class SlidingModeController:
             return
         lead = self.governor.pull_ahead(z, target_depth_m)
         if lead != 0.0 and not self._depth_jump:
-            lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else math.inf
-            most = pg.dt_s * u0 * math.sin(min(self.cfg.governor.theta_max_rad, lim))
+            # the reference's pitch limit (theta_max unless it depends on the model)
+            lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else self.cfg.governor.theta_max_rad
+            most = pg.dt_s * u0 * math.sin(lim)
             self._w_b = _clamp(self._w_b + _clamp(lead, most) / tau, oc.bias_limit_mps)
 
     def _reference(

@@ -185,8 +185,9 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     """The 3-parameter regression's effective fin over the 5 s after the change is still
     within the 2.2 /s^2 bound (batch fit 6.5-12 s: alpha_q -2.0, beta -1.6 /s^2), so no
     estimate of it can leave the bound within 5 s (docs/control.md section 10); the
-    restart removes the old information's drag: fallback 10.1 s after the change instead
-    of 27.2 s (in-process, seed 1), the restart itself 2.0-2.5 s after the change."""
+    restart removes the old information's drag: fallback 9.65 s after the change (10.1 s
+    before the cruise drift learning) instead of 27.2 s (in-process, seed 1), the restart
+    itself 2.0-2.5 s after the change."""
     on = replace_path(CFG, "identifier.restart_correlation", 0.5)
     changes, restarts = fin_x4(on)
     print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")
@@ -194,13 +195,16 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     assert changes[0][0] - 6.0 <= 12.0
     assert len(changes) == 1  # the |alpha| guard's hysteresis: no flapping at the bound
     assert restarts and 6.0 < restarts[0] <= 9.0
-    ctl = make_controller(on, "asmc")
+    spec = Spec()
+    scenario, plant_spec = fair_case(
+        paper_scenario(), VEHICLE.plant, CFG.governor.theta_max_rad, spec
+    )
     restarted: list[int] = []
-    run_closed_loop(
-        ctl,
+    res = run_closed_loop(
+        make_controller(on, "asmc"),
         VEHICLE.plant,
         VEHICLE.sensors,
-        paper_scenario(),
+        scenario,
         1,
         20.0,
         lambda t, c: restarted.append(c._health.restarts),
@@ -209,11 +213,6 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     # section 10, gives the first memory_s's estimate a correlated error), and costs
     # nothing that the spec or the chatter bound sees
     assert max(restarted) <= 1
-    spec = Spec()
-    scenario, plant_spec = fair_case(
-        paper_scenario(), VEHICLE.plant, CFG.governor.theta_max_rad, spec
-    )
-    res = run_closed_loop(make_controller(on, "asmc"), VEHICLE.plant, VEHICLE.sensors, scenario, 1)
     m = spec.metrics(res.columns, res.event_times_s)
     assert all(plant_spec.judge(m).values())
     assert m.elevator_tv_radps < 0.4
