@@ -35,6 +35,7 @@ import numpy as np
 
 from auv_common.settings import param
 from auv_lab.metrics import Metrics, compute_metrics
+from sitl.plant import make_coefficients
 from sitl.scenario import Scenario, disturbance_times_s
 from sitl.simulation import Simulation
 from sitl.vehicle_config import PlantConfig, SensorConfig
@@ -265,6 +266,30 @@ def pitch_limited_settling_s(
         sim.command_fin(max(-plant.fin_limit_rad, min(plant.fin_limit_rad, u)))
         sim.advance(dt_s)
     return math.inf
+
+
+#: Heave (m/s) at which :func:`heave_coupling_ratio` weighs the Munk moment against the fin:
+#: about the peak heave of a dive's pull-out and of the recovery from the 0.5 m displacement
+#: (0.08-0.17 m/s on the slow plants of the shipped campaign).
+COUPLING_HEAVE_MPS = 0.1
+
+
+def heave_coupling_ratio(
+    plant: PlantConfig, speed_mps: float, heave_mps: float = COUPLING_HEAVE_MPS
+) -> float:
+    """The pitch moment a heave of ``heave_mps`` makes, over the whole stern plane's moment.
+
+    ``|M_uw u w| / (|M_uu_delta| u^2 delta_max) = |M_uw| w / (|M_uu_delta| u delta_max)``.
+    The Munk moment ``M_uw u w`` turns a pitching vehicle further (a nose-up pitch rate
+    makes the vehicle sink relative to the water, ``w > 0``, and that pitches it further
+    up), and the controller's model has no heave state: at a ratio of 1 or more a pull-out
+    or a recovery that builds 0.1 m/s of heave leaves the fin, at its limit, unable to stop
+    the pitch until the heave decays. A property of the plant alone (slow plants and a weak
+    fin raise it), so a campaign can say which of its plants are hard for that reason.
+    """
+    k = make_coefficients(plant, speed_mps)
+    fin = abs(k.m_fin) * plant.fin_limit_rad
+    return abs(k.m_w) * heave_mps / fin if fin > 0.0 else math.inf
 
 
 def describe(spec: Spec, plant: PlantSpec | None = None) -> str:

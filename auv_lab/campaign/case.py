@@ -30,7 +30,13 @@ from auv_common.settings import replace_path
 from auv_lab.campaign.config import Campaign, Varied, dump_yaml, plain
 from auv_lab.closed_loop import HYDRO_FIELDS, run_closed_loop
 from auv_lab.metrics import Metrics
-from auv_lab.spec import CRITERIA, PlantSpec, fair_case, pitch_limited_settling_s
+from auv_lab.spec import (
+    CRITERIA,
+    PlantSpec,
+    fair_case,
+    heave_coupling_ratio,
+    pitch_limited_settling_s,
+)
 from sitl.scenario import Event, Scenario, disturbance_times_s
 from sitl.vehicle_config import PlantConfig, SensorConfig
 
@@ -249,6 +255,7 @@ def columns(campaign: Campaign) -> list[str]:
         "event_time_s",
         "attainable_settling_s",
         "attainable",
+        "heave_coupling_ratio",
         *METRIC_NAMES,
         "settling_ratio",
         *(f"pass_{c}" for c in CRITERIA),
@@ -294,6 +301,7 @@ def run_case(campaign: Campaign, index: int, mode: str = "inprocess") -> list[di
     best = pitch_limited_settling_s(
         case.scenario, case.plant, case.control.governor.theta_max_rad, campaign.spec
     )
+    coupling = heave_coupling_ratio(case.plant, ps.speed_mps)
     run = run_inprocess if mode == "inprocess" else run_mavlink
     rows = []
     for controller in campaign.controllers:
@@ -306,6 +314,7 @@ def run_case(campaign: Campaign, index: int, mode: str = "inprocess") -> list[di
             "event_time_s": ps.event_time_s,
             "attainable_settling_s": best,
             "attainable": best <= ps.settling_limit_s,
+            "heave_coupling_ratio": coupling,
         }
         try:
             m, row["authority_lost"] = run(campaign, case, controller)

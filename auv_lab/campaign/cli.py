@@ -72,7 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"(95 % {100 * lo:.1f}-{100 * hi:.1f}), errors {s['errors']}, "
             f"authority lost (false alarms) {s['authority_lost']}; "
             f"{s['passed_of_attainable']}/{s['cases'] - s['unattainable']} of the plants "
-            "that can settle in time at the pitch limit"
+            "that can settle in time at the pitch limit; "
+            f"{s['passed_coupled']}/{s['coupled']} of those with a heave coupling ratio >= 1"
         )
     print(f"report: {out / 'report.md'}")
     return 0

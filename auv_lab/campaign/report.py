@@ -150,18 +150,23 @@ def _pct(x: float | None) -> str:
 
 def share_table(summary: Mapping[str, Any]) -> str:
     """Markdown: controller, cases, passed, share and its 95 % Wilson interval, errors, and
-    the passes among the plants that can settle in time within the pitch limit at all."""
+    the passes among the plants that can settle in time within the pitch limit at all, and
+    among the plants with a heave coupling ratio below 1 and of 1 or more."""
     lines = [
-        "| controller | cases | passed | share | 95 % interval | errors | passed of attainable |",
-        "|---|---:|---:|---:|---|---:|---:|",
+        "| controller | cases | passed | share | 95 % interval | errors | passed of attainable "
+        "| passed, coupling < 1 | passed, coupling >= 1 |",
+        "|---|---:|---:|---:|---|---:|---:|---:|---:|",
     ]
     for name, s in summary["controllers"].items():
         lo, hi = s["wilson95"] or (None, None)
         attainable = s["cases"] - s.get("unattainable", 0)
+        coupled, passed_coupled = s.get("coupled", 0), s.get("passed_coupled", 0)
         lines.append(
             f"| {name} | {s['cases']} | {s['passed']} | {_pct(s['share'])} | "
             f"{_pct(lo)} - {_pct(hi)} | {s['errors']} | "
-            f"{s.get('passed_of_attainable', s['passed'])}/{attainable} |"
+            f"{s.get('passed_of_attainable', s['passed'])}/{attainable} | "
+            f"{s['passed'] - passed_coupled}/{s['cases'] - coupled} | "
+            f"{passed_coupled}/{coupled} |"
         )
     return "\n".join(lines)
 

@@ -105,10 +105,14 @@ def summarize(rows: Sequence[Mapping[str, str]], controllers: Sequence[str]) -> 
     many runs failed each criterion, how many raised the authority monitor's ``lost``
     (every campaign plant is healthy, so each one is a false alarm), and how many plants
     cannot meet their settling limit within the pitch limit at all (``attainable`` false:
-    auv_lab.spec.pitch_limited_settling_s) with the passes among the others."""
+    auv_lab.spec.pitch_limited_settling_s) with the passes among the others, and how many
+    plants have a heave coupling ratio of 1 or more (``coupled``: the Munk moment of 0.1 m/s
+    of heave is at least the whole fin's, auv_lab.spec.heave_coupling_ratio) with the passes
+    among them."""
     out: dict[str, Any] = {}
     for name in controllers:
         mine = [r for r in rows if r["controller"] == name]
+        coupled = [r for r in mine if number(r.get("heave_coupling_ratio", "")) >= 1.0]
         n = len(mine)
         passed = sum(r["passed"] == "true" for r in mine)
         lo, hi = wilson(passed, n)
@@ -123,6 +127,8 @@ def summarize(rows: Sequence[Mapping[str, str]], controllers: Sequence[str]) -> 
             "passed_of_attainable": sum(
                 r["passed"] == "true" for r in mine if r.get("attainable") == "true"
             ),
+            "coupled": len(coupled),
+            "passed_coupled": sum(r["passed"] == "true" for r in coupled),
             "failed": {
                 c: sum(r.get(f"pass_{c}") == "false" for r in mine if not r["error"])
                 for c in CRITERIA

@@ -25,6 +25,7 @@ from auv_lab.campaign import cli
 from auv_lab.campaign.case import draw, run_case, setup
 from auv_lab.campaign.config import load_campaign
 from auv_lab.campaign.results import wilson
+from auv_lab.spec import heave_coupling_ratio
 
 pytest.importorskip("distributed")
 
@@ -176,6 +177,13 @@ def test_a_local_cluster_of_two_workers_runs_every_case_and_writes_the_outputs(
         lo, hi = s["wilson95"]
         assert lo <= s["share"] <= hi
     assert summary["controllers"]["pid"]["passed"] == 0  # the baseline misses the spec
+    for name in ("asmc", "pid"):  # the heave-coupled plants are counted from the rows
+        s = summary["controllers"][name]
+        coupled = [
+            r for r in rows if r["controller"] == name and float(r["heave_coupling_ratio"]) >= 1
+        ]
+        assert s["coupled"] == len(coupled)
+        assert s["passed_coupled"] == sum(r["passed"] == "true" for r in coupled)
     report = (out / "report.md").read_text()
     for png in ("share.png", "failed_criteria.png", "speed_buoyancy.png", "metrics.png"):
         assert f"]({png})" in report and (out / png).stat().st_size > 5000
@@ -184,6 +192,12 @@ def test_a_local_cluster_of_two_workers_runs_every_case_and_writes_the_outputs(
     first = next(r for r in rows if r["case"] == "5" and r["controller"] == "asmc")
     assert float(first["settling_time_s"]) == again[0]["settling_time_s"]
     assert float(first["speed_mps"]) == again[0]["speed_mps"]
+    # the coupling ratio is the drawn plant's at its drawn speed
+    campaign = load_campaign(path)
+    plant = setup(campaign, 5, draw(campaign, 5)).plant
+    ratio = heave_coupling_ratio(plant, float(first["speed_mps"]))
+    assert float(first["heave_coupling_ratio"]) == pytest.approx(ratio, rel=1e-12)
+    assert 0.3 < ratio < 1.2
 
 
 @pytest.mark.timeout(180)

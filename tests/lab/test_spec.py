@@ -10,7 +10,14 @@ import pytest
 from autopilot.control.config import ControlConfig, make_controller
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from auv_lab.metrics import Metrics
-from auv_lab.spec import CRITERIA, Spec, fair_case, pitch_limited_settling_s, settling_bound_s
+from auv_lab.spec import (
+    CRITERIA,
+    Spec,
+    fair_case,
+    heave_coupling_ratio,
+    pitch_limited_settling_s,
+    settling_bound_s,
+)
 from sitl.vehicle_config import load_vehicle
 
 VEHICLE = load_vehicle("config/vehicles/remus100.yaml")
@@ -121,3 +128,21 @@ def test_a_slow_buoyant_plant_cannot_settle_in_time_even_at_the_pitch_limit() ->
         f"1.0 m/s and -4.7 N {slow_best / slow_spec.settling_bound_s:.2f} T (limit 1.35 T)"
     )
     assert slow_best > slow_spec.settling_limit_s
+
+
+def test_heave_coupling_ratio_is_the_munk_moment_of_0_1_mps_of_heave_over_the_whole_fin() -> None:
+    """|M_uw| w / (|M_uu_delta| u delta_max) at w = 0.1 m/s: 0.745 for the nominal REMUS at
+    1.5 m/s, over 1 below about 1.12 m/s; a weaker fin or a stronger Munk moment raises it."""
+    p = VEHICLE.plant
+    nominal = heave_coupling_ratio(p, 1.5)
+    by_hand = abs(p.m_uw_kg) * 0.1 / (abs(p.m_uu_delta_kg_per_radian) * 1.5 * p.fin_limit_rad)
+    assert nominal == pytest.approx(by_hand, rel=1e-12)
+    assert nominal == pytest.approx(0.745, abs=0.001)
+    slow = heave_coupling_ratio(p, 1.0)
+    assert slow == pytest.approx(1.5 * nominal, rel=1e-12)
+    assert slow > 1.0
+    half_fin = dataclasses.replace(p, fin_limit_rad=p.fin_limit_rad / 2)
+    assert heave_coupling_ratio(half_fin, 1.5) == pytest.approx(2 * nominal, rel=1e-12)
+    munk = dataclasses.replace(p, m_uw_kg=1.4 * p.m_uw_kg)
+    assert heave_coupling_ratio(munk, 1.5) == pytest.approx(1.4 * nominal, rel=1e-12)
+    assert heave_coupling_ratio(p, 1.5, heave_mps=0.2) == pytest.approx(2 * nominal, rel=1e-12)
