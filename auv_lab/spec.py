@@ -273,6 +273,9 @@ def pitch_limited_settling_s(
 #: (0.08-0.17 m/s on the slow plants of the shipped campaign).
 COUPLING_HEAVE_MPS = 0.1
 
+#: A plant at or above this heave coupling ratio counts as heave-coupled in a campaign.
+COUPLED_RATIO = 1.0
+
 
 def heave_coupling_ratio(
     plant: PlantConfig, speed_mps: float, heave_mps: float = COUPLING_HEAVE_MPS

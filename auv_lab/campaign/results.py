@@ -14,7 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from auv_lab.spec import CRITERIA
+from auv_lab.spec import COUPLED_RATIO, CRITERIA
 
 Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
 
@@ -112,7 +112,7 @@ def summarize(rows: Sequence[Mapping[str, str]], controllers: Sequence[str]) -> 
     out: dict[str, Any] = {}
     for name in controllers:
         mine = [r for r in rows if r["controller"] == name]
-        coupled = [r for r in mine if number(r.get("heave_coupling_ratio", "")) >= 1.0]
+        coupled = [r for r in mine if number(r.get("heave_coupling_ratio", "")) >= COUPLED_RATIO]
         n = len(mine)
         passed = sum(r["passed"] == "true" for r in mine)
         lo, hi = wilson(passed, n)
