@@ -227,6 +227,13 @@ def fair_case(
     return shifted, plant_spec(shifted, plant, theta_max_rad, spec)
 
 
+#: Natural frequency (rad/s) of the pitch-over of :func:`pitch_limited_settling_s`'s way in.
+WAY_IN_BANDWIDTH_RADPS = 1.0
+# its tracking gains on the pitch-rate and pitch errors (1/s, 1/s^2)
+_WAY_IN_GAIN_PER_S = 4.0
+_WAY_IN_GAIN_PER_S2 = 4.0
+
+
 def pitch_limited_settling_s(
     scenario: Scenario,
     plant: PlantConfig,
@@ -234,35 +241,60 @@ def pitch_limited_settling_s(
     spec: Spec = Spec(),
     dt_s: float = 0.02,
 ) -> float:
-    """How soon this plant can reach its settling band at all within the pitch limit (s).
+    """How soon this plant can reach its settling band within the pitch limit (s).
 
-    The bound ``T`` leaves net buoyancy (and the angle of attack it costs) out, so on a
-    slow, buoyant plant no controller that keeps the pitch within ``theta_max`` can settle
+    The bound ``T`` leaves net buoyancy (and the angle of attack it costs) out, so on some
+    slow, heavy plants no controller that keeps the pitch within ``theta_max`` can settle
     by ``settle_factor x T``. To tell those plants apart, the plant is flown (noise-free,
-    the scenario's events) with its pitch held at ``-/+theta_max`` toward the target from
-    the step on by a tight PD on the *true* pitch and pitch rate, with no pull-out, until
-    it is within ``settle_fraction`` of the step of the target. That is no slower than
-    any pitch-limited way in, so a settling limit below it cannot be met by any controller
-    (returns ``inf`` if the band is not reached within three times the limit).
+    the scenario's events) from the step on with a pitch reference that turns smoothly
+    (critically damped, :data:`WAY_IN_BANDWIDTH_RADPS`) to ``-/+theta_max`` toward the
+    target and stays there, with no pull-out, until the depth is within
+    ``settle_fraction`` of the step of the target. The fin follows that reference by
+    inverting the *true* 4-state model (heave, Munk moment and restoring moment included;
+    :attr:`sitl.simulation.Simulation.coefficients`), so the pitch is held at the limit
+    wherever the stern plane can hold it at all.
+
+    It is not a proof that nothing is faster: it is a good way in, checked against an
+    oracle (docs/campaigns.md): on the shipped Monte Carlo the plants it says cannot make
+    their limit are exactly those an MPC that knows the plant's true state and model does
+    not settle in time either. A tight PD on the pitch, the first version of this check,
+    lost the pitch on heavy slow plants: its fin saturated, the heave it built up made a
+    Munk moment the fin could not hold, and the pitch fell back to -15 deg.
+    Returns ``inf`` if the band is not reached within three times the limit.
     """
     ps = plant_spec(scenario, plant, theta_max_rad, spec)
     quiet = dataclasses.replace(scenario, noise=False)
     sim = Simulation(plant, SensorConfig(), quiet, 0)
     toward = 1.0 if ps.step_size_m >= 0.0 else -1.0  # down +: a dive pitches nose-down
-    theta_ref = -toward * theta_max_rad
+    theta_goal = -toward * theta_max_rad
     _, z_target = _first_target(scenario)
     band = spec.settle_fraction * abs(ps.step_size_m)
     t_end = ps.step_time_s + 3.0 * (
         ps.settling_limit_s if math.isfinite(ps.settling_limit_s) else 60.0
     )
+    wn = WAY_IN_BANDWIDTH_RADPS
+    th_r = q_r = math.nan
     while sim.time_s < t_end:
         truth = sim.truth()
         u = 0.0
         if sim.time_s >= ps.step_time_s:
             if abs(truth["depth_m"] - z_target) <= band:
                 return sim.time_s - ps.step_time_s
-            # positive fin = nose-down moment: pitch toward theta_ref, damp the rate
-            u = 8.0 * (truth["pitch_rad"] - theta_ref) + 4.0 * truth["pitch_rate_radps"]
+            w, q, th = truth["heave_mps"], truth["pitch_rate_radps"], truth["pitch_rad"]
+            if not math.isfinite(th_r):  # the reference starts where the vehicle is
+                th_r, q_r = th, q
+            qdot_r = wn * wn * (theta_goal - th_r) - 2.0 * wn * q_r
+            k = sim.coefficients
+            heave = k.z_w * w + k.z_q * q + k.z_ww * w * abs(w) + k.z_qq * q * q
+            heave += k.z_bg * math.cos(th)
+            moment = k.m_w * w + k.m_q * q + k.m_ww * w * abs(w) + k.m_qq * q * abs(q)
+            moment += k.m_wq * w * q + k.m_theta * math.sin(th)
+            free = k.i21 * heave + k.i22 * moment  # pitch acceleration with the fin at 0
+            per_rad = k.i21 * k.z_fin + k.i22 * k.m_fin  # and per radian of fin
+            want = qdot_r + _WAY_IN_GAIN_PER_S * (q_r - q) + _WAY_IN_GAIN_PER_S2 * (th_r - th)
+            u = (want - free) / per_rad if per_rad != 0.0 else 0.0
+            th_r += dt_s * q_r
+            q_r += dt_s * qdot_r
         sim.command_fin(max(-plant.fin_limit_rad, min(plant.fin_limit_rad, u)))
         sim.advance(dt_s)
     return math.inf

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from sitl.plant import Plant
+from sitl.plant import Coefficients, Plant
 from sitl.scenario import Event, Scenario
 from sitl.sensors import Sensed, Sensors
 from sitl.vehicle_config import PlantConfig, SensorConfig
@@ -128,6 +128,13 @@ class Simulation:
     def done(self) -> bool:
         """True once the scenario's duration is reached."""
         return self._t_s >= self.scenario.duration_s - _TIME_EPS_S
+
+    @property
+    def coefficients(self) -> Coefficients:
+        """The plant's model constants at its current operating point (read-only: an
+        offline check that inverts the true model, such as the fair spec's pitch-limited
+        way in, reads them; the controllers never do)."""
+        return self._plant.k
 
     @property
     def stats(self) -> dict[str, int]:

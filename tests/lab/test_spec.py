@@ -103,10 +103,11 @@ def test_spec_rejects_windows_that_do_not_fit() -> None:
         Spec(tail_s=5.0)
 
 
-def test_a_slow_buoyant_plant_cannot_settle_in_time_even_at_the_pitch_limit() -> None:
+def test_a_slow_heavy_plant_cannot_settle_in_time_even_at_the_pitch_limit() -> None:
     """The bound leaves net buoyancy out: held at the pitch limit from the step, the nominal
-    plant at 1.5 m/s reaches the band at 1.18 T (limit 1.35 T); at 1.0 m/s and 4.7 N
-    buoyant it takes 1.54 T, so no pitch-limited controller can meet its limit."""
+    plant at 1.5 m/s reaches the band at 1.19 T (limit 1.35 T); at 1.0 m/s and 4.7 N heavy
+    (net buoyancy -4.7 N) it takes 1.54 T, so no pitch-limited controller can meet its
+    limit."""
     nominal, spec = fair_case(paper_scenario(), VEHICLE.plant, THETA)
     best = pitch_limited_settling_s(nominal, VEHICLE.plant, THETA)
     assert best <= spec.settling_limit_s
