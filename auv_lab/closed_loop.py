@@ -66,15 +66,21 @@ def run_closed_loop(
     seed: int,
     tick_hz: float = 20.0,
     before_step: Callable[[float, Controller], None] | None = None,
+    observe: Callable[[Simulation], None] | None = None,
 ) -> LoopResult:
     """Run ``scenario`` to its end with ``controller`` ticking at ``tick_hz``.
 
     ``before_step(t_s, controller)``, if given, is called every tick just before the
     controller's step (a test hook: a mid-run ``reset()`` as the service does on a
     failsafe resume, or a live ``reconfigure()`` as a PARAM_SET does).
+    ``observe(sim)``, if given, is called once with the simulation before the first tick:
+    how an oracle (:mod:`auv_lab.oracle`) binds to the truth it reads. No real controller
+    does.
     """
     dt = 1.0 / tick_hz
     sim = Simulation(plant, sensors, scenario, seed)
+    if observe is not None:
+        observe(sim)
     controller.reset()
     target = math.nan
     cols: dict[str, list[float]] = defaultdict(list)
