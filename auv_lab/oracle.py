@@ -35,6 +35,7 @@ from auv_lab.campaign.case import draw, setup
 from auv_lab.campaign.config import load_campaign
 from auv_lab.closed_loop import run_closed_loop
 from auv_lab.metrics import Metrics
+from sitl.plant import derivatives
 from sitl.simulation import Simulation
 from sitl.vehicle_config import PlantConfig
 
@@ -101,21 +102,12 @@ class OracleMpc:
         steps = max(1, round(self.cfg.block_s / dt_s))
         cost = np.zeros(n)
         zdot = np.zeros(n)
-        u = k.u_mps
         for b in range(self.cfg.blocks):
             cmd = fins[:, b]
             for _ in range(steps):
                 fin = fin + lag * (cmd - fin)
-                s, c = np.sin(th), np.cos(th)
-                heave = k.z_w * w + k.z_q * q + k.z_ww * w * np.abs(w) + k.z_qq * q * q
-                heave += k.z_fin * fin + k.z_bg * c
-                moment = k.m_w * w + k.m_q * q + k.m_ww * w * np.abs(w) + k.m_qq * q * np.abs(q)
-                moment += k.m_wq * w * q + k.m_fin * fin + k.m_theta * s
-                zdot = w * c - u * s + k.cz_mps
-                w, q = (
-                    w + dt_s * (k.i11 * heave + k.i12 * moment),
-                    q + dt_s * (k.i21 * heave + k.i22 * moment),
-                )
+                w_dot, q_dot, zdot, _, _ = derivatives(k, w, q, z, th, fin)
+                w, q = w + dt_s * w_dot, q + dt_s * q_dot
                 z = z + dt_s * zdot
                 th = th + dt_s * q
                 e = z - target_m

@@ -35,7 +35,7 @@ import numpy as np
 
 from auv_common.settings import param
 from auv_lab.metrics import Metrics, compute_metrics
-from sitl.plant import make_coefficients
+from sitl.plant import derivatives, make_coefficients
 from sitl.scenario import Scenario, disturbance_times_s
 from sitl.simulation import Simulation
 from sitl.vehicle_config import PlantConfig, SensorConfig
@@ -285,12 +285,8 @@ def pitch_limited_settling_s(
                 th_r, q_r = th, q
             qdot_r = wn * wn * (theta_goal - th_r) - 2.0 * wn * q_r
             k = sim.coefficients
-            heave = k.z_w * w + k.z_q * q + k.z_ww * w * abs(w) + k.z_qq * q * q
-            heave += k.z_bg * math.cos(th)
-            moment = k.m_w * w + k.m_q * q + k.m_ww * w * abs(w) + k.m_qq * q * abs(q)
-            moment += k.m_wq * w * q + k.m_theta * math.sin(th)
-            free = k.i21 * heave + k.i22 * moment  # pitch acceleration with the fin at 0
-            per_rad = k.i21 * k.z_fin + k.i22 * k.m_fin  # and per radian of fin
+            free = derivatives(k, w, q, truth["depth_m"], th, 0.0)[1]  # q_dot, fin at 0
+            per_rad = derivatives(k, w, q, truth["depth_m"], th, 1.0)[1] - free  # linear in fin
             want = qdot_r + _WAY_IN_GAIN_PER_S * (q_r - q) + _WAY_IN_GAIN_PER_S2 * (th_r - th)
             u = (want - free) / per_rad if per_rad != 0.0 else 0.0
             th_r += dt_s * q_r

@@ -30,6 +30,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeVar
+
+import numpy as np
 
 from sitl.vehicle_config import PlantConfig
 
@@ -132,15 +135,21 @@ def make_coefficients(
     )
 
 
+State = TypeVar("State", float, np.ndarray)
+
+
 def derivatives(
-    k: Coefficients, w: float, q: float, z: float, theta: float, fin: float
-) -> tuple[float, float, float, float, float]:
+    k: Coefficients, w: State, q: State, z: State, theta: State, fin: State | float
+) -> tuple[State, State, State, State, State]:
     """(w_dot, q_dot, z_dot, theta_dot, x_dot) at a state: the reference form of the model.
 
-    :meth:`Plant.step` inlines exactly this; tests check the two agree.
+    :meth:`Plant.step` inlines exactly this; tests check the two agree. The state may be
+    floats or numpy arrays of states (an offline planner rolls many out at once,
+    :mod:`auv_lab.oracle`); an offline check that inverts the model for the fin uses it
+    too (:func:`auv_lab.spec.pitch_limited_settling_s`).
     """
-    s = math.sin(theta)
-    c = math.cos(theta)
+    s = np.sin(theta)
+    c = np.cos(theta)
     u = k.u_mps
     heave = k.z_w * w + k.z_q * q + k.z_ww * w * abs(w) + k.z_qq * q * q + k.z_fin * fin
     heave += k.z_bg * c
