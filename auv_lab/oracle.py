@@ -31,9 +31,8 @@ import numpy as np
 
 from autopilot.control.config import ControlConfig
 from autopilot.control.types import ControlStatus, Measurement
-from auv_lab.campaign.case import draw, setup
+from auv_lab.campaign.case import draw, fly_inprocess, setup
 from auv_lab.campaign.config import load_campaign
-from auv_lab.closed_loop import run_closed_loop
 from auv_lab.metrics import Metrics
 from sitl.plant import derivatives
 from sitl.simulation import Simulation
@@ -151,16 +150,7 @@ def fly_case(
     campaign = load_campaign(campaign_path)
     case = setup(campaign, index, draw(campaign, index))
     oracle = OracleMpc(case.plant, case.control.governor.theta_max_rad, cfg)
-    res = run_closed_loop(
-        oracle,
-        case.plant,
-        case.sensors,
-        case.scenario,
-        case.noise_seed,
-        case.tick_hz,
-        observe=oracle.bind,
-    )
-    metrics = campaign.spec.metrics(res.columns, res.event_times_s)
+    metrics = fly_inprocess(campaign, case, oracle, observe=oracle.bind)
     return metrics, case.plant_spec.judge(metrics), case.plant_spec.settling_limit_s
 
 

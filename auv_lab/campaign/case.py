@@ -17,7 +17,7 @@ import shutil
 import tempfile
 import time
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.types import Controller
 from auv_common.settings import replace_path
 from auv_lab.campaign.config import Campaign, Varied, dump_yaml, plain
 from auv_lab.closed_loop import HYDRO_FIELDS, run_closed_loop
@@ -38,6 +39,7 @@ from auv_lab.spec import (
     pitch_limited_settling_s,
 )
 from sitl.scenario import Event, Scenario, disturbance_times_s
+from sitl.simulation import Simulation
 from sitl.vehicle_config import PlantConfig, SensorConfig
 
 MODES = ("inprocess", "mavlink")
@@ -169,17 +171,35 @@ def setup(campaign: Campaign, index: int, values: Mapping[str, Any]) -> CaseSetu
     )
 
 
-def run_inprocess(campaign: Campaign, case: CaseSetup, controller: str) -> tuple[Metrics, bool]:
-    """One controller on the case through the in-process loop (auv_lab.closed_loop): its
-    metrics, and whether its stern-plane authority monitor declared ``lost`` (a healthy
-    plant: a false alarm; a controller without a monitor never does)."""
-    ctl = make_controller(case.control, controller)
+def fly_inprocess(
+    campaign: Campaign,
+    case: CaseSetup,
+    ctl: Controller,
+    observe: Callable[[Simulation], None] | None = None,
+) -> Metrics:
+    """``ctl`` on the case through the in-process loop (auv_lab.closed_loop): its metrics
+    under the campaign's spec windows (``observe``: the loop's hook, for an oracle)."""
     res = run_closed_loop(
-        ctl, case.plant, case.sensors, case.scenario, case.noise_seed, case.tick_hz
+        ctl,
+        case.plant,
+        case.sensors,
+        case.scenario,
+        case.noise_seed,
+        case.tick_hz,
+        observe=observe,
     )
+    return campaign.spec.metrics(res.columns, res.event_times_s)
+
+
+def run_inprocess(campaign: Campaign, case: CaseSetup, controller: str) -> tuple[Metrics, bool]:
+    """One controller on the case through the in-process loop: its metrics, and whether
+    its stern-plane authority monitor declared ``lost`` (a healthy plant: a false alarm; a
+    controller without a monitor never does)."""
+    ctl = make_controller(case.control, controller)
+    metrics = fly_inprocess(campaign, case, ctl)
     monitor = getattr(ctl, "authority", None)
     lost = monitor is not None and monitor.status().health == "lost"
-    return campaign.spec.metrics(res.columns, res.event_times_s), lost
+    return metrics, lost
 
 
 def scenario_mapping(scenario: Scenario) -> dict[str, Any]:
