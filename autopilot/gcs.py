@@ -89,7 +89,7 @@ SECTION_PREFIX = {
 }
 UNIT_TOKENS = {
     "m", "s", "s2", "ms", "rad", "radps", "radps2", "mps", "kg", "kgm", "kgm2", "n", "hz",
-    "radpm", "radpms", "radspm", "per", "us", "pa",
+    "radpm", "radpms", "radspm", "per", "us", "pa", "radian",
 }  # fmt: skip
 
 # Word abbreviations used only when a name would exceed 16 characters.

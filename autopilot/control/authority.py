@@ -256,6 +256,12 @@ class AuthorityMonitor:
             self.reset()
         self._status = None  # the verdict is rebuilt with the new thresholds
 
+    @property
+    def ok(self) -> bool:
+        """The verdict is ``ok`` (what :meth:`status` would say, without building it: the
+        controller asks every tick)."""
+        return not (self._raw[4] and (self._lost_reason or self._degraded))
+
     def status(self) -> AuthorityStatus:
         """The verdict after the last step (built on demand: the tick only keeps numbers)."""
         st = self._status

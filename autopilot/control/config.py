@@ -87,6 +87,17 @@ class IdentifierConfig:
         unit="1/s^2",
         doc="estimates with |alpha_q|, |alpha_th| or |beta| above this fall back to nominal",
     )
+    law_b_floor_fraction: float = param(
+        0.3,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="the law flies |B1| >= this share of the nominal B1 at the measured speed while the "
+        "authority monitor says ok: the unmodelled heave biases the identified b low (below a "
+        "third of nominal on slow plants), and a law dividing by it limit-cycles; a weak fin "
+        "the monitor confirms (degraded) is flown as identified (0 = off; above 0.3 the calm "
+        "hold it buys lets healthy plants' estimates drift to a false degraded)",
+    )
     fin_tau_s: float = param(
         0.1,
         lo=0.0,
@@ -347,7 +358,7 @@ class GovernorConfig:
         "small-angle -u0 theta, with theta bounded by sin(theta_max))",
     )
     braking_pitch_rate_radps: float = param(
-        0.08,
+        0.1,
         lo=0.0,
         hi=2.0,
         unit="rad/s",
@@ -369,6 +380,16 @@ class GovernorConfig:
     )
     braking_reference_speed_mps: float = param(
         1.5, lo=0.1, hi=10.0, unit="m/s", doc="speed at which braking_pitch_rate_radps holds"
+    )
+    braking_heave_m_per_radian: float = param(
+        0.55,
+        lo=0.0,
+        hi=5.0,
+        unit="m/rad",
+        doc="the braking distance is shortened by this times the pitch the pull-out still has "
+        "to take out (|theta_hold - theta_r|, while theta_r points toward the target): the "
+        "depth the pull-out's heave adds, which the model's kinematics leave out (0 = off; "
+        "the REMUS quasi-steady heave per radian, (m + Z_uq)/(-Z_uw), is 0.88)",
     )
     leash_m: float = param(
         0.12,

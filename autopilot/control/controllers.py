@@ -836,6 +836,27 @@ class SlidingModeController:
             return model
         return DiscreteModel(model.a11, model.a12, model.b1 * st.law_scale, model.dt_s)
 
+    def _floored(self, model: DiscreteModel, nom: DiscreteModel, fallback: bool) -> DiscreteModel:
+        """The adaptive law's model with ``|B1|`` at least ``law_b_floor_fraction`` of nominal.
+
+        The identified ``b`` is the effective one of a regression without the heave: on slow,
+        heave-coupled plants the Munk moment answers a pitch change within a tick and the
+        estimate reads the fin as a third of nominal (down to the identifier's own
+        ``beta_min`` floor), so a law dividing by it has three times the gain the plant
+        needs and limit-cycles fin stop to fin stop. A fin that weak is not believed
+        without the authority monitor's evidence: while it says ``ok`` the law flies at
+        least the floor; once it confirms a weak fin (``degraded``, or ``lost``) the estimate
+        is flown as it is. Only the law's model: the identifier, its status and the
+        authority monitor keep the estimate. A law flying the nominal model (smc, a
+        fallback) is not touched.
+        """
+        frac = self.cfg.identifier.law_b_floor_fraction
+        if not self.adaptive or fallback or frac <= 0.0 or abs(model.b1) >= frac * abs(nom.b1):
+            return model
+        if not self.authority.ok:
+            return model
+        return DiscreteModel(model.a11, model.a12, frac * nom.b1, model.dt_s)
+
     # -- the tick ------------------------------------------------------------------------------
     def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
         """Elevator command (rad) for this tick; see the class docstring for the stages."""
@@ -850,8 +871,10 @@ class SlidingModeController:
         )
         self._check_authority(meas.pitch_rate_radps, meas.pitch_rad, u_fin, model, nom, dt_s)
         model = self._scaled(model, fallback)
+        law_model = self._floored(model, nom, fallback)
+        # from here on the law's model; the status reports the estimate (``model``)
         # observers: the law sees q_hat, theta_hat (on the model just chosen) and z_hat
-        q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, model, u_fin, pg)
+        q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, law_model, u_fin, pg)
         g = self._surface(u0, dt_s)
         z = self._observe(meas.depth_m, u0, pg)
         if cfg.identifier.heave_regressor:
@@ -859,7 +882,7 @@ class SlidingModeController:
         self._obs_theta = th
         self._learn_cruise_drift(z, target_depth_m, u0, pg)
         w_b = self._w_b if self.observer_cfg.feedforward else 0.0
-        ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), model, u0, w_b, pg)
+        ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), law_model, u0, w_b, pg)
         use_xi = cfg.surface.integral and cfg.surface.design == "poles"
         xi = self._xi if use_xi else 0.0
         ez = z - ref.z_m
@@ -869,7 +892,7 @@ class SlidingModeController:
         law = cfg.law
         res = sliding_law(
             g_law,
-            (model.a11, model.a12, model.b1, d),
+            (law_model.a11, law_model.a12, law_model.b1, d),
             u0,
             dt_s,
             (q, th, z, xi),
@@ -885,7 +908,7 @@ class SlidingModeController:
         u_raw, s, _u_eq, sw = res
         u, saturated = self._limit(u_raw)
         if use_xi:
-            self._integrate(g, model, ez, xi, u_raw, saturated, clamp_dir, ref.q_radps)
+            self._integrate(g, law_model, ez, xi, u_raw, saturated, clamp_dir, ref.q_radps)
         self._status = None  # built from the record on demand (status())
         self._record = _StepRecord(
             elevator_cmd_rad=u,
@@ -900,7 +923,7 @@ class SlidingModeController:
             switching_saturated=abs(sw) >= 1.0,
             estimator_frozen=self.adaptive and not updated,
             fallback=fallback,
-            law_scale=model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
+            law_scale=law_model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
             drift_mps=w_b if self.observer_cfg.enabled else NAN,
         )
         return u

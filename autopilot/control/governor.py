@@ -113,6 +113,26 @@ class ReferenceGovernor:
         self.z_m = depth_m
         return lead
 
+    def _heave_lead(self, err: float, speed_mps: float, depth_bias_mps: float, sine: bool) -> float:
+        """The depth (m) the pull-out's heave still adds on the way to the target.
+
+        Pitching back from ``theta_r`` to the hold pitch (the one that cancels the drift,
+        ``w_b/u0``) turns the vehicle, and a turning vehicle slips sideways to its axis: a
+        nose-up pitch rate builds heave ``w > 0`` (down) through ``(m + Z_uq) u q``, a
+        nose-down one ``w < 0``. In a dive's or a climb's pull-out that heave carries the
+        vehicle further toward the target, about ``K_h`` per radian of pitch taken out
+        (quasi-steady, ``w = K_h q`` with ``K_h = (m + Z_uq)/(-Z_uw)``), projected on the
+        vertical by ``cos(theta_r)``. The kinematics ``z_dot = w_b - u0 sin(theta)`` of the
+        reference leave it out, so without it a slow, heave-coupled vehicle overshoots the
+        braking curve. Counted only while the reference points toward the target.
+        """
+        hold = depth_bias_mps / speed_mps
+        hold = math.asin(_clamp(hold, 0.9)) if sine else _clamp(hold, 0.9)
+        to_take_out = (hold - self.theta_rad) * (1.0 if err > 0.0 else -1.0)
+        if to_take_out <= 0.0:
+            return 0.0
+        return self.cfg.braking_heave_m_per_radian * to_take_out * math.cos(self.theta_rad)
+
     def current(self) -> Reference:
         """``r(k)``."""
         return Reference(self.q_radps, self.theta_rad, self.z_m)
@@ -156,6 +176,8 @@ class ReferenceGovernor:
             climb_r = math.sin(self.theta_rad) if sine else self.theta_rad
             v_r = abs(depth_bias_mps - speed_mps * climb_r)
             left = max(0.0, abs(err) - v_r * 2.0 / c.pitch_bandwidth_radps)
+            if c.braking_heave_m_per_radian > 0.0:  # the depth the pull-out's heave will add
+                left = max(0.0, left - self._heave_lead(err, speed_mps, depth_bias_mps, sine))
             # at another speed than the reference one the pitch-out is scaled: slower (and
             # with more heave lag) on a slow vehicle, whose fin has less authority
             ratio = speed_mps / c.braking_reference_speed_mps

@@ -51,9 +51,11 @@ def test_drift_along_the_step_adds_to_the_pitch_limited_rate() -> None:
 def test_braking_curve_lets_a_short_time_constant_arrive_without_overshoot() -> None:
     """tau_z = 1.5 s alone overshoots (the pitch-out is slower than the exponential asks);
     the braking curve sqrt(2 u0 q_b d) (d the distance left after the follower's lag)
-    stops the reference at the target, and it is within 5 cm sooner than with tau_z = 3.2 s."""
+    stops the reference at the target, and it is within 5 cm sooner than with tau_z = 3.2 s.
+    (The curve alone: the heave lead, which starts a plant's pull-out earlier for the heave
+    a reference has not, is off here.)"""
     fast = GovernorConfig(braking_pitch_rate_radps=0.0)
-    braked = GovernorConfig()
+    braked = GovernorConfig(braking_heave_m_per_radian=0.0)
     slow = GovernorConfig(braking_pitch_rate_radps=0.0, depth_time_constant_s=3.2)
 
     def arrival(cfg: GovernorConfig) -> tuple[float, float]:
@@ -70,7 +72,7 @@ def test_braking_curve_lets_a_short_time_constant_arrive_without_overshoot() -> 
     )
     assert os_fast > 0.05
     assert os_brake <= 0.01
-    assert t_brake < t_slow - 0.5  # 17.70 against 18.55 s
+    assert t_brake < t_slow - 0.5  # 17.25 against 18.55 s
 
 
 @pytest.mark.parametrize("speed", [1.0, 1.5, 2.0])
@@ -139,11 +141,39 @@ def test_a_slow_vehicle_brakes_earlier_than_a_fast_one_per_unit_of_its_own_rate(
                 return 10.0 - a.z_m
         raise AssertionError("never braked")
 
-    # with the exponent the braking pitch rate at 1.0 m/s is 0.08 sqrt(1/1.5) = 0.065 rad/s:
-    # the pitch-out starts further out than with the fixed 0.08 rad/s; at 1.5 m/s no change
+    # with the exponent the braking pitch rate at 1.0 m/s is 0.1 sqrt(1/1.5) = 0.082 rad/s:
+    # the pitch-out starts further out than with the fixed 0.1 rad/s; at 1.5 m/s no change
     assert brake_start(1.0, 0.5) > brake_start(1.0, 0.0) + 0.1
     assert brake_start(1.5, 0.5) == pytest.approx(brake_start(1.5, 0.0), abs=1e-9)
     assert brake_start(2.0, 0.5) < brake_start(2.0, 0.0)
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_the_pull_out_starts_earlier_by_the_depth_its_heave_will_add(direction: float) -> None:
+    """The braking distance counts ``K_h |theta_hold - theta_r| cos(theta_r)``: the depth the
+    pull-out's heave carries the vehicle toward the target (docs/control.md section 5). In
+    a 10 m dive or climb at the pitch limit the pull-out starts that much further out."""
+
+    def brake_start(heave_m_per_rad: float) -> tuple[float, float]:
+        """(distance to the target where the reference leaves its cruise, theta_r there)."""
+        cfg = GovernorConfig(braking_heave_m_per_radian=heave_m_per_rad)
+        gov = ReferenceGovernor(cfg)
+        gov.start(0.0, 0.0)
+        target = 10.0 * direction
+        cruise = 1.5 * math.sin(cfg.theta_max_rad)
+        prev = gov.current()
+        for _ in range(int(40.0 / T)):
+            nxt = gov.advance(target, 1.5, T)
+            if abs(prev.z_m) > 2.0 and abs(nxt.z_m - prev.z_m) / T < 0.98 * cruise:
+                return abs(target - prev.z_m), prev.theta_rad
+            prev = nxt
+        raise AssertionError("never braked")
+
+    off, _ = brake_start(0.0)
+    on, theta_r = brake_start(0.55)
+    lead = 0.55 * abs(theta_r) * math.cos(theta_r)  # the hold pitch is 0 without drift
+    assert abs(theta_r) > 0.45  # braking from the cruise at the pitch limit
+    assert on - off == pytest.approx(lead, abs=0.02)  # 0.24 m further out
 
 
 def test_a_vehicle_ahead_in_the_cruise_takes_the_reference_along_but_not_in_braking() -> None:

@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 
 from autopilot.control.config import make_controller
+from autopilot.control.model import model_speed, nominal_params
 from auv_common.settings import replace_path
 from auv_lab.campaign.case import draw, run_inprocess, setup
 from auv_lab.campaign.config import load_campaign
@@ -48,7 +49,7 @@ def test_the_leash_brings_a_displaced_slow_vehicle_back_within_the_recovery_limi
         f"\nrecovery: leash {with_leash.recovery_time_s:.2f} s, "
         f"none {without.recovery_time_s:.2f} s"
     )
-    # 8.1 s without (the law saturated for 2.5 s), 6.7 s with
+    # 8.13 s without (the law saturated for seconds), 4.18 s with
     assert without.recovery_time_s > spec.recovery_max_s >= with_leash.recovery_time_s
 
 
@@ -72,14 +73,16 @@ def test_no_integration_in_the_pull_out_leaves_no_undershoot_after_the_arrival()
 
 
 @pytest.mark.timeout(120)
-def test_speed_scaled_braking_stops_a_slow_heavy_plant_inside_the_overshoot_limit() -> None:
+def test_speed_scaled_braking_cuts_a_slow_heavy_plants_overshoot() -> None:
     # case 88: 1.03 m/s, +3.2 N (heavy): it sank through the target with the fixed rate
-    # (measured before the cruise drift learning, off in both arms: with it the fixed rate
-    # overshoots 0.195 m, at the limit)
+    # (measured before the cruise drift learning, off in both arms). Before the heave lead
+    # of the braking distance (section 10, fifth round) the fixed rate overshot the 0.2 m
+    # limit; with the lead both stay inside it, and the scaled rate still takes a third
+    # of the overshoot off (0.136 -> 0.092 m) and recovers sooner (7.0 -> 4.5 s)
     scaled, spec = fly(88, observer__cruise_drift_time_s=0.0)
     fixed, _ = fly(88, observer__cruise_drift_time_s=0.0, governor__braking_speed_exponent=0.0)
     print(f"\novershoot: scaled {scaled.overshoot_m:.3f} m, fixed {fixed.overshoot_m:.3f} m")
-    assert fixed.overshoot_m > spec.overshoot_max_m
+    assert fixed.overshoot_m > 1.3 * scaled.overshoot_m
     assert scaled.overshoot_m <= spec.overshoot_max_m
 
 
@@ -118,3 +121,46 @@ def test_the_drift_learnt_in_the_cruise_is_the_status_drift() -> None:
     print(f"\ndrift at 13 s: learnt {learnt:.3f} m/s, slow estimate alone {held:.3f} m/s")
     # 0.105 against 0.027 m/s: the 0.1 m/s current plus the sink, less the angle of attack
     assert learnt > 0.08 and learnt > 3.0 * held
+
+
+@pytest.mark.timeout(120)
+def test_the_pull_outs_heave_in_the_braking_distance_keeps_a_slow_plant_from_overshooting() -> None:
+    # case 416: 1.23 m/s, -1.65 N; in the pull-out the heave carried it 0.16 m past its
+    # reference: it overshot 0.245 m with the old braking (0.08 rad/s, no lead) and 0.369 m
+    # at the faster 0.1 rad/s without the lead; with both 0.182 m
+    with_lead, spec = fly(416)
+    without, _ = fly(416, governor__braking_heave_m_per_radian=0.0)
+    old, _ = fly(
+        416, governor__braking_heave_m_per_radian=0.0, governor__braking_pitch_rate_radps=0.08
+    )
+    print(
+        f"\novershoot: lead {with_lead.overshoot_m:.3f} m, none {without.overshoot_m:.3f} m, "
+        f"old braking {old.overshoot_m:.3f} m"
+    )
+    assert without.overshoot_m > old.overshoot_m > spec.overshoot_max_m >= with_lead.overshoot_m
+
+
+@pytest.mark.timeout(120)
+def test_the_law_never_flies_a_fin_weaker_than_its_floor_on_a_healthy_plant() -> None:
+    # case 20: 1.08 m/s, +4.5 N (buoyant, slow): the identified b falls below a third of
+    # nominal (the heave), and a law dividing by it limit-cycles on the way back from the
+    # displacement: recovery 9.08 s without the floor, 7.83 s with it
+    floored, spec = fly(20)
+    free, _ = fly(20, identifier__law_b_floor_fraction=0.0)
+    print(f"\nrecovery: floor {floored.recovery_time_s:.2f} s, none {free.recovery_time_s:.2f} s")
+    assert free.recovery_time_s > spec.recovery_max_s >= floored.recovery_time_s
+    # the law flies the floor, the status reports the estimate below it
+    case = changed_case(20)
+    ctl = make_controller(case.control, "asmc")
+    seen: list[tuple[float, float]] = []
+    run_closed_loop(
+        ctl, case.plant, case.sensors, case.scenario, case.noise_seed, case.tick_hz,
+        lambda t, c: seen.append((c.status().law_scale, c.status().b)),
+    )  # fmt: skip
+    speed = case.plant_spec.speed_mps
+    nom = nominal_params(case.control.vehicle, model_speed(case.control.vehicle, speed))
+    b_nom = (1.0 / case.tick_hz) ** 2 * nom.beta  # the paper's b of the nominal model
+    floor = case.control.identifier.law_b_floor_fraction
+    scales = [ls for ls, _ in seen if ls == ls]
+    assert min(scales) >= floor - 1e-9
+    assert min(b / b_nom for _, b in seen if b == b) < 0.9 * floor
