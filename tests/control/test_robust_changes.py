@@ -73,8 +73,8 @@ def test_no_integration_in_the_pull_out_leaves_no_undershoot_after_the_arrival()
 
 
 @pytest.mark.timeout(120)
-def test_speed_scaled_braking_cuts_a_slow_heavy_plants_overshoot() -> None:
-    # case 88: 1.03 m/s, +3.2 N (heavy): it sank through the target with the fixed rate
+def test_speed_scaled_braking_cuts_a_slow_plants_overshoot() -> None:
+    # case 88: 1.03 m/s, +3.2 N (buoyant): it went through the target with the fixed rate
     # (measured before the cruise drift learning, off in both arms). Before the heave lead
     # of the braking distance (section 10, fifth round) the fixed rate overshot the 0.2 m
     # limit; with the lead both stay inside it, and the scaled rate still takes a third
@@ -125,7 +125,7 @@ def test_the_drift_learnt_in_the_cruise_is_the_status_drift() -> None:
 
 @pytest.mark.timeout(120)
 def test_the_pull_outs_heave_in_the_braking_distance_keeps_a_slow_plant_from_overshooting() -> None:
-    # case 416: 1.23 m/s, -1.65 N; in the pull-out the heave carried it 0.16 m past its
+    # case 416: 1.23 m/s, +1.65 N; in the pull-out the heave carried it 0.16 m past its
     # reference: it overshot 0.245 m with the old braking (0.08 rad/s, no lead) and 0.369 m
     # at the faster 0.1 rad/s without the lead; with both 0.182 m
     with_lead, spec = fly(416)
