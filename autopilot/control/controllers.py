@@ -119,7 +119,10 @@ class SlidingModeController:
 
     One tick (:meth:`step`) runs named stages in order: :meth:`_schedule` (speed ->
     nominal model), :meth:`_fin_mean` (the fin the plant had), :meth:`_identify` (the
-    model the law uses, with its guard), the observers (:meth:`_observe_pitch`,
+    model the law uses, with its guard), the authority monitor's say on that model's
+    ``B1`` (:meth:`_scaled`: a nominal-model law scaled down for a confirmed weak fin;
+    :meth:`_floored`: the adaptive law's floor while the fin is not known to be weak),
+    the observers (:meth:`_observe_pitch`,
     :meth:`_observe`), :meth:`_reference` (governor), :meth:`_surface` and
     :meth:`_pitch_demand` (the surface), the law, :meth:`_limit` (the fin clamp) and
     :meth:`_integrate` (the depth-error integral with anti-windup).
