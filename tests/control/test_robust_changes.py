@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from autopilot.control.config import make_controller
-from autopilot.control.model import model_speed, nominal_params
+from autopilot.control.model import model_speed, nominal_params, paper_from_continuous
 from auv_common.settings import replace_path
 from auv_lab.campaign.case import draw, run_inprocess, setup
 from auv_lab.campaign.config import load_campaign
@@ -159,7 +159,7 @@ def test_the_law_never_flies_a_fin_weaker_than_its_floor_on_a_healthy_plant() ->
     )  # fmt: skip
     speed = case.plant_spec.speed_mps
     nom = nominal_params(case.control.vehicle, model_speed(case.control.vehicle, speed))
-    b_nom = (1.0 / case.tick_hz) ** 2 * nom.beta  # the paper's b of the nominal model
+    b_nom = paper_from_continuous(nom, 1.0 / case.tick_hz)[2]  # the nominal model's b
     floor = case.control.identifier.law_b_floor_fraction
     scales = [ls for ls, _ in seen if ls == ls]
     assert min(scales) >= floor - 1e-9
