@@ -15,8 +15,9 @@ depth observer's vertical drift ``w_b``), ``controller``,
 mode, minus the frame's arrival), plus ``fallback`` (identifier fell back to the
 nominal model), ``authority_health`` (0 ok, 1 degraded, 2 lost) and
 ``authority_effectiveness`` (:mod:`autopilot.authority_action`), ``missed`` (deadlines
-skipped before this tick) and ``rejected``
-(bad inputs rejected so far, every kind: ``Service.rejections()``).
+skipped before this tick), ``rejected``
+(bad inputs rejected so far, every kind: ``Service.rejections()``) and ``vehicle_time_s``
+(the newest vehicle ``time_boot_ms`` received, in s: the vehicle's clock beside ``t_s``).
 
 The tick never touches the disk: :meth:`FlightRecord.write` encodes the row and queues
 its bytes (a list append under a lock that is never held across I/O). A writer thread

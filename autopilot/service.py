@@ -721,6 +721,7 @@ class Service:
             "authority_effectiveness": auth_eff,
             "missed": tick.missed,
             "rejected": self.rejections(),
+            "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
         }
 
     def _announce(self, t: Transition) -> None:

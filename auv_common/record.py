@@ -49,6 +49,7 @@ FIELDS = (
     "authority_effectiveness",
     "missed",
     "rejected",
+    "vehicle_time_s",
 )
 
 

@@ -20,17 +20,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
 
+from autopilot.config import ServiceConfig
 from autopilot.config import load as load_service_config
 from autopilot.control.model import ContinuousParams, paper_from_continuous
 from auv_common.processes import (
@@ -41,14 +40,13 @@ from auv_common.processes import (
     start,
     udpout,
 )
-from auv_common.record import read_columns
+from auv_common.record import iter_rows, read_columns
 from auv_common.settings import ConfigError
 from auv_common.shipped import shipped
-from auv_lab import report
-from auv_lab.spec import PlantSpec, Spec, plant_spec
-from auv_lab.spec import describe as describe_spec
+from auv_lab import judge, report
+from auv_lab.spec import Spec
 from sitl.scenario import Scenario, disturbance_times_s, load_scenario
-from sitl.vehicle_config import load_vehicle
+from sitl.vehicle_config import PlantConfig, load_vehicle
 
 CONTROLLERS = ("asmc", "smc", "pid")
 DEFAULT_SERVICE_CONFIG = shipped("autopilot.yaml")
@@ -192,14 +190,36 @@ def _on_ticks(truth: dict[str, np.ndarray], key: str, t_s: np.ndarray) -> np.nda
     return truth[key][np.clip(idx, 0, len(truth["t_s"]) - 1)]
 
 
+def vehicle_clock_offset_s(rec: dict[str, np.ndarray]) -> float:
+    """How far the record's tick clock runs ahead of the vehicle's (s; 0 without one).
+
+    The median of ``t_s - vehicle_time_s`` over the ticks that have both: 0 in ``vehicle``
+    clock mode, the two processes' start-time difference (plus the telemetry's age) in
+    ``wall`` mode, where the service's clock starts when it does and the SITL's when it does.
+    """
+    vt = rec.get("vehicle_time_s")
+    if vt is None:
+        return 0.0
+    d = rec["t_s"] - vt
+    d = d[np.isfinite(d)]
+    return float(np.median(d)) if d.size else 0.0
+
+
 def load_run(paths: RunPaths, event_times_s: tuple[float, ...] = ()) -> report.RunData:
     """Flight record plus ground truth on the tick times, ready for metrics and plots.
 
+    The record is put on the vehicle's clock (:func:`vehicle_clock_offset_s`), the one the
+    scenario's events and the SITL's truth are timed on; ``service_t_s`` keeps the tick
+    clock. ``failsafe`` is 1 on the ticks in failsafe (from the text column ``mode``).
     ``event_times_s`` (the scenario's disturbance events) are marked on the plots.
 
     The "true" [a1, a2, b] are discretized at the tick period the record shows.
     """
     rec = read_columns(paths.flight)
+    rec["service_t_s"] = rec["t_s"]
+    rec["t_s"] = rec["t_s"] - vehicle_clock_offset_s(rec)
+    modes = [r.get("mode") for r in iter_rows(paths.flight)]
+    rec["failsafe"] = np.array([m == "failsafe" for m in modes], dtype=float)
     truth = read_columns(paths.truth)
     t = rec["t_s"]
     tick_period_s = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
@@ -218,8 +238,19 @@ def load_run(paths: RunPaths, event_times_s: tuple[float, ...] = ()) -> report.R
     )
 
 
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+def theta_max_rad(service: ServiceConfig) -> float:
+    """The governor's pitch limit (rad): the step spec's bound and the pitch plot's limit."""
+    return service.control.governor.theta_max_rad
+
+
+def judgement_for(scenario: Scenario, plant: PlantConfig, service: ServiceConfig) -> judge.Plan:
+    """What the runs of ``scenario`` are judged by (its ``judge:``; :mod:`auv_lab.judge`)."""
+    times = judge.ServiceTimes(
+        stale_s=service.failsafe.stale_s,
+        resume_ticks=service.failsafe.resume_ticks,
+        tick_period_s=service.period_s,
+    )
+    return judge.plan(scenario, plant, theta_max_rad(service), Spec(), times=times)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -238,16 +269,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         plant = load_vehicle(args.vehicle).plant
-        theta_max_rad = load_service_config(args.config).control.governor.theta_max_rad
+        service = load_service_config(args.config)
     except ConfigError as exc:
         for problem in exc.problems:
             print(f"error: {problem}", file=sys.stderr)
         return 2
-    spec = Spec()
     try:
-        judged: PlantSpec | None = plant_spec(scenario, plant, theta_max_rad, spec)
-    except ValueError:  # no depth step: the metrics are still reported, not judged
-        judged = None
+        judgement = judgement_for(scenario, plant, service)
+    except ValueError as exc:
+        print(f"error: {args.scenario}: judge: {exc}", file=sys.stderr)
+        return 2
     events = disturbance_times_s(scenario)
     out_dir = args.out or Path("runs") / args.scenario.stem
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -255,8 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     mode = "real time" if args.realtime else "lockstep"
     print(f"scenario {args.scenario} ({scenario.duration_s:g} s, {mode}) -> {out_dir}")
     runs: list[report.RunData] = []
-    metrics: dict[str, dict[str, Any]] = {}
-    verdicts: dict[str, dict[str, bool]] = {}
+    verdicts: dict[str, judge.Verdict] = {}
     for name in controllers:
         try:
             paths = run_one(
@@ -273,31 +303,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"\nerror: {name}: cannot read the run's records: {exc}", file=sys.stderr)
             return 1
         runs.append(run)
-        found = spec.metrics(run.record, events)
-        metrics[name] = _jsonable(found.as_dict())
-        if judged is not None:
-            verdicts[name] = judged.judge(found)
-    keys = list(next(iter(metrics.values())))
-    saved = {
-        n: {**m, **{f"pass_{k}": ok for k, ok in verdicts.get(n, {}).items()}}
-        for n, m in metrics.items()
-    }
+        verdicts[name] = judge.evaluate(judgement, run.record)
+    saved = {n: judge.as_json(judgement, v) for n, v in verdicts.items()}
     (out_dir / "metrics.json").write_text(json.dumps(saved, indent=2) + "\n", encoding="utf-8")
-    table = report.metrics_table(metrics, keys, judged, verdicts if judged else None)
+    table = report.metrics_table(judgement, verdicts)
     print()
+    print(f"judged: {judgement.kind}: {judgement.words}")
     print(table)
-    plots = report.write_plots(runs, out_dir)
+    title = scenario.name or args.scenario.stem
+    plots = report.write_plots(runs, out_dir, title, judgement, theta_max_rad(service))
     notes = [
         f"**Scenario** `{args.scenario}` ({mode}, seed {args.seed}): "
         + report.describe_scenario(scenario),
-        "**Spec** (docs/campaigns.md; events where this scenario puts them): "
-        + (describe_spec(spec, judged) if judged else "not judged: the scenario has no step."),
+        f"**Judged** (`judge: {scenario.judge}`"
+        + (f", here {judgement.kind}" if scenario.judge != judgement.kind else "")
+        + f"; docs/campaigns.md): {judgement.words}. Times are on the vehicle's clock.",
     ]
     estimating = [r for r in runs if report.estimates(r)]
     if estimating:
         notes.append(report.estimation_text(estimating))
     page = report.write_markdown(
-        out_dir, f"Scenario {args.scenario.stem}: {', '.join(controllers)}", table, plots, notes
+        out_dir, f"Scenario {title}: {', '.join(controllers)}", table, plots, notes
     )
     print(f"\nreport: {page}")
     return 0

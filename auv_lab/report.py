@@ -24,10 +24,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import matplotlib.ticker
 import numpy as np
 
-from auv_lab import estimation
-from auv_lab.spec import CRITERIA, PlantSpec
+from auv_lab import estimation, judge
 from sitl.scenario import Scenario
 
 COLORS = {"asmc": "tab:blue", "smc": "tab:orange", "pid": "tab:green"}
@@ -78,9 +78,51 @@ def save_figure(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
-def plot_depth(runs: Sequence[RunData], path: Path) -> Path:
-    """Fig. 2: desired and real depth (depth axis down, as a vehicle dives)."""
-    fig, ax = _figure("Depth response (paper Fig. 2)", "depth (m, down)")
+def scenario_title(what: str, scenario: str, figure: str = "") -> str:
+    """A plot title naming the scenario (the paper's figure number on the paper's own)."""
+    title = f"{scenario}: {what}" if scenario else what
+    return title + (f" (paper {figure})" if figure and scenario == "paper" else "")
+
+
+def _plot_words(label: str) -> str:
+    """A judgement's label as a plot shows it (``+-`` as the sign)."""
+    return label.replace("+-", "\u00b1")
+
+
+def _draw_guides(ax: plt.Axes, plan: judge.Plan | None) -> None:
+    """The judgement's tolerance bands (shaded) and settling limits (dashed verticals)."""
+    if plan is None:
+        return
+    banded = limited = False
+    for section in plan.sections:
+        b = section.band
+        if b is not None:
+            ax.fill_between(
+                [b.start_s, b.end_s], b.lo_m, b.hi_m, color="0.5", alpha=0.2, lw=0.0,
+                label=None if banded else _plot_words(b.label),
+            )  # fmt: skip
+            banded = True
+        if section.limit_time_s is not None:
+            ax.axvline(
+                section.limit_time_s, color="tab:red", ls="--", lw=1.0, alpha=0.8,
+                label=None if limited else "settling limit",
+            )  # fmt: skip
+            limited = True
+
+
+def plot_depth(
+    runs: Sequence[RunData], path: Path, scenario: str = "", plan: judge.Plan | None = None
+) -> Path:
+    """Fig. 2 (:func:`depth_figure`) written to ``path``."""
+    return save_figure(depth_figure(runs, scenario, plan), path)
+
+
+def depth_figure(
+    runs: Sequence[RunData], scenario: str = "", plan: judge.Plan | None = None
+) -> plt.Figure:
+    """Fig. 2: desired and real depth (depth axis down, as a vehicle dives), with the
+    judgement's tolerance band and settling limit (:func:`_draw_guides`)."""
+    fig, ax = _figure(scenario_title("depth response", scenario, "Fig. 2"), "depth (m, down)")
     first = runs[0].record
     ax.plot(first["t_s"], first["target_depth_m"], "k-", lw=1.2, label="target")
     for run in runs:
@@ -88,15 +130,27 @@ def plot_depth(runs: Sequence[RunData], path: Path) -> Path:
         c = controller_color(run.controller)
         ax.plot(r["t_s"], r["ref_depth_m"], ":", color=c, lw=0.9, alpha=0.7)
         ax.plot(r["t_s"], run.truth_depth_m, _ls(run.controller), color=c, label=run.controller)
+    ax.plot([], [], ":", color="0.3", lw=0.9, label="governor reference (dotted)")
+    _draw_guides(ax, plan)
     _mark_events(ax, runs)
     ax.invert_yaxis()
-    ax.legend(loc="best", fontsize=8)
-    return save_figure(fig, path)
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    return fig
 
 
-def plot_pitch(runs: Sequence[RunData], path: Path) -> Path:
-    """Fig. 3: desired (governor reference) and measured pitch."""
-    fig, ax = _figure("Pitch response (paper Fig. 3)", "pitch (deg, nose up +)")
+def plot_pitch(
+    runs: Sequence[RunData], path: Path, scenario: str = "", theta_max_rad: float | None = None
+) -> Path:
+    """Fig. 3 (:func:`pitch_figure`) written to ``path``."""
+    return save_figure(pitch_figure(runs, scenario, theta_max_rad), path)
+
+
+def pitch_figure(
+    runs: Sequence[RunData], scenario: str = "", theta_max_rad: float | None = None
+) -> plt.Figure:
+    """Fig. 3: desired (governor reference) and measured pitch, with the pitch limit."""
+    title = scenario_title("pitch response", scenario, "Fig. 3")
+    fig, ax = _figure(title, "pitch (deg, nose up +)")
     for run in runs:
         r = run.record
         c = controller_color(run.controller)
@@ -112,14 +166,23 @@ def plot_pitch(runs: Sequence[RunData], path: Path) -> Path:
         ax.plot(
             r["t_s"], np.degrees(r["pitch_rad"]), _ls(run.controller), color=c, label=run.controller
         )
+    if theta_max_rad is not None:
+        lim = math.degrees(theta_max_rad)
+        for i, y in enumerate((lim, -lim)):
+            ax.axhline(
+                y, color="tab:red", ls="--", lw=1.0, alpha=0.8,
+                label=f"pitch limit \u00b1{lim:.3g} deg" if i == 0 else None,
+            )  # fmt: skip
     _mark_events(ax, runs)
-    ax.legend(loc="best", fontsize=8)
-    return save_figure(fig, path)
+    ax.legend(loc="best", fontsize=7, ncol=2)
+    return fig
 
 
-def plot_elevator(runs: Sequence[RunData], path: Path) -> Path:
+def plot_elevator(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
     """Fig. 4: stern-plane command."""
-    fig, ax = _figure("Elevator input (paper Fig. 4)", "stern plane (deg, + = nose down)")
+    fig, ax = _figure(
+        scenario_title("elevator input", scenario, "Fig. 4"), "stern plane (deg, + = nose down)"
+    )
     for run in runs:
         r = run.record
         ax.plot(
@@ -150,7 +213,12 @@ def _time_words(t: float) -> str:
     return "never (not within 5 % at the segment's end)" if math.isinf(t) else f"{t:.2f} s"
 
 
-def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
+def plot_estimation_error(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
+    """Fig. 5 (:func:`estimation_figure`) written to ``path``."""
+    return save_figure(estimation_figure(runs, scenario), path)
+
+
+def estimation_figure(runs: Sequence[RunData], scenario: str = "") -> plt.Figure:
     """Fig. 5: the estimate's error against the effective parameters and the 3-state truth.
 
     Per parameter of the paper's ``[a1, a2, b]``, in percent: (estimate - the segment's
@@ -162,8 +230,8 @@ def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.6), dpi=110, sharex=True)
     labels = ("a1 error (%)", "a2 error (%)", "b error (%)")
     fig.suptitle(
-        "Parameter estimation error (paper Fig. 5): vs effective (solid), vs 3-state truth "
-        "(dotted)",
+        scenario_title("parameter estimation error", scenario, "Fig. 5")
+        + ": vs effective (solid), vs 3-state truth (dotted)",
         fontsize=9,
     )
     for run in runs:
@@ -202,10 +270,16 @@ def plot_estimation_error(runs: Sequence[RunData], path: Path) -> Path:
         ax.grid(True, alpha=0.3)
         ax.set_ylabel(label, fontsize=8)
         ax.axhline(0.0, color="k", lw=0.6)
+        # linear within twice the band, logarithmic beyond: the +-5 % band stays readable
+        # beside errors of tens of percent (the b panel's before the first event)
+        band = 100.0 * estimation.TOLERANCE
+        ax.set_yscale("symlog", linthresh=2.0 * band, linscale=1.5)
+        ax.set_yticks([-100.0, -2.0 * band, -band, band, 2.0 * band, 100.0])
+        ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
         _mark_events(ax, runs)
         ax.legend(loc="best", fontsize=6)
     axes[-1].set_xlabel("time (s)")
-    return save_figure(fig, path)
+    return fig
 
 
 def estimation_text(runs: Sequence[RunData]) -> str:
@@ -236,9 +310,9 @@ def estimation_text(runs: Sequence[RunData]) -> str:
     return "**Estimates** (Fig. 5, after the segment's start): " + " ".join(parts)
 
 
-def plot_sliding(runs: Sequence[RunData], path: Path) -> Path:
+def plot_sliding(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
     """The sliding variable s = G^T e of the sliding-mode controllers."""
-    fig, ax = _figure("Sliding variable", "s (rad/s)")
+    fig, ax = _figure(scenario_title("sliding variable", scenario), "s (rad/s)")
     for run in runs:
         s = np.asarray(run.record["s"], dtype=float)
         if np.isfinite(s).any():
@@ -261,7 +335,7 @@ def authority_changed(run: RunData) -> bool:
     return bool(np.any(h[np.isfinite(h)] > 0.0))
 
 
-def plot_authority(runs: Sequence[RunData], path: Path) -> Path:
+def plot_authority(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
     """Fault runs: depth, pitch, stern-plane command and the authority health, stacked."""
     fig, axes = plt.subplots(4, 1, figsize=(8.0, 7.2), dpi=110, sharex=True)
     labels = ("depth (m, down)", "pitch (deg)", "stern plane (deg)", "authority")
@@ -277,7 +351,7 @@ def plot_authority(runs: Sequence[RunData], path: Path) -> Path:
     axes[0].invert_yaxis()
     axes[3].set_yticks([0, 1, 2], ["ok", "degraded", "lost"])
     axes[3].set_ylim(-0.3, 2.3)
-    axes[0].set_title("Stern-plane authority (fault scenario)")
+    axes[0].set_title(scenario_title("stern-plane authority", scenario))
     for ax, label in zip(axes, labels, strict=True):
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
@@ -300,25 +374,45 @@ def estimates(run: RunData) -> bool:
     return False
 
 
-def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[tuple[Path, str]]:
+def write_plots(
+    runs: Sequence[RunData],
+    out_dir: Path,
+    scenario: str = "",
+    plan: judge.Plan | None = None,
+    theta_max_rad: float | None = None,
+) -> list[tuple[Path, str]]:
     """Every report figure that applies into ``out_dir``: (path, caption) pairs.
 
-    The estimation-error figure is drawn only when some controller estimates.
+    Titles name ``scenario``; the depth plot draws ``plan``'s bands and settling limits,
+    the pitch plot the governor's pitch limit ``theta_max_rad``. The estimation-error
+    figure is drawn only when some controller estimates.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     events = "dotted verticals: the scenario's disturbance events"
+    guides = ""
+    if plan is not None and any(s.band for s in plan.sections):
+        band = next(s.band for s in plan.sections if s.band is not None)
+        guides = f"; shaded: the judgement's band ({band.label})"
+        if any(s.limit_time_s is not None for s in plan.sections):
+            guides += ", red dashed: each step's settling limit"
+    limit = (
+        f"; red dashed: the governor's pitch limit +-{math.degrees(theta_max_rad):.3g} deg"
+        if theta_max_rad is not None
+        else ""
+    )
     plots = [
         (
-            plot_depth(runs, out_dir / "depth.png"),
+            plot_depth(runs, out_dir / "depth.png", scenario, plan),
             f"Depth of the vehicle (SITL truth) per controller, the target (black) and each "
-            f"governor's reference (thin dotted); depth axis down; {events}.",
+            f"governor's reference (thin dotted); depth axis down{guides}; {events}.",
         ),
         (
-            plot_pitch(runs, out_dir / "pitch.png"),
-            f"Measured pitch and the governor's reference pitch, degrees, nose up +; {events}.",
+            plot_pitch(runs, out_dir / "pitch.png", scenario, theta_max_rad),
+            f"Measured pitch and the governor's reference pitch, degrees, nose up +{limit}; "
+            f"{events}.",
         ),
         (
-            plot_elevator(runs, out_dir / "elevator.png"),
+            plot_elevator(runs, out_dir / "elevator.png", scenario),
             f"Stern-plane command, degrees (+ = nose down), clamped at the limit; {events}.",
         ),
     ]
@@ -326,12 +420,13 @@ def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[tuple[Path, str]
     if estimating:
         plots.append(
             (
-                plot_estimation_error(estimating, out_dir / "estimation_error.png"),
+                plot_estimation_error(estimating, out_dir / "estimation_error.png", scenario),
                 "Error of the online estimate of [a1, a2, b], in % of the effective "
                 "parameters (solid: the batch least-squares fit of the identifier's "
                 "regression to each segment's data, start to the first event, the event to "
                 "the end) and in % of the 3-state truth (dotted, discretised at the tick), "
-                "for the controllers that estimate; shaded: +-5 %; the legend gives the "
+                "for the controllers that estimate; shaded: +-5 % (the axis is linear to +-10 %, "
+                "logarithmic beyond); the legend gives the "
                 "time after each segment's start from which the error stays inside it "
                 "('never': outside at the segment's end; the report text gives the "
                 "effective values, b's standard error and the errors at each segment's "
@@ -341,14 +436,14 @@ def write_plots(runs: Sequence[RunData], out_dir: Path) -> list[tuple[Path, str]
         )
     plots.append(
         (
-            plot_sliding(runs, out_dir / "sliding.png"),
+            plot_sliding(runs, out_dir / "sliding.png", scenario),
             f"Sliding variable s of the sliding-mode controllers (pid has none); {events}.",
         )
     )
     if any(authority_changed(r) for r in runs):
         plots.append(
             (
-                plot_authority(runs, out_dir / "authority.png"),
+                plot_authority(runs, out_dir / "authority.png", scenario),
                 "Depth (SITL truth), pitch, stern-plane command and the authority monitor's "
                 "health (flight record authority_health: ok / degraded / lost) on one time "
                 f"axis; drawn when a monitor left ok; {events}.",
@@ -429,42 +524,36 @@ def _shown(key: str, value: object) -> str:
     return _fmt(value)
 
 
-def spec_limits(plant_spec: PlantSpec) -> dict[str, str]:
-    """Metric key -> the spec's limit for it, in words (criteria only)."""
-    units = {"s": "s", "m": "m"}
-    out = {}
-    for metric, limit in CRITERIA.values():
-        unit = units[metric.rsplit("_", 1)[-1]]
-        out[metric] = f"<= {getattr(plant_spec, limit):.3g} {unit}"
-    return out
-
-
-def metrics_table(
-    metrics: Mapping[str, Mapping[str, object]],
-    keys: Sequence[str],
-    plant_spec: PlantSpec | None = None,
-    verdicts: Mapping[str, Mapping[str, bool]] | None = None,
-) -> str:
-    """A Markdown table: one row per metric (angles in degrees: ``peak_pitch_deg``), the
-    spec's limit beside it and each controller's value with pass/fail on its criteria."""
-    names = list(metrics)
-    limits = spec_limits(plant_spec) if plant_spec is not None else {}
-    by_metric = {metric: crit for crit, (metric, _) in CRITERIA.items()}
+def metrics_table(plan: judge.Plan, verdicts: Mapping[str, judge.Verdict]) -> str:
+    """A Markdown table of what was judged: per section (a step, the hold, the fault) a
+    heading row with its figures, then one row per metric (angles in degrees:
+    ``peak_pitch_deg``), the limit beside each criterion's and each controller's value with
+    pass/fail; a last row says whether each controller meets the whole judgement."""
+    names = list(verdicts)
     head = "| metric | spec | " + " | ".join(names) + " |"
     lines = [head, "|---|---|" + "---|" * len(names)]
-    for key in keys:
+    for i, (section, keys, per_run) in enumerate(judge.section_rows(plan, verdicts)):
+        lines.append(f"| **{section.title}** | {section.detail} |" + " |" * len(names))
+        by_metric = {c.metric: c for c in section.criteria}
+        for key in keys:
+            cells = []
+            crit = by_metric.get(key)
+            for n, m in zip(names, per_run, strict=True):
+                cell = _shown(key, m.get(key))
+                passes = verdicts[n].passes[i]
+                if crit is not None and passes is not None:
+                    cell += " pass" if passes[crit.name] else " **FAIL**"
+                cells.append(cell)
+            limit = crit.words() if crit is not None else ""
+            lines.append(f"| {_label(key)[0]} | {limit} | " + " | ".join(cells) + " |")
+    if any(s.criteria for s in plan.sections):
         cells = []
         for n in names:
-            cell = _shown(key, metrics[n].get(key))
-            crit = by_metric.get(key)
-            if verdicts is not None and crit is not None and n in verdicts:
-                cell += " pass" if verdicts[n][crit] else " **FAIL**"
-            cells.append(cell)
-        label = _label(key)[0]
-        lines.append(f"| {label} | {limits.get(key, '')} | " + " | ".join(cells) + " |")
-    if verdicts is not None:
-        cells = ["yes" if all(verdicts[n].values()) else "**no**" for n in names]
-        lines.append("| **meets the spec** | all criteria | " + " | ".join(cells) + " |")
+            meets = verdicts[n].meets
+            cells.append("not judged" if meets is None else "yes" if meets else "**no**")
+        lines.append(
+            f"| **meets the spec** | {plan.kind}: all criteria | " + " | ".join(cells) + " |"
+        )
     return "\n".join(lines)
 
 

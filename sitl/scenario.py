@@ -199,12 +199,21 @@ class InitialConditions:
     )
 
 
+#: What ``auv-experiment`` judges a scenario by (auv_lab.judge): ``steps`` each depth
+#: change against the fair step spec, ``hold`` the depth held through sensor or link loss
+#: (error band, failsafe entry and exit, recovery), ``authority`` the stern-plane monitor's
+#: verdict on a fin fault and its detection time, ``none`` metrics only, ``auto`` one of
+#: these chosen from the events (a fin fault: authority; a depth change: steps; else hold).
+JUDGEMENTS: tuple[str, ...] = ("auto", "steps", "hold", "authority", "none")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario. ``events`` are sorted by time (file order kept for equal times)."""
 
     name: str = param("", doc="short name for records and plots")
     description: str = param("", doc="what the scenario shows")
+    judge: str = param("auto", choices=JUDGEMENTS, doc="what auv-experiment judges (auv_lab.judge)")
     duration_s: float = param(60.0, lo=0.05, hi=MAX_TIME_S, unit="s", doc="run length")
     noise: bool = param(True, doc="sensor noise on (biases always apply)")
     initial: InitialConditions = section(InitialConditions, "initial state")

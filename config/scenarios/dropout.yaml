@@ -2,6 +2,7 @@
 # position and resume cleanly when data returns).
 name: dropout
 description: hold 5 m; depth and attitude drop out for 2 s at 15 s
+judge: hold
 duration_s: 30.0
 noise: true
 initial:

@@ -5,6 +5,7 @@
 # shows the health beside depth, pitch and the stern-plane command.
 name: fin-stuck
 description: hold 5 m, stern plane jams at 15 s as a dive to 10 m starts, noise on
+judge: authority
 duration_s: 30.0
 noise: true
 initial:

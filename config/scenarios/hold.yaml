@@ -1,6 +1,7 @@
 # Hold 5 m in still water, no sensor noise: the quiet baseline for tests.
 name: hold
 description: start at 5 m, hold 5 m for 30 s, no noise, no current
+judge: hold
 duration_s: 30.0
 noise: false
 initial:

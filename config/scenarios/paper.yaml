@@ -4,6 +4,7 @@
 # current act from the start (the paper's "current" disturbance, sign chosen here).
 name: paper
 description: 10 m step, x1.25 coefficients and 0.5 m depth jump at 25 s, noise, current
+judge: steps
 duration_s: 50.0
 noise: true
 initial:

@@ -5,6 +5,7 @@
 # settled (the fair spec's window) before the next one.
 name: speed-change
 description: 5 -> 15 m (1.5 -> 1.0 m/s at 6 s), 15 -> 5 m (1.0 -> 2.0 m/s at 40 s), 5 -> 15 m at 2.0 m/s
+judge: steps
 duration_s: 88.0
 noise: true
 initial:

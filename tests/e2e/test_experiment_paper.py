@@ -38,7 +38,9 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         cwd=ROOT, capture_output=True, text=True, timeout=240, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "settling_time_s" in proc.stdout  # the metrics table is printed
+    assert "judged: steps: each depth change" in proc.stdout  # what was judged, then the table
+    assert "| **step 1: 0 -> 10 m at 0 s** |" in proc.stdout
+    assert "| **meets the spec** | steps: all criteria | yes |" in proc.stdout
     return out
 
 
@@ -73,8 +75,15 @@ def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
 def test_report_holds_metrics_and_every_figure(paper_run: Path) -> None:
     metrics = json.loads((paper_run / "metrics.json").read_text())
     assert set(metrics) == {"asmc"}
-    assert metrics["asmc"]["settling_time_s"] > 0
+    asmc = metrics["asmc"]
+    assert asmc["judged"] == "steps" and asmc["meets_spec"] is True
+    (step,) = asmc["sections"]
+    assert step["title"] == "step 1: 0 -> 10 m at 0 s"
+    assert step["limits"]["settling_time_s"] == pytest.approx(1.35 * 10.0 / 0.85)
+    assert 0 < step["metrics"]["settling_time_s"] <= step["limits"]["settling_time_s"]
+    assert all(step["pass"].values()) and len(step["pass"]) == 5
     for name in ("depth", "pitch", "elevator", "estimation_error", "sliding"):
         png = paper_run / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert f"({name}.png)" in (paper_run / "report.md").read_text()
+    assert "**Judged** (`judge: steps`; docs/campaigns.md)" in (paper_run / "report.md").read_text()

@@ -5,18 +5,20 @@ errors for a bad scenario. Runs come from the in-process loop (same columns as a
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
 from autopilot.control.config import ControlConfig, make_controller
-from auv_lab import experiment, report
+from auv_lab import experiment, judge, report
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
-from auv_lab.spec import Spec, plant_spec
 from sitl.vehicle_config import load_vehicle
 
 VEHICLE = load_vehicle("config/vehicles/remus100.yaml")
 SCENARIO = paper_scenario()
+THETA_MAX = ControlConfig().governor.theta_max_rad
 
 
 @pytest.fixture(scope="module")
@@ -47,25 +49,79 @@ def test_scenario_in_words() -> None:
     )
 
 
-def test_table_has_the_spec_beside_the_metrics_with_pass_fail_and_degrees(
+def test_table_says_what_was_judged_with_the_fair_limit_pass_fail_and_degrees(
     runs: list[report.RunData],
 ) -> None:
-    spec = Spec()
-    ps = plant_spec(SCENARIO, VEHICLE.plant, ControlConfig().governor.theta_max_rad, spec)
-    assert ps.event_time_s == 25.0 and ps.settling_limit_s == pytest.approx(15.88, abs=0.01)
-    found = {r.controller: spec.metrics(r.record, r.event_times_s) for r in runs}
-    metrics = {n: m.as_dict() for n, m in found.items()}
-    verdicts = {n: ps.judge(m) for n, m in found.items()}
-    table = report.metrics_table(metrics, list(metrics["asmc"]), ps, verdicts)
+    plan = judge.plan(SCENARIO, VEHICLE.plant, THETA_MAX)
+    verdicts = {r.controller: judge.evaluate(plan, r.record) for r in runs}
+    table = report.metrics_table(plan, verdicts)
     lines = table.splitlines()
     assert lines[0] == "| metric | spec | asmc | smc | pid |"
+    assert lines[2].startswith(
+        "| **step 1: 0 -> 10 m at 0 s** | 1.5 m/s: T = 11.8 s, settling limit 15.9 s, "
+        "upset at 25 s (scale_coefficients, displace_depth) |"
+    )
     settling = next(ln for ln in lines if ln.startswith("| settling_time_s | <= 15.9 s |"))
     assert settling.count(" pass") == 2 and settling.endswith("**FAIL** |")
     pitch = next(ln for ln in lines if ln.startswith("| peak_pitch_deg |"))
     shown = float(pitch.split("|")[3])
-    assert shown == pytest.approx(np.degrees(found["asmc"].peak_pitch_rad), rel=1e-2)
+    assert shown == pytest.approx(np.degrees(verdicts["asmc"].metrics[0]["peak_pitch_rad"]), 1e-2)
     assert 25.0 < shown < 40.0  # degrees, not 0.5 rad
-    assert lines[-1] == "| **meets the spec** | all criteria | yes | yes | **no** |"
+    assert lines[-1] == "| **meets the spec** | steps: all criteria | yes | yes | **no** |"
+
+
+def _legend(fig: Any) -> list[str]:
+    return [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def test_depth_plot_draws_the_band_and_settling_limit_and_names_them_in_the_legend(
+    runs: list[report.RunData],
+) -> None:
+    plan = judge.plan(SCENARIO, VEHICLE.plant, THETA_MAX)
+    fig = report.depth_figure(runs, "paper", plan)
+    ax = fig.axes[0]
+    assert ax.get_title() == "paper: depth response (paper Fig. 2)"
+    labels = _legend(fig)
+    assert {"target", "asmc", "smc", "pid", "governor reference (dotted)", "events"} <= set(labels)
+    assert "\u00b15% of the step" in labels and "settling limit" in labels
+    limit = next(ln for ln in ax.get_lines() if ln.get_label() == "settling limit")
+    assert limit.get_xdata()[0] == pytest.approx(plan.sections[0].limit_time_s)
+    assert limit.get_xdata()[0] == pytest.approx(15.88, abs=0.01)
+    band = next(c for c in ax.collections if c.get_label() == "\u00b15% of the step")
+    lo, hi = band.get_paths()[0].vertices[:, 1].min(), band.get_paths()[0].vertices[:, 1].max()
+    assert (lo, hi) == pytest.approx((9.5, 10.5))  # 5 % of the 10 m step around 10 m
+    other = report.depth_figure(runs, "hold")
+    assert other.axes[0].get_title() == "hold: depth response"  # no paper figure number
+    plt.close("all")
+
+
+def test_pitch_plot_marks_the_governors_pitch_limit_on_both_sides(
+    runs: list[report.RunData],
+) -> None:
+    fig = report.pitch_figure(runs, "speed-change", THETA_MAX)
+    assert fig.axes[0].get_title() == "speed-change: pitch response"
+    assert "pitch limit \u00b130 deg" in _legend(fig)
+    levels = sorted(
+        ln.get_ydata()[0] for ln in fig.axes[0].get_lines() if ln.get_color() == "tab:red"
+    )
+    assert levels == pytest.approx([-30.0, 30.0])
+    plt.close("all")
+
+
+def test_estimation_panels_keep_the_5_percent_band_readable_beside_large_errors(
+    runs: list[report.RunData],
+) -> None:
+    """Each panel's axis is linear within +-10 % and logarithmic beyond: the +-5 % band
+    keeps a fixed share of the panel whatever b's error before the first event."""
+    fig = report.estimation_figure(runs[:1], "paper")
+    assert fig.texts[0].get_text().startswith("paper: parameter estimation error (paper Fig. 5)")
+    b_panel = fig.axes[2]
+    assert b_panel.get_yscale() == "symlog"
+    lo, hi = b_panel.get_ylim()
+    assert lo <= -100.0 and hi >= 100.0  # the errors of tens of percent are in range
+    y = [b_panel.transData.transform((0.0, v))[1] for v in (0.0, 5.0, hi)]
+    assert (y[1] - y[0]) / (y[2] - y[0]) > 0.2  # the band: over a fifth of the half-panel
+    plt.close("all")
 
 
 def test_estimation_plot_only_for_estimating_controllers_and_every_plot_captioned(

@@ -46,6 +46,7 @@ def test_contract_fields_are_all_there() -> None:
         "authority_effectiveness",
         "missed",
         "rejected",
+        "vehicle_time_s",
     ]  # docs/contracts.md section 5, in order
     assert list(FIELDS) == contract
 
