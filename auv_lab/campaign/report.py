@@ -2,7 +2,8 @@
 
 Plots: the pass share per controller with its 95 % Wilson interval; how many runs
 failed each criterion; pass/fail over surge speed x net buoyancy (when both vary);
-the distributions of settling / bound, overshoot, steady RMS and recovery time.
+the distributions of settling / bound, overshoot, steady RMS and recovery time, with
+the runs whose metric is undefined drawn at a ceiling and counted, not left out.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from auv_lab.campaign.config import Campaign
 from auv_lab.campaign.results import number
@@ -33,34 +35,45 @@ DISTRIBUTIONS = (
 
 
 def plot_share(summary: Mapping[str, Any], path: Path) -> Path:
-    """Pass share per controller with its 95 % Wilson interval."""
+    """Pass share per controller with its 95 % Wilson interval (:func:`share_figure`)."""
+    return save_figure(share_figure(summary), path)
+
+
+def share_figure(summary: Mapping[str, Any]) -> plt.Figure:
+    """Pass share per controller with its 95 % Wilson interval; each bar's share and case
+    count under its name, clear of the interval's bar."""
     per = summary["controllers"]
     names = [n for n in per if per[n]["cases"]]
     share = np.array([per[n]["share"] for n in names]) * 100
     lo = np.array([per[n]["wilson95"][0] for n in names]) * 100
     hi = np.array([per[n]["wilson95"][1] for n in names]) * 100
     fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=110)
-    ax.bar(names, share, color=[controller_color(n) for n in names], alpha=0.85)
+    x = np.arange(len(names))
+    ax.bar(x, share, color=[controller_color(n) for n in names], alpha=0.85)
     ax.errorbar(
-        names,
+        x,
         share,
         yerr=[np.clip(share - lo, 0, None), np.clip(hi - share, 0, None)],
         fmt="none",
         ecolor="k",
         capsize=6,
     )
-    for i, (top, n) in enumerate(zip(hi, names, strict=True)):
-        text = f"{share[i]:.0f} %\nof {per[n]['cases']}"
-        ax.text(i, min(top, 88) + 2, text, ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x, [f"{n}\n{share[i]:.0f} % of {per[n]['cases']}" for i, n in enumerate(names)])
     ax.set_ylim(0, 105)
     ax.set_ylabel("cases meeting the spec (%)")
     ax.set_title("Pass share with 95 % Wilson interval")
     ax.grid(True, axis="y", alpha=0.3)
-    return save_figure(fig, path)
+    return fig
 
 
 def plot_failed_criteria(summary: Mapping[str, Any], path: Path) -> Path:
-    """How many runs failed each criterion, per controller (a run may fail several)."""
+    """How many runs failed each criterion (:func:`failed_criteria_figure`)."""
+    return save_figure(failed_criteria_figure(summary), path)
+
+
+def failed_criteria_figure(summary: Mapping[str, Any]) -> plt.Figure:
+    """How many runs failed each criterion, per controller (a run may fail several); the
+    count axis has whole-number ticks."""
     per = summary["controllers"]
     names = list(per)
     crit = list(CRITERIA)
@@ -77,11 +90,12 @@ def plot_failed_criteria(summary: Mapping[str, Any], path: Path) -> Path:
             label=n,
         )
     ax.set_xticks(x, [c.replace("_", " ") for c in crit])
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("runs failing it")
     ax.set_title("Failed criteria")
     ax.legend(fontsize=8)
     ax.grid(True, axis="y", alpha=0.3)
-    return save_figure(fig, path)
+    return fig
 
 
 def plot_scatter(
@@ -118,30 +132,51 @@ def plot_scatter(
 def plot_distributions(
     rows: Sequence[Mapping[str, str]], controllers: Sequence[str], campaign: Campaign, path: Path
 ) -> Path:
+    """Box plots of the metrics with their limits (:func:`distributions_figure`)."""
+    return save_figure(distributions_figure(rows, controllers, campaign), path)
+
+
+def distributions_figure(
+    rows: Sequence[Mapping[str, str]], controllers: Sequence[str], campaign: Campaign
+) -> plt.Figure:
     """Box plots of settling / bound, overshoot, final steady RMS and recovery, with limits.
 
-    Runs where a metric is undefined (never settled, never recovered) are counted under
-    the axis, not drawn.
+    A run whose metric is undefined (never settled, never recovered) is worse than any
+    defined one: it is drawn at a ceiling above every defined value and the limit (a dotted
+    line, "undefined"), counted in the box's statistics there, and annotated per controller
+    ("5 of 20 undefined"), so a controller that often never recovers does not look better
+    for it.
     """
-    fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(13.0, 3.6), dpi=110)
+    fig, axes = plt.subplots(1, len(DISTRIBUTIONS), figsize=(13.0, 3.8), dpi=110)
     for ax, (key, label, limit) in zip(axes, DISTRIBUTIONS, strict=True):
-        data, missing = [], []
-        for name in controllers:
-            vals = np.array([number(r.get(key, "")) for r in rows if r["controller"] == name])
-            data.append(vals[np.isfinite(vals)])
-            missing.append(int((~np.isfinite(vals)).sum()))
+        bound = campaign.spec.settle_factor if limit == "limit" else getattr(campaign.spec, limit)
+        values = [
+            np.array([number(r.get(key, "")) for r in rows if r["controller"] == name])
+            for name in controllers
+        ]
+        finite = np.concatenate([v[np.isfinite(v)] for v in values] + [np.array([bound])])
+        ceiling = float(finite.max()) * 1.15 if finite.max() > 0 else 1.0
+        missing = [int((~np.isfinite(v)).sum()) for v in values]
+        data = [np.where(np.isfinite(v), v, ceiling) for v in values]
         box = ax.boxplot(data, showfliers=True, patch_artist=True)
         ax.set_xticks(range(1, len(controllers) + 1), controllers)
         for patch, name in zip(box["boxes"], controllers, strict=True):
             patch.set_facecolor(controller_color(name))
             patch.set_alpha(0.6)
-        bound = campaign.spec.settle_factor if limit == "limit" else getattr(campaign.spec, limit)
         ax.axhline(bound, color="tab:red", ls="--", lw=1.0, label="spec limit")
+        if any(missing):
+            ax.axhline(ceiling, color="k", ls=":", lw=1.0, label="undefined (drawn here)")
+            for i, (m, v) in enumerate(zip(missing, values, strict=True)):
+                if m:
+                    ax.annotate(
+                        f"{m} of {v.size}\nundefined", (i + 1, ceiling), xytext=(0, 4),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=7,
+                    )  # fmt: skip
+            ax.set_ylim(top=ceiling * 1.25)
         ax.set_title(label, fontsize=9)
-        ax.set_xlabel("undefined: " + ", ".join(str(m) for m in missing), fontsize=7)
         ax.grid(True, axis="y", alpha=0.3)
-    axes[0].legend(fontsize=7)
-    return save_figure(fig, path)
+        ax.legend(fontsize=7, loc="upper left")
+    return fig
 
 
 def _pct(x: float | None) -> str:
@@ -202,7 +237,14 @@ def write_report(
     ]
     if scatter is not None:
         plots.append((scatter, "Pass (o) and fail (x) over surge speed and net buoyancy."))
-    plots.append((spread, "Metric distributions per controller; dashed red: the spec's limit."))
+    plots.append(
+        (
+            spread,
+            "Metric distributions per controller; dashed red: the spec's limit; runs whose "
+            "metric is undefined (never settled, never recovered) are drawn at the dotted "
+            'ceiling, counted in the box there and annotated ("5 of 20 undefined").',
+        )
+    )
     errors = [r for r in rows if r["error"]]
     parts = [
         f"# Campaign {campaign.name}",
