@@ -115,7 +115,8 @@ class Section:
     criteria: tuple[Criterion, ...]
     measure: Callable[[Record], dict[str, Any]] = field(compare=False, repr=False)
     band: Band | None = None  # drawn on the depth plot
-    limit_time_s: float | None = None  # the settling limit, absolute (a vertical on the plot)
+    limit_time_s: float | None = None  # the time limit, absolute (a vertical on the plots)
+    limit_label: str = "settling limit"
 
 
 @dataclass(frozen=True)
@@ -458,6 +459,8 @@ def _authority_plan(scenario: Scenario, limits: Limits) -> tuple[str, list[Secti
         }
 
     section = Section(
+        limit_time_s=fault.time_s + limits.detection_max_s,
+        limit_label=f"detection limit ({limits.detection_max_s:g} s)",
         title=f"{fault.kind} at {fault.time_s:g} s",
         detail=f"expected verdict {HEALTH_WORDS[expected]}" + (" or lost" if expected == 1 else ""),
         criteria=crit,

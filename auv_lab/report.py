@@ -102,7 +102,7 @@ def _draw_guides(ax: plt.Axes, plan: judge.Plan | None) -> None:
                 label=None if banded else _plot_words(b.label),
             )  # fmt: skip
             banded = True
-        if section.limit_time_s is not None:
+        if b is not None and section.limit_time_s is not None:
             ax.axvline(
                 section.limit_time_s, color="tab:red", ls="--", lw=1.0, alpha=0.8,
                 label=None if limited else "settling limit",
@@ -335,7 +335,9 @@ def authority_changed(run: RunData) -> bool:
     return bool(np.any(h[np.isfinite(h)] > 0.0))
 
 
-def plot_authority(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
+def plot_authority(
+    runs: Sequence[RunData], path: Path, scenario: str = "", plan: judge.Plan | None = None
+) -> Path:
     """Fault runs: depth, pitch, stern-plane command and the authority health, stacked."""
     fig, axes = plt.subplots(4, 1, figsize=(8.0, 7.2), dpi=110, sharex=True)
     labels = ("depth (m, down)", "pitch (deg)", "stern plane (deg)", "authority")
@@ -356,6 +358,12 @@ def plot_authority(runs: Sequence[RunData], path: Path, scenario: str = "") -> P
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
         _mark_events(ax, runs)
+    for section in plan.sections if plan is not None else ():
+        if section.band is None and section.limit_time_s is not None:  # the fault's deadline
+            axes[3].axvline(
+                section.limit_time_s, color="tab:red", ls="--", lw=1.0, label=section.limit_label
+            )
+            axes[3].legend(loc="center left", fontsize=8)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time (s)")
     return save_figure(fig, path)
@@ -443,10 +451,11 @@ def write_plots(
     if any(authority_changed(r) for r in runs):
         plots.append(
             (
-                plot_authority(runs, out_dir / "authority.png", scenario),
+                plot_authority(runs, out_dir / "authority.png", scenario, plan),
                 "Depth (SITL truth), pitch, stern-plane command and the authority monitor's "
                 "health (flight record authority_health: ok / degraded / lost) on one time "
-                f"axis; drawn when a monitor left ok; {events}.",
+                "axis, with the judgement's detection limit (red dashed) on a fault scenario; "
+                f"drawn when a monitor left ok; {events}.",
             )
         )
     return plots

@@ -205,6 +205,7 @@ def _health(first_lost_s: float, alarm_at: float | None = None):
 def test_authority_judges_the_verdict_and_its_detection_time_after_the_fault() -> None:
     p = judge.plan(load_scenario(SCENARIOS / "fin-stuck.yaml"), PLANT, THETA_MAX)
     assert p.kind == "authority" and p.sections[0].title == "fin_stuck at 15 s"
+    assert p.sections[0].limit_time_s == 18.0  # drawn on the authority panel
 
     def rec(health):
         return _record(30.0, lambda t: 5.0, lambda t: 5.0, authority_health=health,
@@ -240,3 +241,38 @@ def test_a_real_time_record_is_put_on_the_vehicles_clock() -> None:
     rec = {"t_s": t, "vehicle_time_s": vehicle}
     assert experiment.vehicle_clock_offset_s(rec) == pytest.approx(-3.18)
     assert experiment.vehicle_clock_offset_s({"t_s": t}) == 0.0
+
+
+def test_a_late_tick_clock_no_longer_puts_the_displacement_in_the_overshoot_window(
+    tmp_path: Path,
+) -> None:
+    """The paper's step on a wall-clock record whose tick clock runs 0.3 s behind the SITL's:
+    read as ticked, the 0.5 m displacement at the vehicle's 25 s falls before the record's
+    25 s and counts as overshoot (as a busy machine once showed); load_run reads it on the
+    vehicle's clock, where the overshoot is the flight's own."""
+    import json
+
+    from auv_common.record import json_line
+
+    lag = 0.3
+    flight, truth = tmp_path / "flight.jsonl", tmp_path / "truth.jsonl"
+    rows, true_rows = [], []
+    for k in range(int(50.0 / DT)):
+        tv = k * DT  # vehicle time
+        z = 10.0 * min(1.0, tv / 14.0) + 0.04 * math.exp(-max(0.0, tv - 14.0)) * (tv > 14.0)
+        z += 0.5 * math.exp(-(tv - 25.0) / 1.5) if tv >= 25.0 else 0.0
+        rows.append({"t_s": tv - lag + 0.01, "depth_m": z, "pitch_rad": 0.0,
+                     "target_depth_m": 10.0, "elevator_cmd_rad": 0.0, "mode": "control",
+                     "vehicle_time_s": tv})  # fmt: skip
+        true_rows.append({"t_s": tv, "depth_m": z, "alpha_q": -0.36, "alpha_th": -0.70,
+                          "beta": -1.66})  # fmt: skip
+    flight.write_text("".join(json_line(r) + "\n" for r in rows), encoding="utf-8")
+    truth.write_text("".join(json.dumps(r) + "\n" for r in true_rows), encoding="utf-8")
+    run = experiment.load_run(experiment.RunPaths("asmc", tmp_path, flight, truth), (25.0,))
+    p = judge.plan(load_scenario(SCENARIOS / "paper.yaml"), PLANT, THETA_MAX)
+    on_vehicle = judge.evaluate(p, run.record).metrics[0]
+    as_ticked = judge.evaluate(p, {**run.record, "t_s": run.record["service_t_s"]}).metrics[0]
+    assert as_ticked["overshoot_m"] > 0.4  # the displacement itself
+    assert on_vehicle["overshoot_m"] == pytest.approx(0.04, abs=0.005)
+    assert on_vehicle["recovery_time_s"] < 8.0
+    assert run.truth_depth_m[500] == pytest.approx(run.record["depth_m"][500])  # truth aligned
