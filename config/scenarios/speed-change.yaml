@@ -3,6 +3,9 @@
 # telemetry (VFR_HUD groundspeed) in the middle of a depth change. Sensor noise on, still
 # water. Each step leaves room for the pitch-limited time at the speeds it sees plus 9 s
 # settled (the fair spec's window) before the next one.
+# Judged per step (judge: steps). Fly it with the speed from telemetry
+# (telemetry.speed_source: vfr_hud): at the shipped fixed 1.5 m/s the 2.0 m/s step settles
+# too late for its limit.
 name: speed-change
 description: 5 -> 15 m (1.5 -> 1.0 m/s at 6 s), 15 -> 5 m (1.0 -> 2.0 m/s at 40 s), 5 -> 15 m at 2.0 m/s
 judge: steps
