@@ -107,6 +107,15 @@ class Band:
 
 
 @dataclass(frozen=True)
+class Deadline:
+    """A time limit for the plots: by ``time_s`` (absolute) ``label`` must have happened."""
+
+    time_s: float
+    label: str  # "settling limit", "recovery limit", "detection limit (3 s)"
+    panel: str = "depth"  # the plot it belongs on: depth | authority
+
+
+@dataclass(frozen=True)
 class Section:
     """One judged part of a run: its title, criteria and how its metrics are measured."""
 
@@ -114,9 +123,8 @@ class Section:
     detail: str  # the limits' reasoning with this section's figures
     criteria: tuple[Criterion, ...]
     measure: Callable[[Record], dict[str, Any]] = field(compare=False, repr=False)
-    band: Band | None = None  # drawn on the depth plot
-    limit_time_s: float | None = None  # the time limit, absolute (a vertical on the plots)
-    limit_label: str = "settling limit"
+    bands: tuple[Band, ...] = ()  # shaded on the depth plot
+    deadlines: tuple[Deadline, ...] = ()  # dashed verticals on the depth or authority plot
 
 
 @dataclass(frozen=True)
@@ -260,6 +268,17 @@ def _step_section(
     dz = step.to_m - step.from_m
     band = spec.settle_fraction * abs(dz)
     window_end = upset.time_s if upset is not None else end_s
+    bands = [
+        Band(step.time_s, window_end, step.to_m - band, step.to_m + band,
+             f"+-{spec.settle_fraction:.0%} of the step")
+    ]  # fmt: skip
+    deadlines = [Deadline(step.time_s + limit, "settling limit")] if math.isfinite(limit) else []
+    if upset is not None:
+        r = spec.recovery_band_m
+        bands.append(Band(upset.time_s, end_s, step.to_m - r, step.to_m + r,
+                          f"+-{r:g} m recovery band"))  # fmt: skip
+        if upset.time_s + spec.recovery_max_s <= end_s:
+            deadlines.append(Deadline(upset.time_s + spec.recovery_max_s, "recovery limit"))
     title = f"step {index}: {step.from_m:g} -> {step.to_m:g} m at {step.time_s:g} s"
     detail = f"{speeds} m/s: T = {bound_s:.3g} s, settling limit {limit:.3g} s" + (
         f", upset at {upset.time_s:g} s ({upset_words})" if upset is not None else ""
@@ -269,14 +288,8 @@ def _step_section(
         detail=detail,
         criteria=tuple(crit),
         measure=measure,
-        band=Band(
-            step.time_s,
-            window_end,
-            step.to_m - band,
-            step.to_m + band,
-            f"+-{spec.settle_fraction:.0%} of the step",
-        ),
-        limit_time_s=step.time_s + limit if math.isfinite(limit) else None,
+        bands=tuple(bands),
+        deadlines=tuple(deadlines),
     )
 
 
@@ -386,7 +399,11 @@ def _hold_plan(
         return out
 
     target = next((float(e.params["depth_m"]) for e in scenario.events
-                   if e.kind == "depth_target"), math.nan)  # fmt: skip
+                   if e.kind == "depth_target"), None)  # fmt: skip
+    if target is None:
+        raise ValueError(
+            f"scenario {scenario.name!r} has no depth_target: nothing to judge as a hold"
+        )
     detail = f"target {target:g} m" + "".join(
         f"; {e.kind} {e.time_s:g}-{_upset_end_s(e):g} s" for e in upsets
     )
@@ -395,7 +412,14 @@ def _hold_plan(
         detail=detail,
         criteria=tuple(crit),
         measure=measure,
-        band=Band(0.0, scenario.duration_s, target - band, target + band, f"+-{band:g} m hold"),
+        bands=(
+            Band(0.0, scenario.duration_s, target - band, target + band, f"+-{band:g} m hold band"),
+        ),
+        deadlines=tuple(
+            Deadline(_upset_end_s(e) + spec.recovery_max_s, "recovery limit")
+            for e in upsets
+            if _upset_end_s(e) + spec.recovery_max_s <= scenario.duration_s
+        ),
     )
     words = (
         f"the depth held at its target: every error within {band:g} m and RMS <= "
@@ -459,8 +483,13 @@ def _authority_plan(scenario: Scenario, limits: Limits) -> tuple[str, list[Secti
         }
 
     section = Section(
-        limit_time_s=fault.time_s + limits.detection_max_s,
-        limit_label=f"detection limit ({limits.detection_max_s:g} s)",
+        deadlines=(
+            Deadline(
+                fault.time_s + limits.detection_max_s,
+                f"detection limit ({limits.detection_max_s:g} s)",
+                panel="authority",
+            ),
+        ),
         title=f"{fault.kind} at {fault.time_s:g} s",
         detail=f"expected verdict {HEALTH_WORDS[expected]}" + (" or lost" if expected == 1 else ""),
         criteria=crit,

@@ -81,7 +81,7 @@ def save_figure(fig: plt.Figure, path: Path) -> Path:
 def scenario_title(what: str, scenario: str, figure: str = "") -> str:
     """A plot title naming the scenario (the paper's figure number on the paper's own)."""
     title = f"{scenario}: {what}" if scenario else what
-    return title + (f" (paper {figure})" if figure and scenario == "paper" else "")
+    return title + (f" (the paper's {figure})" if figure and scenario == "paper" else "")
 
 
 def _plot_words(label: str) -> str:
@@ -93,21 +93,26 @@ def _draw_guides(ax: plt.Axes, plan: judge.Plan | None) -> None:
     """The judgement's tolerance bands (shaded) and settling limits (dashed verticals)."""
     if plan is None:
         return
-    banded = limited = False
+    colours = {"settling limit": "tab:red", "recovery limit": "tab:purple"}
+    shades = (("0.5", 0.2), ("tab:purple", 0.35))  # the step's band, then the recovery's
+    labelled: set[str] = set()
+    shade_of: dict[str, tuple[str, float]] = {}
     for section in plan.sections:
-        b = section.band
-        if b is not None:
+        for b in section.bands:
+            shade, alpha = shade_of.setdefault(b.label, shades[min(len(shade_of), len(shades) - 1)])
             ax.fill_between(
-                [b.start_s, b.end_s], b.lo_m, b.hi_m, color="0.5", alpha=0.2, lw=0.0,
-                label=None if banded else _plot_words(b.label),
+                [b.start_s, b.end_s], b.lo_m, b.hi_m, color=shade, alpha=alpha, lw=0.0,
+                label=None if b.label in labelled else _plot_words(b.label),
             )  # fmt: skip
-            banded = True
-        if b is not None and section.limit_time_s is not None:
+            labelled.add(b.label)
+        for d in section.deadlines:
+            if d.panel != "depth":
+                continue
             ax.axvline(
-                section.limit_time_s, color="tab:red", ls="--", lw=1.0, alpha=0.8,
-                label=None if limited else "settling limit",
+                d.time_s, color=colours.get(d.label, "tab:red"), ls="--", lw=1.0, alpha=0.8,
+                label=None if d.label in labelled else d.label,
             )  # fmt: skip
-            limited = True
+            labelled.add(d.label)
 
 
 def plot_depth(
@@ -122,20 +127,57 @@ def depth_figure(
 ) -> plt.Figure:
     """Fig. 2: desired and real depth (depth axis down, as a vehicle dives), with the
     judgement's tolerance band and settling limit (:func:`_draw_guides`)."""
-    fig, ax = _figure(scenario_title("depth response", scenario, "Fig. 2"), "depth (m, down)")
-    first = runs[0].record
-    ax.plot(first["t_s"], first["target_depth_m"], "k-", lw=1.2, label="target")
-    for run in runs:
-        r = run.record
-        c = controller_color(run.controller)
-        ax.plot(r["t_s"], r["ref_depth_m"], ":", color=c, lw=0.9, alpha=0.7)
-        ax.plot(r["t_s"], run.truth_depth_m, _ls(run.controller), color=c, label=run.controller)
+    title = scenario_title("depth response", scenario, "Fig. 2")
+    zoom = _settled_view(plan)
+    if zoom is None:
+        fig, ax = _figure(title, "depth (m, down)")
+    else:  # one step: its bands are centimetres on a 10 m axis, so a zoomed panel below
+        fig, (ax, near) = plt.subplots(
+            2, 1, figsize=(8.0, 5.6), dpi=110, sharex=True, height_ratios=(1.6, 1.0)
+        )
+        ax.set_title(title)
+        ax.set_ylabel("depth (m, down)")
+        ax.grid(True, alpha=0.3)
+        _depth_lines(near, runs, label=False)
+        _draw_guides(near, plan)
+        _mark_events(near, runs)
+        near.set_ylim(zoom[1], zoom[0])  # depth down
+        near.set_ylabel("near the target (m)")
+        near.set_xlabel("time (s)")
+        near.grid(True, alpha=0.3)
+    _depth_lines(ax, runs, label=True)
     ax.plot([], [], ":", color="0.3", lw=0.9, label="governor reference (dotted)")
     _draw_guides(ax, plan)
     _mark_events(ax, runs)
     ax.invert_yaxis()
     ax.legend(loc="best", fontsize=7, ncol=2)
     return fig
+
+
+def _depth_lines(ax: plt.Axes, runs: Sequence[RunData], *, label: bool) -> None:
+    first = runs[0].record
+    ax.plot(first["t_s"], first["target_depth_m"], "k-", lw=1.2, label="target" if label else None)
+    for run in runs:
+        r = run.record
+        c = controller_color(run.controller)
+        ax.plot(r["t_s"], r["ref_depth_m"], ":", color=c, lw=0.9, alpha=0.7)
+        ax.plot(
+            r["t_s"], run.truth_depth_m, _ls(run.controller), color=c,
+            label=run.controller if label else None,
+        )  # fmt: skip
+
+
+def _settled_view(plan: judge.Plan | None) -> tuple[float, float] | None:
+    """(z_lo, z_hi) around a single step's target, wide enough for its bands; None for
+    anything else (several steps, a hold, a fault)."""
+    if plan is None or plan.kind != "steps" or len(plan.sections) != 1:
+        return None
+    bands = plan.sections[0].bands
+    if not bands:
+        return None
+    target = 0.5 * (bands[0].lo_m + bands[0].hi_m)
+    half = 2.0 * max(0.5 * (b.hi_m - b.lo_m) for b in bands)
+    return target - half, target + half
 
 
 def plot_pitch(
@@ -359,11 +401,10 @@ def plot_authority(
         ax.grid(True, alpha=0.3)
         _mark_events(ax, runs)
     for section in plan.sections if plan is not None else ():
-        if section.band is None and section.limit_time_s is not None:  # the fault's deadline
-            axes[3].axvline(
-                section.limit_time_s, color="tab:red", ls="--", lw=1.0, label=section.limit_label
-            )
-            axes[3].legend(loc="center left", fontsize=8)
+        for d in section.deadlines:
+            if d.panel == "authority":  # the fault's verdict is due by then
+                axes[3].axvline(d.time_s, color="tab:red", ls="--", lw=1.0, label=d.label)
+                axes[3].legend(loc="center left", fontsize=8)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time (s)")
     return save_figure(fig, path)
@@ -398,11 +439,15 @@ def write_plots(
     out_dir.mkdir(parents=True, exist_ok=True)
     events = "dotted verticals: the scenario's disturbance events"
     guides = ""
-    if plan is not None and any(s.band for s in plan.sections):
-        band = next(s.band for s in plan.sections if s.band is not None)
-        guides = f"; shaded: the judgement's band ({band.label})"
-        if any(s.limit_time_s is not None for s in plan.sections):
-            guides += ", red dashed: each step's settling limit"
+    if plan is not None:
+        shaded = list(dict.fromkeys(b.label for s in plan.sections for b in s.bands))
+        dashed = list(
+            dict.fromkeys(d.label for s in plan.sections for d in s.deadlines if d.panel == "depth")
+        )
+        if shaded:
+            guides = f"; shaded: the judgement's bands ({', '.join(shaded)})"
+        if dashed:
+            guides += f"; dashed: its time limits ({', '.join(dashed)})"
     limit = (
         f"; red dashed: the governor's pitch limit +-{math.degrees(theta_max_rad):.3g} deg"
         if theta_max_rad is not None
@@ -412,7 +457,8 @@ def write_plots(
         (
             plot_depth(runs, out_dir / "depth.png", scenario, plan),
             f"Depth of the vehicle (SITL truth) per controller, the target (black) and each "
-            f"governor's reference (thin dotted); depth axis down{guides}; {events}.",
+            f"governor's reference (thin dotted); depth axis down{guides}; a single step "
+            f"gets a second panel zoomed to its target, where the bands are visible; {events}.",
         ),
         (
             plot_pitch(runs, out_dir / "pitch.png", scenario, theta_max_rad),

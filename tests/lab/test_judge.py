@@ -80,6 +80,18 @@ def test_a_judgement_the_events_do_not_fit_is_refused_before_anything_runs(
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize(
+    ("kind", "words"),
+    [("hold", "no depth_target: nothing to judge as a hold"),
+     ("authority", "no fin fault: nothing to judge as authority")],
+)  # fmt: skip
+def test_hold_without_a_target_and_authority_without_a_fault_are_refused(
+    kind: str, words: str
+) -> None:
+    with pytest.raises(ValueError, match=words):
+        judge.plan(_scenario([], judge=kind), PLANT, THETA_MAX)
+
+
 def test_the_step_bound_follows_the_speeds_each_step_sees() -> None:
     """speed-change.yaml: 10 m at 1.5 m/s for 4 s (3 m) then 1.0 m/s (7 m in 14 s): 18 s;
     back up at 1.0 m/s for 4 s (2 m), then 2.0 m/s (8 m in 8 s): 12 s; 10 m at 2.0: 10 s."""
@@ -205,7 +217,9 @@ def _health(first_lost_s: float, alarm_at: float | None = None):
 def test_authority_judges_the_verdict_and_its_detection_time_after_the_fault() -> None:
     p = judge.plan(load_scenario(SCENARIOS / "fin-stuck.yaml"), PLANT, THETA_MAX)
     assert p.kind == "authority" and p.sections[0].title == "fin_stuck at 15 s"
-    assert p.sections[0].limit_time_s == 18.0  # drawn on the authority panel
+    assert p.sections[0].deadlines == (
+        judge.Deadline(18.0, "detection limit (3 s)", panel="authority"),
+    )  # drawn on the authority panel
 
     def rec(health):
         return _record(30.0, lambda t: 5.0, lambda t: 5.0, authority_health=health,

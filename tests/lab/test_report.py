@@ -80,17 +80,24 @@ def test_depth_plot_draws_the_band_and_settling_limit_and_names_them_in_the_lege
     plan = judge.plan(SCENARIO, VEHICLE.plant, THETA_MAX)
     fig = report.depth_figure(runs, "paper", plan)
     ax = fig.axes[0]
-    assert ax.get_title() == "paper: depth response (paper Fig. 2)"
+    assert ax.get_title() == "paper: depth response (the paper's Fig. 2)"
     labels = _legend(fig)
     assert {"target", "asmc", "smc", "pid", "governor reference (dotted)", "events"} <= set(labels)
     assert "\u00b15% of the step" in labels and "settling limit" in labels
+    assert "\u00b10.1 m recovery band" in labels and "recovery limit" in labels
+    recovery = next(ln for ln in ax.get_lines() if ln.get_label() == "recovery limit")
+    assert recovery.get_xdata()[0] == pytest.approx(25.0 + 8.0)  # back within 0.1 m by then
     limit = next(ln for ln in ax.get_lines() if ln.get_label() == "settling limit")
-    assert limit.get_xdata()[0] == pytest.approx(plan.sections[0].limit_time_s)
+    assert limit.get_xdata()[0] == pytest.approx(plan.sections[0].deadlines[0].time_s)
     assert limit.get_xdata()[0] == pytest.approx(15.88, abs=0.01)
     band = next(c for c in ax.collections if c.get_label() == "\u00b15% of the step")
     lo, hi = band.get_paths()[0].vertices[:, 1].min(), band.get_paths()[0].vertices[:, 1].max()
     assert (lo, hi) == pytest.approx((9.5, 10.5))  # 5 % of the 10 m step around 10 m
+    near = fig.axes[1]  # the step's bands are centimetres on 10 m: a zoomed panel below
+    assert near.get_ylim() == pytest.approx((11.0, 9.0))  # target +- 2 x the 0.5 m band
+    assert len(near.collections) >= 2  # both bands shaded there too
     other = report.depth_figure(runs, "hold")
+    assert len(other.axes) == 1  # no plan, no zoom
     assert other.axes[0].get_title() == "hold: depth response"  # no paper figure number
     plt.close("all")
 
@@ -114,7 +121,9 @@ def test_estimation_panels_keep_the_5_percent_band_readable_beside_large_errors(
     """Each panel's axis is linear within +-10 % and logarithmic beyond: the +-5 % band
     keeps a fixed share of the panel whatever b's error before the first event."""
     fig = report.estimation_figure(runs[:1], "paper")
-    assert fig.texts[0].get_text().startswith("paper: parameter estimation error (paper Fig. 5)")
+    assert (
+        fig.texts[0].get_text().startswith("paper: parameter estimation error (the paper's Fig. 5)")
+    )
     b_panel = fig.axes[2]
     assert b_panel.get_yscale() == "symlog"
     lo, hi = b_panel.get_ylim()
