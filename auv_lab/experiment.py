@@ -311,7 +311,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"judged: {judgement.kind}: {judgement.words}")
     print(table)
     title = scenario.name or args.scenario.stem
-    plots = report.write_plots(runs, out_dir, title, judgement, theta_max_rad(service))
+    plots = report.write_plots(
+        runs, out_dir, title, judgement, theta_max_rad(service),
+        service.control.law.elevator_limit_rad,
+    )  # fmt: skip
     notes = [
         f"**Scenario** `{args.scenario}` ({mode}, seed {args.seed}): "
         + report.describe_scenario(scenario),

@@ -209,19 +209,36 @@ def pitch_figure(
             r["t_s"], np.degrees(r["pitch_rad"]), _ls(run.controller), color=c, label=run.controller
         )
     if theta_max_rad is not None:
-        lim = math.degrees(theta_max_rad)
-        for i, y in enumerate((lim, -lim)):
-            ax.axhline(
-                y, color="tab:red", ls="--", lw=1.0, alpha=0.8,
-                label=f"pitch limit \u00b1{lim:.3g} deg" if i == 0 else None,
-            )  # fmt: skip
+        _mark_limit(ax, theta_max_rad, "pitch limit")
     _mark_events(ax, runs)
     ax.legend(loc="best", fontsize=7, ncol=2)
     return fig
 
 
-def plot_elevator(runs: Sequence[RunData], path: Path, scenario: str = "") -> Path:
-    """Fig. 4: stern-plane command."""
+def _mark_limit(ax: plt.Axes, limit_rad: float, what: str) -> None:
+    """Red dashed horizontals at +-``limit_rad`` (drawn in degrees), labelled once."""
+    lim = math.degrees(limit_rad)
+    for i, y in enumerate((lim, -lim)):
+        ax.axhline(
+            y, color="tab:red", ls="--", lw=1.0, alpha=0.8,
+            label=f"{what} \u00b1{lim:.3g} deg" if i == 0 else None,
+        )  # fmt: skip
+
+
+def plot_elevator(
+    runs: Sequence[RunData],
+    path: Path,
+    scenario: str = "",
+    elevator_limit_rad: float | None = None,
+) -> Path:
+    """Fig. 4 (:func:`elevator_figure`) written to ``path``."""
+    return save_figure(elevator_figure(runs, scenario, elevator_limit_rad), path)
+
+
+def elevator_figure(
+    runs: Sequence[RunData], scenario: str = "", elevator_limit_rad: float | None = None
+) -> plt.Figure:
+    """Fig. 4: stern-plane command, with the law's elevator limit."""
     fig, ax = _figure(
         scenario_title("elevator input", scenario, "Fig. 4"), "stern plane (deg, + = nose down)"
     )
@@ -235,9 +252,11 @@ def plot_elevator(runs: Sequence[RunData], path: Path, scenario: str = "") -> Pa
             lw=0.8,
             label=run.controller,
         )
+    if elevator_limit_rad is not None:
+        _mark_limit(ax, elevator_limit_rad, "elevator limit")
     _mark_events(ax, runs)
     ax.legend(loc="best", fontsize=8)
-    return save_figure(fig, path)
+    return fig
 
 
 def _segment_bounds(run: RunData) -> list[float]:
@@ -429,11 +448,13 @@ def write_plots(
     scenario: str = "",
     plan: judge.Plan | None = None,
     theta_max_rad: float | None = None,
+    elevator_limit_rad: float | None = None,
 ) -> list[tuple[Path, str]]:
     """Every report figure that applies into ``out_dir``: (path, caption) pairs.
 
     Titles name ``scenario``; the depth plot draws ``plan``'s bands and settling limits,
-    the pitch plot the governor's pitch limit ``theta_max_rad``. The estimation-error
+    the pitch plot the governor's pitch limit ``theta_max_rad``, the elevator plot the law's
+    ``elevator_limit_rad``. The estimation-error
     figure is drawn only when some controller estimates.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -466,8 +487,10 @@ def write_plots(
             f"{events}.",
         ),
         (
-            plot_elevator(runs, out_dir / "elevator.png", scenario),
-            f"Stern-plane command, degrees (+ = nose down), clamped at the limit; {events}.",
+            plot_elevator(runs, out_dir / "elevator.png", scenario, elevator_limit_rad),
+            "Stern-plane command, degrees (+ = nose down), clamped at the limit"
+            + ("" if elevator_limit_rad is None else " (red dashed)")
+            + f"; {events}.",
         ),
     ]
     estimating = [r for r in runs if estimates(r)]

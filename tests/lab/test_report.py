@@ -102,7 +102,7 @@ def test_depth_plot_draws_the_band_and_settling_limit_and_names_them_in_the_lege
     plt.close("all")
 
 
-def test_pitch_plot_marks_the_governors_pitch_limit_on_both_sides(
+def test_pitch_and_elevator_plots_mark_their_limits_on_both_sides(
     runs: list[report.RunData],
 ) -> None:
     fig = report.pitch_figure(runs, "speed-change", THETA_MAX)
@@ -112,6 +112,9 @@ def test_pitch_plot_marks_the_governors_pitch_limit_on_both_sides(
         ln.get_ydata()[0] for ln in fig.axes[0].get_lines() if ln.get_color() == "tab:red"
     )
     assert levels == pytest.approx([-30.0, 30.0])
+    limit = ControlConfig().law.elevator_limit_rad
+    fig = report.elevator_figure(runs, "speed-change", limit)
+    assert f"elevator limit \u00b1{np.degrees(limit):.3g} deg" in _legend(fig)
     plt.close("all")
 
 
