@@ -30,6 +30,7 @@ SITL's clock, so events and windows line up whatever the two processes' start ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ import numpy as np
 
 from auv_common.settings import param
 from auv_lab.metrics import compute_metrics
-from auv_lab.spec import Spec
+from auv_lab.spec import Spec, pitch_limited_settling_s
 from sitl.scenario import JUDGEMENTS, Event, Scenario
 from sitl.vehicle_config import PlantConfig
 
@@ -221,6 +222,45 @@ def pitch_limited_bound_s(
     return math.inf
 
 
+def attainable_s(
+    scenario: Scenario,
+    step: Step,
+    end_s: float,
+    plant: PlantConfig,
+    theta_max_rad: float,
+    spec: Spec,
+    speed_mps: float,
+) -> float:
+    """How soon this plant can settle ``step`` at all within the pitch limit (s, or inf).
+
+    :func:`auv_lab.spec.pitch_limited_settling_s` flown from the step: the vehicle at rest
+    at the step's start depth and the speed in force, the events before the step in force
+    from the start and those up to ``end_s`` shifted with it. Not a criterion: it says
+    whether a failed settling limit was within the plant's reach.
+    """
+    t0 = step.time_s
+    before = [dataclasses.replace(e, time_s=0.0) for e in scenario.events
+              if e.kind != "depth_target" and e.time_s <= t0 + 1e-9]  # fmt: skip
+    after = [dataclasses.replace(e, time_s=e.time_s - t0) for e in scenario.events
+             if e.kind != "depth_target" and t0 + 1e-9 < e.time_s < end_s]  # fmt: skip
+    target = Event(time_s=0.0, kind="depth_target", params={"depth_m": step.to_m})
+    initial = dataclasses.replace(
+        scenario.initial,
+        depth_m=step.from_m,
+        pitch_rad=0.0,
+        heave_mps=0.0,
+        pitch_rate_radps=0.0,
+        speed_mps=_in_force(scenario, "set_speed", "speed_mps", t0, speed_mps),
+    )
+    flown = dataclasses.replace(
+        scenario,
+        initial=initial,
+        events=(target, *before, *after),
+        duration_s=max(end_s - t0, 1.0),
+    )
+    return pitch_limited_settling_s(flown, plant, theta_max_rad, spec)
+
+
 def _slice(rec: Record, t0: float, t1: float) -> dict[str, np.ndarray]:
     t = np.asarray(rec["t_s"], dtype=float)
     sel = (t >= t0) & (t < t1)
@@ -236,6 +276,7 @@ def _step_section(
     spec: Spec,
     speeds: str,
     upset_words: str = "",
+    attainable: float = math.nan,
 ) -> Section:
     limit = spec.settle_factor * bound_s
     crit = [
@@ -280,7 +321,8 @@ def _step_section(
         if upset.time_s + spec.recovery_max_s <= end_s:
             deadlines.append(Deadline(upset.time_s + spec.recovery_max_s, "recovery limit"))
     title = f"step {index}: {step.from_m:g} -> {step.to_m:g} m at {step.time_s:g} s"
-    detail = f"{speeds} m/s: T = {bound_s:.3g} s, settling limit {limit:.3g} s" + (
+    reach = f" (pitch-limited way in: {attainable:.3g} s)" if math.isfinite(attainable) else ""
+    detail = f"{speeds} m/s: T = {bound_s:.3g} s, settling limit {limit:.3g} s{reach}" + (
         f", upset at {upset.time_s:g} s ({upset_words})" if upset is not None else ""
     )
     return Section(
@@ -325,7 +367,8 @@ def _steps_plan(
         speeds = _speeds(scenario, step.time_s, t_seen, speed0)
         first = upsets[0] if upsets else None
         kinds = ", ".join(e.kind for e in upsets if first and e.time_s == first.time_s)
-        sections.append(_step_section(i + 1, step, end, first, bound, spec, speeds, kinds))
+        reach = attainable_s(scenario, step, end, plant, theta_max_rad, spec, speed0)
+        sections.append(_step_section(i + 1, step, end, first, bound, spec, speeds, kinds, reach))
     words = (
         f"each depth change (a section per step) against the fair step spec: settle within "
         f"{spec.settle_fraction:.0%} of the step by {spec.settle_factor:g} x T, T the "

@@ -13,6 +13,7 @@ import pytest
 from autopilot.control.config import ControlConfig
 from auv_common.settings import ConfigError
 from auv_lab import experiment, judge
+from auv_lab.spec import Spec
 from sitl.scenario import load_scenario, scenario_from_mapping
 from sitl.vehicle_config import load_vehicle
 
@@ -111,6 +112,22 @@ def test_the_step_bound_follows_the_speeds_each_step_sees() -> None:
     assert [c.name for c in paper.sections[0].criteria] == [
         "settling", "overshoot", "steady_before", "recovery", "steady_final",
     ]  # fmt: skip
+
+
+def test_each_shipped_step_is_within_the_plants_reach_at_the_pitch_limit() -> None:
+    """The pitch-limited way in (auv_lab.spec.pitch_limited_settling_s flown from each step)
+    takes longer than the pure dive T (it pitches over first) and less than the limit: a
+    controller that misses a limit here is not failed by the clock."""
+    for name in ("paper", "speed-change"):
+        sc = load_scenario(SCENARIOS / f"{name}.yaml")
+        p = judge.plan(sc, PLANT, THETA_MAX)
+        steps = judge.depth_steps(sc)
+        for i, (step, section) in enumerate(zip(steps, p.sections, strict=True)):
+            end = steps[i + 1].time_s if i + 1 < len(steps) else sc.duration_s
+            reach = judge.attainable_s(sc, step, end, PLANT, THETA_MAX, Spec(), 1.5)
+            limit = section.criteria[0].limit
+            assert limit / 1.35 < reach < limit, (name, section.title, reach, limit)
+            assert f"(pitch-limited way in: {reach:.3g} s)" in section.detail
 
 
 def test_a_current_against_the_step_that_stops_it_gives_an_infinite_bound() -> None:

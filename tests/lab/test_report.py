@@ -58,8 +58,8 @@ def test_table_says_what_was_judged_with_the_fair_limit_pass_fail_and_degrees(
     lines = table.splitlines()
     assert lines[0] == "| metric | spec | asmc | smc | pid |"
     assert lines[2].startswith(
-        "| **step 1: 0 -> 10 m at 0 s** | 1.5 m/s: T = 11.8 s, settling limit 15.9 s, "
-        "upset at 25 s (scale_coefficients, displace_depth) |"
+        "| **step 1: 0 -> 10 m at 0 s** | 1.5 m/s: T = 11.8 s, settling limit 15.9 s "
+        "(pitch-limited way in: 14 s), upset at 25 s (scale_coefficients, displace_depth) |"
     )
     settling = next(ln for ln in lines if ln.startswith("| settling_time_s | <= 15.9 s |"))
     assert settling.count(" pass") == 2 and settling.endswith("**FAIL** |")
