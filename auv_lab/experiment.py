@@ -205,10 +205,25 @@ def vehicle_clock_offset_s(rec: dict[str, np.ndarray]) -> float:
     return float(np.median(d)) if d.size else 0.0
 
 
+def on_vehicle_clock(rec: dict[str, np.ndarray]) -> np.ndarray:
+    """Each tick's time on the vehicle's clock (s).
+
+    The tick clock shifted by :func:`vehicle_clock_offset_s`, but never earlier than the
+    newest vehicle time the tick had heard (``vehicle_time_s``): the two wall clocks jitter
+    against each other by a few tens of milliseconds, and a tick that already holds data
+    from after an event must not be placed before it (a real-time paper run put the 25 s
+    displacement's first tick at 24.97 s with the shift alone). Non-decreasing; equal to
+    ``t_s`` in lockstep.
+    """
+    shifted = rec["t_s"] - vehicle_clock_offset_s(rec)
+    heard = rec.get("vehicle_time_s")
+    return shifted if heard is None else np.fmax(shifted, heard)
+
+
 def load_run(paths: RunPaths, event_times_s: tuple[float, ...] = ()) -> report.RunData:
     """Flight record plus ground truth on the tick times, ready for metrics and plots.
 
-    The record is put on the vehicle's clock (:func:`vehicle_clock_offset_s`), the one the
+    The record is put on the vehicle's clock (:func:`on_vehicle_clock`), the one the
     scenario's events and the SITL's truth are timed on; ``service_t_s`` keeps the tick
     clock. ``failsafe`` is 1 on the ticks in failsafe (from the text column ``mode``).
     ``event_times_s`` (the scenario's disturbance events) are marked on the plots.
@@ -217,7 +232,7 @@ def load_run(paths: RunPaths, event_times_s: tuple[float, ...] = ()) -> report.R
     """
     rec = read_columns(paths.flight)
     rec["service_t_s"] = rec["t_s"]
-    rec["t_s"] = rec["t_s"] - vehicle_clock_offset_s(rec)
+    rec["t_s"] = on_vehicle_clock(rec)
     modes = [r.get("mode") for r in iter_rows(paths.flight)]
     rec["failsafe"] = np.array([m == "failsafe" for m in modes], dtype=float)
     truth = read_columns(paths.truth)

@@ -272,6 +272,14 @@ def test_a_real_time_record_is_put_on_the_vehicles_clock() -> None:
     rec = {"t_s": t, "vehicle_time_s": vehicle}
     assert experiment.vehicle_clock_offset_s(rec) == pytest.approx(-3.18)
     assert experiment.vehicle_clock_offset_s({"t_s": t}) == 0.0
+    # the clocks jitter: one tick (the 500th) heard vehicle time 28.2 s 40 ms fresher than the
+    # shift says; it is placed at that time, not before it
+    vehicle[500] += 0.04
+    on_vehicle = experiment.on_vehicle_clock(rec)
+    assert on_vehicle[500] == pytest.approx(t[500] + 3.18 + 0.04)
+    assert on_vehicle[501] == pytest.approx(t[501] + 3.18)
+    assert on_vehicle[0] == pytest.approx(3.18)  # before any telemetry: the shift alone
+    assert np.all(np.diff(on_vehicle) >= 0.0)
 
 
 def test_a_late_tick_clock_no_longer_puts_the_displacement_in_the_overshoot_window(
