@@ -266,9 +266,9 @@ def test_the_size_budget_defaults_hold_a_day_at_50_hz(tmp_path) -> None:
     rec.write(full)
     rec.close()
     row_bytes = path.stat().st_size
-    assert 450 < row_bytes < 820  # ~575 B a tick in issue 14; ~720 B with speed, identifier
-    # change and the two authority fields, ~790 B with law_scale and drift_mps (every float
-    # at full precision: the worst case)
+    assert 450 < row_bytes < 850  # ~575 B a tick in issue 14; ~720 B with speed, identifier
+    # change and the two authority fields, ~790 B with law_scale and drift_mps, 824 B with
+    # vehicle_time_s (every float at full precision: the worst case)
     cfg = RecordConfig()
     day_mb = row_bytes * 50 * 86400 / 1e6
     assert cfg.max_mb * cfg.keep >= day_mb, (cfg.max_mb, cfg.keep, day_mb)
