@@ -315,3 +315,35 @@ def test_a_late_tick_clock_no_longer_puts_the_displacement_in_the_overshoot_wind
     assert on_vehicle["overshoot_m"] == pytest.approx(0.04, abs=0.005)
     assert on_vehicle["recovery_time_s"] < 8.0
     assert run.truth_depth_m[500] == pytest.approx(run.record["depth_m"][500])  # truth aligned
+
+
+def test_judge_none_reports_the_metrics_without_a_verdict() -> None:
+    from auv_lab import report
+
+    sc = load_scenario(SCENARIOS / "paper.yaml")
+    p = judge.plan(type(sc)(**{**sc.__dict__, "judge": "none"}), PLANT, THETA_MAX)
+    assert p.kind == "none" and p.sections[0].criteria == ()
+    v = judge.evaluate(p, _two_steps(12.0))
+    assert v.passes == (None,) and v.meets is None
+    assert math.isfinite(v.metrics[0]["iae_m_s"])
+    table = report.metrics_table(p, {"asmc": v})
+    assert "meets the spec" not in table and "| iae_m_s |  |" in table
+
+
+def test_the_table_has_a_heading_row_per_step_and_each_steps_own_limit() -> None:
+    from auv_lab import report
+
+    sc = _scenario([
+        {"time_s": 0, "kind": "depth_target", "depth_m": 5.0},
+        {"time_s": 2, "kind": "depth_target", "depth_m": 15.0},
+        {"time_s": 36, "kind": "depth_target", "depth_m": 5.0},
+    ], duration_s=62.0)  # fmt: skip
+    p = judge.plan(sc, PLANT, THETA_MAX)  # 10 m at 1.5 m/s: T = 13.3 s, limit 18 s
+    lines = report.metrics_table(p, {"asmc": judge.evaluate(p, _two_steps(12.0))}).splitlines()
+    heads = [ln.split(" | ")[0] for ln in lines if ln.startswith("| **step")]
+    assert heads == ["| **step 1: 5 -> 15 m at 2 s**", "| **step 2: 15 -> 5 m at 36 s**"]
+    settling = [ln for ln in lines if ln.startswith("| settling_time_s |")]
+    assert [ln.split(" | ")[1] for ln in settling] == ["<= 18 s", "<= 18 s"]
+    assert all(ln.endswith(" pass |") for ln in settling)
+    assert not any(ln.startswith("| recovery_time_s") for ln in lines)  # no upset: no row
+    assert lines[-1] == "| **meets the spec** | steps: all criteria | yes |"
