@@ -3,7 +3,8 @@
 Fields, in this order (NaN and infinities are written as ``null``):
 
 ``t_s`` tick time (vehicle time in ``vehicle`` clock mode, monotonic seconds since
-start in ``wall``), ``depth_m``, ``pitch_rad``, ``pitch_rate_radps`` (the
+start in ``wall``), ``vehicle_time_s`` (the newest vehicle ``time_boot_ms`` received, in
+s: the vehicle's clock beside ``t_s``), ``depth_m``, ``pitch_rad``, ``pitch_rate_radps`` (the
 measurement used, ``null`` in failsafe when it was unusable), ``target_depth_m``,
 ``ref_depth_m``, ``ref_pitch_rad``, ``elevator_cmd_rad`` (what was sent, after
 clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
@@ -15,9 +16,8 @@ depth observer's vertical drift ``w_b``), ``controller``,
 mode, minus the frame's arrival), plus ``fallback`` (identifier fell back to the
 nominal model), ``authority_health`` (0 ok, 1 degraded, 2 lost) and
 ``authority_effectiveness`` (:mod:`autopilot.authority_action`), ``missed`` (deadlines
-skipped before this tick), ``rejected``
-(bad inputs rejected so far, every kind: ``Service.rejections()``) and ``vehicle_time_s``
-(the newest vehicle ``time_boot_ms`` received, in s: the vehicle's clock beside ``t_s``).
+skipped before this tick) and ``rejected``
+(bad inputs rejected so far, every kind: ``Service.rejections()``).
 
 The tick never touches the disk: :meth:`FlightRecord.write` encodes the row and queues
 its bytes (a list append under a lock that is never held across I/O). A writer thread

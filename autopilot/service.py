@@ -701,6 +701,7 @@ class Service:
         auth_health, auth_eff = self.authority.values()
         return {
             "t_s": tick.t_s,
+            "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
             "depth_m": meas.depth_m if meas else valid_value(tel.depth),
             "pitch_rad": meas.pitch_rad if meas else valid_value(tel.pitch),
             "pitch_rate_radps": meas.pitch_rate_radps if meas else valid_value(tel.pitch_rate),
@@ -721,7 +722,6 @@ class Service:
             "authority_effectiveness": auth_eff,
             "missed": tick.missed,
             "rejected": self.rejections(),
-            "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
         }
 
     def _announce(self, t: Transition) -> None:

@@ -23,6 +23,7 @@ import numpy as np
 
 FIELDS = (
     "t_s",
+    "vehicle_time_s",
     "depth_m",
     "pitch_rad",
     "pitch_rate_radps",
@@ -49,7 +50,6 @@ FIELDS = (
     "authority_effectiveness",
     "missed",
     "rejected",
-    "vehicle_time_s",
 )
 
 

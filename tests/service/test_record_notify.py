@@ -20,6 +20,7 @@ from auv_common.record import FIELDS, read
 def test_contract_fields_are_all_there() -> None:
     contract = [
         "t_s",
+        "vehicle_time_s",
         "depth_m",
         "pitch_rad",
         "pitch_rate_radps",
@@ -46,7 +47,6 @@ def test_contract_fields_are_all_there() -> None:
         "authority_effectiveness",
         "missed",
         "rejected",
-        "vehicle_time_s",
     ]  # docs/contracts.md section 5, in order
     assert list(FIELDS) == contract
 
