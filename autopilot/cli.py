@@ -6,6 +6,8 @@
     autopilot params [--config FILE]
     autopilot default-config [--path]
     autopilot fin-check [--config FILE] [--connect URL] [--bench] [--angle-deg DEG]
+    autopilot identify --out OUT.yaml [--config IN.yaml] [--connect URL] [--clock wall|vehicle]
+                       [--depth-m D] [--speeds U ...] (docs/identify.md)
 
 ``run`` refuses to start on a bad config (exit 1, every problem listed with file,
 key and bound) or an unusable signing key file (exit 1: missing, bad format, or a mode
@@ -57,6 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
     from autopilot.fincheck import add_arguments
 
     add_arguments(fin)
+    ident = sub.add_parser(
+        "identify", help="fly an identification manoeuvre and write the identified config"
+    )
+    from autopilot.identify.command import add_arguments as identify_arguments
+
+    identify_arguments(ident)
     return p
 
 
@@ -206,6 +214,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from autopilot.fincheck import main as fin_check
 
         return fin_check(args)
+    if args.command == "identify":
+        from autopilot.identify.command import main as identify
+
+        return identify(args)
     if args.command == "check-config":
         return _quiet_on_closed_stdout(_check)(args)
     if args.command == "default-config":

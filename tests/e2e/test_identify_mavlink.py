@@ -1,0 +1,115 @@
+"""``autopilot identify`` over MAVLink on a vehicle the shipped model was not written for.
+
+The SITL flies REMUS with every hydrodynamic coefficient 0.6x at 1.1 m/s (the shipped
+campaign config/campaigns/weak-remus.yaml), with sensor noise, +2 N net buoyancy and a
+0.1 m/s current. ``identify`` starts from the shipped config, flies its manoeuvre through
+the real service and writes OUT.yaml; the fixed-model smc then flies the paper scenario
+(fair spec) with OUT.yaml over MAVLink and meets the spec; the SITL's ground truth shows
+the manoeuvre inside its pitch limit and depth band.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from autopilot import config as config_mod
+from auv_common.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
+from auv_common.record import read_columns
+from auv_lab.campaign.case import draw, run_mavlink, setup
+from auv_lab.campaign.config import dump_yaml, load_campaign, plain
+from sitl.plant import make_coefficients
+
+REPO = Path(__file__).resolve().parents[2]
+CAMPAIGN = REPO / "config" / "campaigns" / "weak-remus.yaml"
+DEPTH_M = 5.0
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+
+def _identify(tmp: Path) -> tuple[int, Path, Path, dict, object]:
+    """Fly identify on the campaign's plant; (exit code, OUT, truth, report, case)."""
+    campaign = load_campaign(CAMPAIGN)
+    case = setup(campaign, 0, draw(campaign, 0))
+    vehicle = dict(campaign.vehicle_raw)
+    vehicle["plant"] = plain(case.plant)
+    vehicle["sensors"] = plain(case.sensors)
+    dump_yaml(vehicle, tmp / "vehicle.yaml")
+    scenario = {
+        "name": "identify", "duration_s": 600.0, "noise": True,
+        "initial": {"depth_m": 0.0, "speed_mps": case.plant_spec.speed_mps},
+        "events": [
+            {"time_s": 0.0, "kind": "buoyancy", "net_buoyancy_n": 2.0},
+            {"time_s": 0.0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0},
+        ],
+    }  # fmt: skip
+    dump_yaml(scenario, tmp / "scenario.yaml")
+    service = yaml.safe_load(campaign.service_config_path.read_text(encoding="utf-8"))
+    telemetry = service.setdefault("telemetry", {})
+    telemetry["speed_mps"] = case.plant_spec.speed_mps
+    telemetry["surface_pa"], telemetry["spec_grav"] = (
+        case.sensors.surface_pa,
+        case.sensors.spec_grav,
+    )
+    dump_yaml(service, tmp / "in.yaml")
+    port = free_udp_port()
+    out, truth = tmp / "out.yaml", tmp / "truth.jsonl"
+    with children(tmp / "logs") as started:
+        start(started, "sitl", sitl_argv(port, tmp / "scenario.yaml", lockstep=True,
+              config=tmp / "vehicle.yaml", seed=3, truth=truth), tmp / "logs")  # fmt: skip
+        ident = start(started, "identify", [
+            *console_script("autopilot"), "identify", "--config", str(tmp / "in.yaml"),
+            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
+            "--depth-m", str(DEPTH_M), "--record", str(tmp / "identify.jsonl"),
+        ], tmp / "logs")  # fmt: skip
+        deadline = time.monotonic() + 600.0
+        while ident.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        code = ident.poll()
+        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+        assert code is not None, f"identify did not finish within 600 s:\n{log[-3000:]}"
+    assert code == 0, log[-3000:]
+    report = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
+    return code, out, truth, report, (campaign, case)
+
+
+def test_identify_then_fixed_model_smc_meets_the_spec_on_a_weaker_vehicle(tmp_path: Path) -> None:
+    _, out, truth_path, report, (campaign, case) = _identify(tmp_path)
+    # OUT is a complete service config the service loads, with the fin identified
+    cfg = config_mod.load(str(out))
+    written = report["written"]
+    assert written["m_uu_delta_kg"]["determined"], written
+    assert cfg.control.vehicle.m_uu_delta_kg == pytest.approx(written["m_uu_delta_kg"]["written"])
+    # the identified fin effectiveness at 1.1 m/s against the SITL's (coupled) one
+    u = case.plant_spec.speed_mps
+    k = make_coefficients(case.plant, u)
+    beta_true = k.i21 * k.z_fin + k.i22 * k.m_fin
+    beta_id = report["structures"]["paper"]["continuous_at_speed"][f"{u:g}"]["beta"]
+    assert beta_id == pytest.approx(beta_true, rel=0.15)
+    for s in report["structures"].values():
+        assert s["held_out_pitch_error_1s_deg"] < 1.0
+    # the manoeuvre inside its envelope, on the SITL's ground truth
+    truth = read_columns(truth_path)
+    man = report["manoeuvres"][0]
+    assert len(man["windows"]) == 6
+    t0, t1 = man["windows"][0]["start_s"], man["windows"][-1]["end_s"]
+    sel = (truth["t_s"] >= t0) & (truth["t_s"] < t1)
+    assert sel.sum() > 1000
+    assert np.max(np.abs(truth["pitch_rad"][sel])) <= math.radians(man["pitch_limit_deg"])
+    assert np.max(np.abs(truth["depth_m"][sel] - DEPTH_M)) <= man["depth_band_m"]
+    # the fixed-model smc flies the paper scenario with OUT and meets the fair spec
+    data = yaml.safe_load(CAMPAIGN.read_text(encoding="utf-8"))
+    data.update(scenario=str(campaign.scenario_path), vehicle=str(campaign.vehicle_path),
+                service_config=str(out), controllers=["smc"], cases=1)  # fmt: skip
+    after = load_campaign(dump_yaml(data, tmp_path / "after.yaml"))
+    after_case = setup(after, 0, draw(after, 0))
+    metrics, lost = run_mavlink(after, after_case, "smc")
+    verdict = after_case.plant_spec.judge(metrics)
+    assert all(verdict.values()), (verdict, metrics)
+    assert not lost
