@@ -1,8 +1,8 @@
 # One plant, several noise seeds (auv-campaign config/campaigns/weak-remus.yaml --mode mavlink):
 # the paper scenario on a REMUS-like vehicle whose every hydrodynamic coefficient is 0.6x
-# REMUS's, at 1.1 m/s, judged by the fair per-plant spec. The plant `autopilot identify`
-# is checked on (docs/identify.md): run it with the default config, then with
-# `--set service_config=OUT.yaml`-style copies of this file pointing at an identified config.
+# REMUS's, at 1.1 m/s, judged by the fair per-plant spec: the plant `autopilot identify`
+# is checked on (docs/identify.md). For the identified config, a copy of this file with
+# service_config pointing at OUT.yaml.
 name: weak-remus
 description: >-
   Paper scenario (10 m step, +2 N net buoyancy, 0.1 m/s current down, coefficients x1.25
