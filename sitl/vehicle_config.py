@@ -34,12 +34,12 @@ class PlantConfig:
     """Rigid-body, hydrostatic and hydrodynamic constants of the vertical-plane plant."""
 
     # --- rigid body and hydrostatics (origin at the centre of buoyancy) ---
-    mass_kg: float = param(30.48, lo=1.0, hi=5000.0, unit="kg", doc="vehicle mass m")
-    weight_n: float = param(299.0, lo=1.0, hi=50000.0, unit="N", doc="weight W = m g")
+    mass_kg: float = param(30.48, lo=1.0, hi=1e5, unit="kg", doc="vehicle mass m")
+    weight_n: float = param(299.0, lo=1.0, hi=1e7, unit="N", doc="weight W = m g")
     buoyancy_n: float = param(
         301.0,
         lo=1.0,
-        hi=50000.0,
+        hi=1e7,
         unit="N",
         doc="buoyancy B; B > W is net positive (rises). Prestero measured 306 N; "
         "301 N (+2 N net) is a trimmed vehicle",
@@ -47,48 +47,48 @@ class PlantConfig:
     zg_m: float = param(
         0.0196, lo=-1.0, hi=1.0, unit="m", doc="centre of gravity below the centre of buoyancy"
     )
-    iyy_kg_m2: float = param(3.45, lo=0.01, hi=10000.0, unit="kg m^2", doc="pitch inertia Iyy")
+    iyy_kg_m2: float = param(3.45, lo=0.01, hi=1e6, unit="kg m^2", doc="pitch inertia Iyy")
     # --- added mass ---
-    z_wdot_kg: float = param(-35.5, lo=-10000.0, hi=0.0, unit="kg", doc="heave added mass")
+    z_wdot_kg: float = param(-35.5, lo=-1e6, hi=0.0, unit="kg", doc="heave added mass")
     z_qdot_kg_m_per_radian: float = param(
-        -1.93, lo=-1000.0, hi=1000.0, unit="kg m/rad", doc="heave force from pitch accel."
+        -1.93, lo=-1e6, hi=1e6, unit="kg m/rad", doc="heave force from pitch accel."
     )
     m_wdot_kg_m: float = param(
-        -1.93, lo=-1000.0, hi=1000.0, unit="kg m", doc="pitch moment from heave acceleration"
+        -1.93, lo=-1e6, hi=1e6, unit="kg m", doc="pitch moment from heave acceleration"
     )
     m_qdot_kg_m2_per_radian: float = param(
-        -4.88, lo=-10000.0, hi=0.0, unit="kg m^2/rad", doc="pitch added inertia"
+        -4.88, lo=-1e6, hi=0.0, unit="kg m^2/rad", doc="pitch added inertia"
     )
     # --- lift, body and fin terms (multiplied by u) ---
     z_uw_kg_per_m: float = param(
-        -28.6, lo=-10000.0, hi=10000.0, unit="kg/m", doc="combined body/fin lift in heave (u w)"
+        -28.6, lo=-1e6, hi=1e6, unit="kg/m", doc="combined body/fin lift in heave (u w)"
     )
     z_uq_kg_per_radian: float = param(
-        -5.22, lo=-10000.0, hi=10000.0, unit="kg/rad", doc="added-mass cross term + fin lift (u q)"
+        -5.22, lo=-1e6, hi=1e6, unit="kg/rad", doc="added-mass cross term + fin lift (u q)"
     )
     m_uw_kg: float = param(
-        24.0, lo=-10000.0, hi=10000.0, unit="kg", doc="Munk moment + body/fin lift (u w)"
+        24.0, lo=-1e6, hi=1e6, unit="kg", doc="Munk moment + body/fin lift (u w)"
     )
     m_uq_kg_m_per_radian: float = param(
-        -2.00, lo=-10000.0, hi=10000.0, unit="kg m/rad", doc="pitch damping (u q)"
+        -2.00, lo=-1e6, hi=1e6, unit="kg m/rad", doc="pitch damping (u q)"
     )
     z_uu_delta_kg_per_m_radian: float = param(
-        -9.64, lo=-10000.0, hi=10000.0, unit="kg/(m rad)", doc="stern-plane heave force (u^2 delta)"
+        -9.64, lo=-1e6, hi=1e6, unit="kg/(m rad)", doc="stern-plane heave force (u^2 delta)"
     )
     m_uu_delta_kg_per_radian: float = param(
         -6.15,
-        lo=-10000.0,
-        hi=10000.0,
+        lo=-1e6,
+        hi=1e6,
         unit="kg/rad",
         doc="stern-plane pitch moment (u^2 delta); negative: +delta pitches nose down",
     )
     # --- quadratic cross-flow drag ---
     z_ww_kg_per_m: float = param(
-        -131.0, lo=-100000.0, hi=0.0, unit="kg/m", doc="heave cross-flow drag (w |w|)"
+        -131.0, lo=-1e7, hi=0.0, unit="kg/m", doc="heave cross-flow drag (w |w|)"
     )
-    m_ww_kg: float = param(3.18, lo=-10000.0, hi=10000.0, unit="kg", doc="pitch moment (w |w|)")
+    m_ww_kg: float = param(3.18, lo=-1e6, hi=1e6, unit="kg", doc="pitch moment (w |w|)")
     m_qq_kg_m2_per_radian2: float = param(
-        -188.0, lo=-100000.0, hi=0.0, unit="kg m^2/rad^2", doc="pitch drag (q |q|)"
+        -188.0, lo=-1e7, hi=0.0, unit="kg m^2/rad^2", doc="pitch drag (q |q|)"
     )
     # --- speed, stern plane, integration ---
     speed_mps: float = param(

@@ -30,15 +30,15 @@ class VehicleNominal:
     throughout; the adaptive SMC starts from them and falls back to them.
     """
 
-    iyy_kgm2: float = param(3.45, lo=0.01, hi=1000.0, unit="kg m^2", doc="pitch inertia")
+    iyy_kgm2: float = param(3.45, lo=0.01, hi=1e6, unit="kg m^2", doc="pitch inertia")
     m_qdot_kgm2: float = param(
-        -4.88, lo=-1000.0, hi=0.0, unit="kg m^2/rad", doc="added pitch inertia M_qdot"
+        -4.88, lo=-1e6, hi=0.0, unit="kg m^2/rad", doc="added pitch inertia M_qdot"
     )
     m_uq_kgm: float = param(
-        -2.0, lo=-1000.0, hi=1000.0, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
+        -2.0, lo=-1e6, hi=1e6, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
     )
     m_uu_delta_kg: float = param(
-        -6.15, lo=-1000.0, hi=-1e-6, unit="kg/rad", doc="fin moment M_uu_delta (times u0^2); < 0"
+        -6.15, lo=-1e6, hi=-1e-6, unit="kg/rad", doc="fin moment M_uu_delta (times u0^2); < 0"
     )
     weight_n: float = param(299.0, lo=1.0, hi=1e6, unit="N", doc="weight W")
     zg_m: float = param(0.0196, lo=0.0, hi=1.0, unit="m", doc="CG below CB (restoring arm)")
