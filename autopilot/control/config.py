@@ -551,6 +551,31 @@ class PidConfig:
     pitch_integral_limit_rad: float = param(
         math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the pitch I contribution"
     )
+    reference: str = param(
+        "governor",
+        choices=("governor", "step"),
+        doc="governor: track the reference governor's (q_r, theta_r, z_r), as the sliding "
+        "controllers do, with the model's fin feed-forward; step: the raw target",
+    )
+    gains: str = param(
+        "model",
+        choices=("model", "fixed"),
+        doc="model: pitch and depth gains placed from the nominal model at the measured speed "
+        "(pitch_bandwidth_radps, depth_bandwidth_radps); fixed: the declared kp/ki/kd",
+    )
+    pitch_bandwidth_radps: float = param(
+        3.0, lo=0.05, hi=20.0, unit="rad/s", doc="gains model: double pole of the pitch loop"
+    )
+    depth_bandwidth_radps: float = param(
+        0.8,
+        lo=0.01,
+        hi=10.0,
+        unit="rad/s",
+        doc="gains model: depth loop rate (P w_z/u0, I w_z^2/(4 u0): double pole at -w_z/2)",
+    )
+    feedforward: bool = param(
+        True, doc="reference governor: add the model's fin for the reference's pitch motion"
+    )
 
 
 @dataclass(frozen=True)
@@ -592,7 +617,8 @@ def make_controller(cfg: ControlConfig, name: str | None = None) -> Controller:
 
     Every one also has ``reconfigure(cfg)`` (live gains/limits, state kept).
     """
-    from autopilot.control.controllers import CascadedPid, SlidingModeController
+    from autopilot.control.controllers import SlidingModeController
+    from autopilot.control.pid import CascadedPid
 
     which = cfg.controller if name is None else name
     if which == "asmc":

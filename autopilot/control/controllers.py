@@ -6,8 +6,7 @@
   estimated ``q, theta, z``, not raw samples); ``adaptive=True`` ("asmc")
   rebuilds ``A0, B`` each tick from the online identifier, ``adaptive=False`` ("smc")
   uses the fixed nominal REMUS model (scheduled with the measured speed).
-* :class:`CascadedPid` -- the baseline field teams run: depth PID -> pitch reference
-  -> pitch PID -> elevator, with anti-windup.
+* the cascaded PID baseline lives in :mod:`autopilot.control.pid`.
 
 Both are pure: ``step(meas, target_depth_m, dt_s)`` -> elevator (rad), clamped and
 always finite; any non-finite input gives the configured safe position and leaves
@@ -928,75 +927,5 @@ class SlidingModeController:
             fallback=fallback,
             law_scale=law_model.b1 / nom.b1 if nom.b1 != 0.0 else NAN,
             drift_mps=w_b if self.observer_cfg.enabled else NAN,
-        )
-        return u
-
-
-class CascadedPid:
-    """Depth PID -> pitch reference (clamped) -> pitch PID -> elevator, anti-windup.
-
-    Signs: a deeper target needs nose-down (``theta_ref < 0``); nose-down needs a
-    positive stern plane (REMUS ``M_delta < 0``). Derivative terms act on measured
-    rates (pitch rate; depth rate ``-u0*sin(theta)``), never on the error, so a target
-    step gives no derivative kick.
-    """
-
-    name = "pid"
-
-    def __init__(self, cfg: ControlConfig) -> None:
-        self.cfg = cfg
-        self.reset()
-
-    def reset(self) -> None:
-        """Integrators to zero."""
-        self._iz = 0.0
-        self._ith = 0.0
-        self._status = ControlStatus(controller=self.name, elevator_cmd_rad=0.0)
-
-    def reconfigure(self, cfg: ControlConfig) -> None:
-        """New gains and limits live; integrators kept (re-clamped to the new limits)."""
-        self.cfg = cfg
-        self._iz = _clamp(self._iz, cfg.pid.depth_integral_limit_rad)
-        self._ith = _clamp(self._ith, cfg.pid.pitch_integral_limit_rad)
-
-    def status(self) -> ControlStatus:
-        """Internals after the last step."""
-        return self._status
-
-    def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
-        """Elevator command (rad) for this tick."""
-        law = self.cfg.law
-        if not _finite_inputs(meas, target_depth_m, dt_s):
-            self._status = ControlStatus(
-                controller=self.name, elevator_cmd_rad=law.safe_elevator_rad, safe=True
-            )
-            return law.safe_elevator_rad
-        c = self.cfg.pid
-        t = dt_s
-        u0 = model_speed(self.cfg.vehicle, meas.speed_mps)
-        ez = target_depth_m - meas.depth_m
-        zdot = -u0 * math.sin(meas.pitch_rad)
-        demand = c.depth_kp_radpm * ez + self._iz - c.depth_kd_radspm * zdot
-        th_ref_raw = -demand
-        th_ref = _clamp(th_ref_raw, c.pitch_max_rad)
-        clamp_ok = th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0
-        if clamp_ok and abs(ez) < c.depth_integral_zone_m:
-            # integrate unless the pitch clamp is active and integrating would deepen it
-            self._iz = _clamp(self._iz + c.depth_ki_radpms * ez * t, c.depth_integral_limit_rad)
-        eth = meas.pitch_rad - th_ref
-        u_raw = c.pitch_kp * eth + self._ith + c.pitch_kd_s * meas.pitch_rate_radps
-        lim = law.elevator_limit_rad
-        u = _clamp(u_raw, lim)
-        if u == u_raw or (u_raw - u) * eth < 0.0:
-            self._ith = _clamp(self._ith + c.pitch_ki_per_s * eth * t, c.pitch_integral_limit_rad)
-        if not math.isfinite(u):
-            u = law.safe_elevator_rad
-        self._status = ControlStatus(
-            controller=self.name,
-            elevator_cmd_rad=u,
-            ref_depth_m=target_depth_m,
-            ref_pitch_rad=th_ref,
-            integral=self._iz,
-            saturated=u != u_raw,
         )
         return u

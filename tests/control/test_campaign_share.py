@@ -37,11 +37,10 @@ def test_asmc_leads_both_baselines_on_a_seeded_campaign() -> None:
     print(f"\n{CASES} cases, seed {SEED}, fair spec:")
     for c, k in passed.items():
         print(f"  {c:5s} {k}/{CASES} = {k / CASES:.0%}  95 % [{ci[c][0]:.1%}, {ci[c][1]:.1%}]")
-    # 96/100 = 96 % [90.2, 98.4]; smc 91/100 = 91 % [83.8, 95.2]; pid 0/100 [0, 3.7]
-    # (on the first 50: 48, 48, 0; before the fifth round of docs/control.md section 10,
-    # 48, 47, 0; before the leash, the integral gate and the speed-scaled braking, 43, 31).
-    # At 100 cases asmc and smc are inside each other's intervals; on the 500 cases they
-    # are apart (section 10).
+    # 96/100 = 96 % [90.2, 98.4]; smc 91/100 = 91 % [83.8, 95.2]; pid 91/100 [83.8, 95.2]
+    # (pid behind the reference governor with gains from the model; the raw-step PID with
+    # fixed gains made 0/100). At 100 cases asmc and each baseline are inside each other's
+    # intervals; on the shipped 500 cases they are apart (asmc 486 [95.4, 98.3], pid 457
+    # [88.6, 93.6]: docs/control.md section 7).
     assert passed["asmc"] / CASES >= 0.95
     assert passed["asmc"] > passed["smc"] and passed["asmc"] > passed["pid"]
-    assert ci["asmc"][0] > ci["pid"][1]

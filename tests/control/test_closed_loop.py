@@ -95,8 +95,8 @@ def test_adaptive_smc_meets_the_spec_on_the_paper_scenario_beside_the_baselines(
     assert failed(m) == []
     assert m.peak_elevator_rad <= CFG.law.elevator_limit_rad
     assert m.pred_error_rms < 0.02  # rad/s, one-step pitch-rate prediction
-    # the baseline the field runs today misses it (recorded, not a design goal)
-    assert failed(results["pid"]) != []
+    # the PID behind the same governor, with gains from the model, meets it too (recorded)
+    assert failed(results["pid"]) == []
 
 
 @pytest.mark.parametrize("seed", [2, 3, 4])

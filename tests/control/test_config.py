@@ -7,7 +7,8 @@ import math
 import pytest
 
 from autopilot.control.config import ControlConfig, make_controller
-from autopilot.control.controllers import CascadedPid, SlidingModeController
+from autopilot.control.controllers import SlidingModeController
+from autopilot.control.pid import CascadedPid
 from auv_common.settings import ConfigError, build, iter_params
 
 

@@ -17,8 +17,9 @@ def m(depth: float, pitch: float = 0.0, rate: float = 0.0) -> Measurement:
 
 def test_deeper_target_commands_nose_down() -> None:
     pid = make_controller(ControlConfig(), "pid")
-    u = pid.step(m(0.0), 10.0, T)
-    assert u > 0.0  # positive stern plane = nose down for REMUS
+    for _ in range(20):  # the reference pitches over within its acceleration limit
+        u = pid.step(m(0.0), 10.0, T)
+        assert u > 0.0  # positive stern plane = nose down for REMUS
     assert pid.status().ref_pitch_rad < 0.0
 
 
@@ -28,7 +29,7 @@ def test_integrators_do_not_wind_up_while_saturated() -> None:
     for _ in range(2000):  # 100 s stuck far from target, everything saturated
         u = pid.step(m(0.0), 50.0, T)
     assert abs(u) == cfg.law.elevator_limit_rad
-    assert pid._iz == 0.0  # outside the integration band
+    assert pid._iz == 0.0  # the reference cruises at the pitch limit: no integration
     assert abs(pid._ith) <= cfg.pid.pitch_integral_limit_rad
 
 

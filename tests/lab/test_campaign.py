@@ -176,7 +176,6 @@ def test_a_local_cluster_of_two_workers_runs_every_case_and_writes_the_outputs(
         assert s["cases"] == 8 and s["passed"] == sum(r["passed"] == "true" for r in mine)
         lo, hi = s["wilson95"]
         assert lo <= s["share"] <= hi
-    assert summary["controllers"]["pid"]["passed"] == 0  # the baseline misses the spec
     for name in ("asmc", "pid"):  # the heave-coupled plants are counted from the rows
         s = summary["controllers"][name]
         coupled = [

@@ -8,6 +8,7 @@ import math
 import pytest
 
 from autopilot.control.config import ControlConfig, make_controller
+from auv_common.settings import replace_path
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from auv_lab.metrics import Metrics
 from auv_lab.spec import (
@@ -83,17 +84,23 @@ def test_each_criterion_fails_on_its_own_and_never_settled_fails() -> None:
         assert [k for k, ok in verdict.items() if not ok] == [name]
 
 
-def test_paper_plant_asmc_meets_the_fair_spec_and_pid_does_not() -> None:
+def test_paper_plant_asmc_and_the_governed_pid_meet_the_fair_spec_the_raw_step_pid_not() -> None:
     spec = Spec()
     sc, ps = fair_case(paper_scenario(), VEHICLE.plant, THETA, spec)
+    raw = replace_path(replace_path(ControlConfig(), "pid.reference", "step"), "pid.gains", "fixed")
     verdict = {}
-    for name in ("asmc", "pid"):
+    for label, cfg, name in (
+        ("asmc", ControlConfig(), "asmc"),
+        ("pid", ControlConfig(), "pid"),
+        ("raw pid", raw, "pid"),
+    ):
         res = run_closed_loop(
-            make_controller(ControlConfig(), name), VEHICLE.plant, VEHICLE.sensors, sc, seed=1
+            make_controller(cfg, name), VEHICLE.plant, VEHICLE.sensors, sc, seed=1
         )
-        verdict[name] = ps.judge(spec.metrics(res.columns, res.event_times_s))
+        verdict[label] = ps.judge(spec.metrics(res.columns, res.event_times_s))
     assert all(verdict["asmc"].values()), verdict
-    assert not all(verdict["pid"].values())
+    assert all(verdict["pid"].values()), verdict
+    assert not all(verdict["raw pid"].values())
 
 
 def test_spec_rejects_windows_that_do_not_fit() -> None:

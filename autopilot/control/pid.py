@@ -1,0 +1,144 @@
+"""The cascaded PID baseline: depth PID -> pitch reference -> pitch PID -> elevator.
+
+As field teams run it (ArduSub, MOOS-IvP pMarinePID, DUNE): conditional-integration
+anti-windup on both loops, derivative on measured rates, never on the error. Two choices
+(:class:`~autopilot.control.config.PidConfig`) make it a baseline worth beating:
+
+* ``reference: governor`` -- it flies behind the same reference governor as the sliding
+  controllers (:class:`~autopilot.control.governor.ReferenceGovernor`, with its pitch
+  acceleration capped at the same share of the model's fin authority). The depth loop
+  tracks ``z_r``, its pitch reference is ``theta_r`` plus the depth correction, the
+  pitch loop's derivative acts on ``q - q_r``, and the fin gets the model's feed-forward
+  ``(qdot_r - alpha_q q_r - alpha_th theta_r)/beta``. ``step``: the raw target, as before.
+* ``gains: model`` -- the gains come from the nominal model at the measured speed, not
+  from constants: the pitch loop places the closed-loop pitch mode
+  ``s^2 - (alpha_q + beta kd) s - (alpha_th + beta kp)`` at a double pole
+  ``-pitch_bandwidth_radps``, and the depth loop closes ``z_dot = -u0 theta`` at
+  ``depth_bandwidth_radps`` (``kp_z = w_z/u0``, ``ki_z = w_z^2/(4 u0)``: a double pole
+  at ``-w_z/2`` with the integral). ``fixed``: the declared gains.
+
+Signs: a deeper target needs nose-down (``theta_ref < 0``); nose-down needs a positive
+stern plane (``M_delta < 0``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.control.config import ControlConfig
+from autopilot.control.controllers import _clamp, _finite_inputs
+from autopilot.control.governor import ReferenceGovernor
+from autopilot.control.model import model_speed, nominal_params
+from autopilot.control.types import ControlStatus, Measurement
+
+
+def model_gains(
+    alpha_q: float,
+    alpha_th: float,
+    beta: float,
+    speed_mps: float,
+    pitch_bw: float,
+    depth_bw: float,
+) -> tuple[float, float, float, float]:
+    """``(pitch kp, pitch kd, depth kp, depth ki)`` placing the poles (module docstring)."""
+    kp = -(pitch_bw * pitch_bw + alpha_th) / beta
+    kd = -(2.0 * pitch_bw + alpha_q) / beta
+    kz = depth_bw / speed_mps
+    kiz = depth_bw * depth_bw / (4.0 * speed_mps)
+    return max(kp, 0.0), max(kd, 0.0), kz, kiz
+
+
+class CascadedPid:
+    """Depth PID -> pitch reference (clamped) -> pitch PID -> elevator, anti-windup."""
+
+    name = "pid"
+
+    def __init__(self, cfg: ControlConfig) -> None:
+        self.cfg = cfg
+        self.governor = ReferenceGovernor(cfg.governor)
+        self.reset()
+
+    def reset(self) -> None:
+        """Integrators to zero, the reference forgotten."""
+        self._iz = 0.0
+        self._ith = 0.0
+        self.governor.reset()
+        self._status = ControlStatus(controller=self.name, elevator_cmd_rad=0.0)
+
+    def reconfigure(self, cfg: ControlConfig) -> None:
+        """New gains and limits live; integrators kept (re-clamped to the new limits)."""
+        self.cfg = cfg
+        self.governor.reconfigure(cfg.governor)
+        self._iz = _clamp(self._iz, cfg.pid.depth_integral_limit_rad)
+        self._ith = _clamp(self._ith, cfg.pid.pitch_integral_limit_rad)
+
+    def status(self) -> ControlStatus:
+        """Internals after the last step."""
+        return self._status
+
+    def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
+        """Elevator command (rad) for this tick."""
+        law = self.cfg.law
+        if not _finite_inputs(meas, target_depth_m, dt_s):
+            self._status = ControlStatus(
+                controller=self.name, elevator_cmd_rad=law.safe_elevator_rad, safe=True
+            )
+            return law.safe_elevator_rad
+        c = self.cfg.pid
+        t = dt_s
+        u0 = model_speed(self.cfg.vehicle, meas.speed_mps)
+        p = nominal_params(self.cfg.vehicle, u0)
+        lim = law.elevator_limit_rad
+        if c.gains == "model":
+            kp, kd, kz, kiz = model_gains(
+                p.alpha_q, p.alpha_th, p.beta, u0, c.pitch_bandwidth_radps,
+                c.depth_bandwidth_radps,
+            )  # fmt: skip
+            kdz = 0.0
+        else:
+            kp, kd, kz, kiz, kdz = (
+                c.pitch_kp, c.pitch_kd_s, c.depth_kp_radpm, c.depth_ki_radpms, c.depth_kd_radspm
+            )  # fmt: skip
+        ff = 0.0
+        if c.reference == "governor":
+            gov = self.governor
+            if not gov.started:
+                gov.start(meas.depth_m, meas.pitch_rad, meas.pitch_rate_radps)
+            gov.leash(meas.depth_m, target_depth_m)
+            z_r, th_r, q_r = gov.z_m, gov.theta_rad, gov.q_radps
+            acc = self.cfg.governor.fin_authority_fraction * abs(p.beta) * lim
+            acc = acc if acc > 0.0 else math.inf
+            nxt = gov.advance(target_depth_m, u0, t, 0.0, acc, c.pitch_max_rad,
+                              meas.depth_m - z_r)  # fmt: skip
+            qdot_r = (nxt.q_radps - q_r) / t
+            if c.feedforward:
+                ff = (qdot_r - p.alpha_q * q_r - p.alpha_th * th_r) / p.beta
+        else:
+            z_r, th_r, q_r = target_depth_m, 0.0, 0.0
+        ez = z_r - meas.depth_m
+        zdot_err = -u0 * (math.sin(meas.pitch_rad) - math.sin(th_r))
+        demand = kz * ez + self._iz - kdz * zdot_err
+        th_ref_raw = th_r - demand
+        th_ref = _clamp(th_ref_raw, c.pitch_max_rad)
+        clamp_ok = th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0
+        cruising = c.reference == "governor" and self.governor.cruising  # pitch-limited dive
+        if clamp_ok and not cruising and abs(ez) < c.depth_integral_zone_m:
+            # integrate unless the pitch clamp is active and integrating would deepen it
+            self._iz = _clamp(self._iz + kiz * ez * t, c.depth_integral_limit_rad)
+        eth = meas.pitch_rad - th_ref
+        u_raw = ff + kp * eth + self._ith + kd * (meas.pitch_rate_radps - q_r)
+        u = _clamp(u_raw, lim)
+        if u == u_raw or (u_raw - u) * eth < 0.0:
+            self._ith = _clamp(self._ith + c.pitch_ki_per_s * eth * t, c.pitch_integral_limit_rad)
+        if not math.isfinite(u):
+            u = law.safe_elevator_rad
+        self._status = ControlStatus(
+            controller=self.name,
+            elevator_cmd_rad=u,
+            ref_depth_m=z_r,
+            ref_pitch_rad=th_ref,
+            ref_pitch_rate_radps=q_r,
+            integral=self._iz,
+            saturated=u != u_raw,
+        )
+        return u
