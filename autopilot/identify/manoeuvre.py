@@ -151,7 +151,7 @@ class Manoeuvre:
             if self.phase == "descend" and mode == "failsafe" and self._settled_since is None \
                     and not self.windows and t_s - self._t0 < 10.0:  # fmt: skip
                 return  # the service's own start (no depth reference yet): not a loss
-            self._abort(f"the service was not in control ({mode}) at t = {t_s:.2f} s")
+            self._abort(f"the service was not in control ({mode}) at t = {t_s:.2f} s, {self.phase}")
             return
         err = depth_m - cfg.depth_m
         if self.phase == "descend":

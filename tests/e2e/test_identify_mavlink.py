@@ -113,3 +113,36 @@ def test_identify_then_fixed_model_smc_meets_the_spec_on_a_weaker_vehicle(tmp_pa
     verdict = after_case.plant_spec.judge(metrics)
     assert all(verdict.values()), (verdict, metrics)
     assert not lost
+
+
+def test_identify_aborts_on_lost_depth_data_and_writes_nothing(tmp_path: Path) -> None:
+    """A depth dropout in the middle of the excitation: the service's stale-data failsafe
+    takes the elevator, the manoeuvre aborts (exit 2) and no OUT.yaml is written."""
+    scenario = {
+        "name": "identify-dropout", "duration_s": 600.0, "noise": True,
+        "initial": {"depth_m": 0.0, "speed_mps": 1.5},
+        "events": [{"time_s": 45.0, "kind": "sensor_dropout", "sensor": "depth",
+                    "duration_s": 3.0}],
+    }  # fmt: skip
+    dump_yaml(scenario, tmp_path / "scenario.yaml")
+    service = {"telemetry": {"surface_pa": 102000.0, "spec_grav": 1.0}}
+    dump_yaml(service, tmp_path / "in.yaml")
+    out = tmp_path / "out.yaml"
+    port = free_udp_port()
+    with children(tmp_path / "logs") as started:
+        start(started, "sitl", sitl_argv(port, tmp_path / "scenario.yaml", lockstep=True,
+              seed=4), tmp_path / "logs")  # fmt: skip
+        ident = start(started, "identify", [
+            *console_script("autopilot"), "identify", "--config", str(tmp_path / "in.yaml"),
+            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
+        ], tmp_path / "logs")  # fmt: skip
+        deadline = time.monotonic() + 300.0
+        while ident.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        code = ident.poll()
+        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+    assert code == 2, log[-3000:]
+    assert "aborted: the service was not in control (failsafe) at t = 45." in log
+    assert "s, excite;" in log  # the dropout came while the fin was being excited
+    assert "nothing written" in log
+    assert not out.exists() and not out.with_suffix(".json").exists()
