@@ -22,9 +22,11 @@ import yaml
 from autopilot import config as config_mod
 from auv_common.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from auv_common.record import read_columns
+from auv_common.shipped import shipped
 from auv_lab.campaign.case import draw, run_mavlink, setup
 from auv_lab.campaign.config import dump_yaml, load_campaign, plain
 from sitl.plant import make_coefficients
+from sitl.vehicle_config import load_vehicle
 
 REPO = Path(__file__).resolve().parents[2]
 CAMPAIGN = REPO / "config" / "campaigns" / "weak-remus.yaml"
@@ -146,3 +148,52 @@ def test_identify_aborts_on_lost_depth_data_and_writes_nothing(tmp_path: Path) -
     assert "s, excite;" in log  # the dropout came while the fin was being excited
     assert "nothing written" in log
     assert not out.exists() and not out.with_suffix(".json").exists()
+
+
+def test_two_speeds_fit_one_speed_scaled_model_whose_fin_matches_the_sitl_at_both(
+    tmp_path: Path,
+) -> None:
+    """``--speeds 1.2 1.8`` with VFR_HUD speed: the manoeuvre is flown at 1.2 m/s, holds
+    until the vehicle runs at 1.8 m/s (a scenario speed change, as a mission would make
+    it), is flown again, and one set of coefficients (``beta = c_d u^2``) fits both."""
+    scenario = {
+        "name": "identify-two-speeds", "duration_s": 900.0, "noise": True,
+        "initial": {"depth_m": 0.0, "speed_mps": 1.2},
+        "events": [
+            {"time_s": 0.0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0},
+            {"time_s": 120.0, "kind": "set_speed", "speed_mps": 1.8},
+        ],
+    }  # fmt: skip
+    dump_yaml(scenario, tmp_path / "scenario.yaml")
+    telemetry = {"surface_pa": 102000.0, "spec_grav": 1.0, "speed_source": "vfr_hud",
+                 "speed_mps": 1.2}  # fmt: skip
+    dump_yaml({"telemetry": telemetry}, tmp_path / "in.yaml")
+    out = tmp_path / "out.yaml"
+    port = free_udp_port()
+    with children(tmp_path / "logs") as started:
+        start(started, "sitl", sitl_argv(port, tmp_path / "scenario.yaml", lockstep=True,
+              seed=3), tmp_path / "logs")  # fmt: skip
+        ident = start(started, "identify", [
+            *console_script("autopilot"), "identify", "--config", str(tmp_path / "in.yaml"),
+            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
+            "--speeds", "1.2", "1.8",
+        ], tmp_path / "logs")  # fmt: skip
+        deadline = time.monotonic() + 600.0
+        while ident.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        code = ident.poll()
+        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+    assert code == 0, log[-3000:]
+    report = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
+    assert [len(m["windows"]) for m in report["manoeuvres"]] == [6, 6]
+    # the second manoeuvre started only once the vehicle ran at the second speed
+    assert report["manoeuvres"][1]["windows"][0]["start_s"] > 120.0
+    paper = report["structures"]["paper"]
+    assert paper["speeds_mps"] == pytest.approx([1.2, 1.8])
+    plant = load_vehicle(shipped("vehicles/remus100.yaml")).plant
+    for u in (1.2, 1.8):
+        k = make_coefficients(plant, u)
+        beta_true = k.i21 * k.z_fin + k.i22 * k.m_fin
+        assert paper["continuous_at_speed"][f"{u:g}"]["beta"] == pytest.approx(beta_true, rel=0.15)
+    assert report["written"]["m_uu_delta_kg"]["determined"]
+    config_mod.load(str(out))
