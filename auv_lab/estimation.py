@@ -26,8 +26,8 @@ from itertools import pairwise
 import numpy as np
 
 from autopilot.control.config import IdentifierConfig
-from autopilot.control.identifier import fin_lag_weights, fin_mean_step
 from autopilot.control.model import paper_from_row
+from autopilot.identify.fit import mean_fin
 
 PARAMS = ("a1", "a2", "b")
 TOLERANCE = 0.05  # the issue's "within 5 %"
@@ -53,17 +53,7 @@ def tick_period_s(t_s: np.ndarray) -> float:
 
 def lagged_fin(u_applied: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
     """The mean fin angle over each period the identifier regresses on (``u_eff``)."""
-    decay, share = fin_lag_weights(dt_s, tau_s)
-    out = np.empty(len(u_applied))
-    f = math.nan
-    for i, u in enumerate(u_applied):
-        u = float(u)
-        if tau_s <= 0.0 or not math.isfinite(u):
-            out[i] = u
-            f = math.nan
-            continue
-        f, out[i] = fin_mean_step(f, u, decay, share)
-    return out
+    return mean_fin(np.asarray(u_applied, dtype=float), dt_s, tau_s)
 
 
 def effective_parameters(

@@ -131,12 +131,17 @@ def hann_weights(window: int) -> np.ndarray:
 
 
 def mean_fin(applied_rad: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
-    """Mean stern-plane angle over each period from the applied commands (servo lag)."""
+    """Mean stern-plane angle over each period from the applied commands (servo lag), as the
+    online identifier rebuilds it; a non-finite command gives NaN and restarts the lag."""
     decay, share = fin_lag_weights(dt_s, tau_s)
     out = np.empty(len(applied_rad))
     f = math.nan
     for k, u in enumerate(applied_rad):
-        f, out[k] = fin_mean_step(f, float(u), decay, share)
+        u = float(u)
+        if tau_s <= 0.0 or not math.isfinite(u):
+            out[k], f = u, math.nan
+            continue
+        f, out[k] = fin_mean_step(f, u, decay, share)
     return out
 
 
