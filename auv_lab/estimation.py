@@ -172,3 +172,92 @@ def convergence(
             ft[name] = float(relative_error(est[last], true_params[last, j]))
         out.append(Convergence(seg, to_eff, to_true, fe, ft))
     return out
+
+
+@dataclass(frozen=True)
+class WindowedFit:
+    """At every tick: the batch least-squares fit of the identifier's regression over its own
+    memory window (weights ``rho^(k-j)``, ``rho = exp(-T/memory_s)``), as the paper's
+    ``[a1, a2, b]``, with the half widths of their 95 % intervals (NaN until the window
+    holds enough independent samples)."""
+
+    t_s: np.ndarray
+    paper: np.ndarray  # (n, 3)
+    half95: np.ndarray  # (n, 3)
+
+
+def windowed_fit(
+    record: Mapping[str, np.ndarray], memory_s: float, fin_tau_s: float | None = None
+) -> WindowedFit:
+    """:class:`WindowedFit` of ``record`` (the identifier's regression, dead zone and
+    clamps left out: what its memory window alone says).
+
+    The covariance of the exponentially weighted fit is the sandwich
+    ``s^2 R^-1 S R^-1`` (``R = sum w phi phi'``, ``S = sum w^2 phi phi'``, ``s^2`` the
+    weighted residual variance over the effective sample count), carried to ``[a1, a2, b]``
+    through the linear map of :func:`autopilot.control.model.paper_from_row`.
+    """
+    tau = IdentifierConfig().fin_tau_s if fin_tau_s is None else fin_tau_s
+    t = np.asarray(record["t_s"], dtype=float)
+    q = np.asarray(record["pitch_rate_radps"], dtype=float)
+    th = np.asarray(record["pitch_rad"], dtype=float)
+    dt = tick_period_s(t)
+    u = lagged_fin(np.asarray(record["elevator_applied_rad"], dtype=float), dt, tau)
+    rho = math.exp(-dt / memory_s)
+    # [a1, a2, b] = c + J [A11, A12, B1]
+    jac = np.array([[-1.0, 0.0, 0.0], [1.0, -dt, 0.0], [0.0, 0.0, dt]])
+    n = len(t)
+    paper = np.full((n, 3), np.nan)
+    half = np.full((n, 3), np.nan)
+    r_mat, s_mat = np.zeros((3, 3)), np.zeros((3, 3))
+    r_vec = np.zeros(3)
+    yy = w_sum = w2_sum = 0.0
+    for k in range(n - 1):
+        phi = np.array([q[k], th[k], u[k + 1]])
+        y = q[k + 1]
+        r_mat *= rho
+        s_mat *= rho * rho
+        r_vec *= rho
+        yy *= rho
+        w_sum *= rho
+        w2_sum *= rho * rho
+        if np.all(np.isfinite(phi)) and math.isfinite(y):
+            r_mat += np.outer(phi, phi)
+            s_mat += np.outer(phi, phi)
+            r_vec += phi * y
+            yy += y * y
+            w_sum += 1.0
+            w2_sum += 1.0
+        n_eff = w_sum * w_sum / w2_sum if w2_sum > 0.0 else 0.0
+        if n_eff < 10.0 or np.linalg.cond(r_mat) > 1e12:
+            continue
+        inv = np.linalg.inv(r_mat)
+        row = inv @ r_vec
+        rss = max(yy - 2.0 * row @ r_vec + row @ r_mat @ row, 0.0)  # weighted residuals
+        s2 = rss / w_sum * n_eff / max(n_eff - 3.0, 1.0)
+        cov = jac @ (s2 * inv @ s_mat @ inv) @ jac.T
+        paper[k + 1] = paper_from_row(tuple(row), dt)
+        half[k + 1] = 1.959963984540054 * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return WindowedFit(t, paper, half)
+
+
+def inside_band_time(
+    t_s: np.ndarray,
+    est: np.ndarray,
+    centre: np.ndarray,
+    half: np.ndarray,
+    start_s: float,
+    end_s: float,
+) -> float:
+    """Seconds after ``start_s`` from which ``|est - centre| <= half`` holds to ``end_s``
+    (``inf``: outside at the segment's last sample)."""  # fmt: skip
+    t = np.asarray(t_s, dtype=float)
+    sel = (t >= start_s) & (t < end_s)
+    ok = np.abs(np.asarray(est)[sel] - centre[sel]) <= half[sel]
+    ts = t[sel]
+    bad = np.nonzero(~ok)[0]
+    if not len(bad):
+        return 0.0
+    if bad[-1] == len(ts) - 1:
+        return math.inf
+    return float(ts[bad[-1] + 1] - start_s)
