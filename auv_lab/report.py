@@ -28,6 +28,7 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
+from autopilot.control.config import IdentifierConfig
 from auv_lab import estimation, judge
 from auv_lab.report_page import describe_scenario as describe_scenario
 from auv_lab.report_page import metrics_table as metrics_table
@@ -346,6 +347,37 @@ def estimation_figure(runs: Sequence[RunData], scenario: str = "") -> plt.Figure
     return fig
 
 
+def plot_estimate_band(runs: Sequence[RunData], path: Path, memory_s: float) -> Path:
+    """Fig. 5 with units: the online estimate of each of ``[a1, a2, b]``, the batch fit of
+    the identifier's regression over its own memory window
+    (:func:`auv_lab.estimation.windowed_fit`) and that fit's 95 % band (shaded)."""
+    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.6), dpi=110, sharex=True)
+    labels = ("a1 (1)", "a2 (1)", "b (rad pitch per rad fin)")
+    fig.suptitle(
+        f"Online estimate (line) against the batch fit over the identifier's {memory_s:g} s "
+        "memory window (thin) and its 95 % band (shaded)",
+        fontsize=9,
+    )
+    for run in runs:
+        wf = estimation.windowed_fit(run.record, memory_s)
+        t = np.asarray(run.record["t_s"], dtype=float)
+        c = controller_color(run.controller)
+        for j, (ax, name) in enumerate(zip(axes, estimation.PARAMS, strict=True)):
+            lo, hi = wf.paper[:, j] - wf.half95[:, j], wf.paper[:, j] + wf.half95[:, j]
+            ax.fill_between(t, lo, hi, color=c, alpha=0.18, lw=0.0)
+            ax.plot(t, wf.paper[:, j], color=c, lw=0.6, alpha=0.8,
+                    label=f"{run.controller} windowed fit")  # fmt: skip
+            ax.plot(t, np.asarray(run.record[name], dtype=float), _ls(run.controller),
+                    color=c, lw=1.0, label=f"{run.controller} online estimate")  # fmt: skip
+    for ax, label in zip(axes, labels, strict=True):
+        ax.grid(True, alpha=0.3)
+        ax.set_ylabel(label, fontsize=8)
+        _mark_events(ax, runs)
+        ax.legend(loc="best", fontsize=6)
+    axes[-1].set_xlabel("time (s)")
+    return save_figure(fig, path)
+
+
 def estimation_text(runs: Sequence[RunData]) -> str:
     """The report's words on Fig. 5: per estimating run and segment, the effective
     parameters, the convergence times into 5 % of them (and of the truth), the errors at
@@ -512,6 +544,17 @@ def write_plots(
                 "effective values, b's standard error and the errors at each segment's "
                 "end). The heave coupling and the fin lag keep the truth off what the "
                 f"regression can reach; {events}.",
+            )
+        )
+        memory = IdentifierConfig().memory_s
+        plots.append(
+            (
+                plot_estimate_band(estimating, out_dir / "estimate_band.png", memory),
+                "The online estimate of [a1, a2, b] (thick) against the batch least-squares "
+                "fit of the identifier's regression over its own memory window "
+                f"({memory:g} s, the declared default; thin) and that fit's 95 % band "
+                "(shaded): where the estimate leaves the band it is the identifier's (prior, "
+                f"dead zone), not the data's; {events}.",
             )
         )
     plots.append(

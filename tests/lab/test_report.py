@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.config import ControlConfig, make_controller
+from auv_common.settings import replace_path
 from auv_lab import experiment, judge, report
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from sitl.vehicle_config import load_vehicle
@@ -24,9 +25,14 @@ THETA_MAX = ControlConfig().governor.theta_max_rad
 @pytest.fixture(scope="module")
 def runs() -> list[report.RunData]:
     out = []
+    # pid as the former baseline (raw target, fixed gains): a run that misses the spec
+    raw_pid = replace_path(
+        replace_path(ControlConfig(), "pid.reference", "step"), "pid.gains", "fixed"
+    )
     for name in ("asmc", "smc", "pid"):
+        cfg = raw_pid if name == "pid" else ControlConfig()
         res = run_closed_loop(
-            make_controller(ControlConfig(), name), VEHICLE.plant, VEHICLE.sensors, SCENARIO, 1
+            make_controller(cfg, name), VEHICLE.plant, VEHICLE.sensors, SCENARIO, 1
         )
         c = res.columns
         out.append(
@@ -146,6 +152,7 @@ def test_estimation_plot_only_for_estimating_controllers_and_every_plot_captione
         "pitch",
         "elevator",
         "estimation_error",
+        "estimate_band",
         "sliding",
     ]
     baselines = report.write_plots(runs[1:], tmp_path / "baselines")
