@@ -96,7 +96,14 @@ def udpout(port: int, host: str = LOOPBACK) -> str:
 class Child:
     """One started child process with its output going to a log file."""
 
-    def __init__(self, name: str, argv: Sequence[str], log_path: Path, env: dict[str, str]):
+    def __init__(
+        self,
+        name: str,
+        argv: Sequence[str],
+        log_path: Path,
+        env: dict[str, str],
+        cwd: Path | None = None,
+    ):
         self.name = name
         self.argv = list(argv)
         self.log_path = log_path
@@ -107,6 +114,7 @@ class Child:
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
             env=env,
+            cwd=cwd,
             start_new_session=True,
         )
 
@@ -163,13 +171,15 @@ def start(
     argv: Sequence[str],
     log_dir: Path,
     extra_env: dict[str, str] | None = None,
+    cwd: Path | None = None,
 ) -> Child:
-    """Start ``argv`` as child ``name`` (log in ``log_dir/name.log``) and remember it."""
+    """Start ``argv`` as child ``name`` (log in ``log_dir/name.log``; in ``cwd`` when given:
+    a program that writes files where it runs) and remember it."""
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
     if extra_env:
         env.update(extra_env)
-    child = Child(name, argv, log_dir / f"{name}.log", env)
+    child = Child(name, argv, log_dir / f"{name}.log", env, cwd)
     started.append(child)
     return child
 

@@ -43,7 +43,7 @@ from auv_common.processes import (
 from auv_common.record import iter_rows, read_columns
 from auv_common.settings import ConfigError
 from auv_common.shipped import shipped
-from auv_lab import judge, report
+from auv_lab import ardusub, judge, report
 from auv_lab.spec import Spec
 from sitl.scenario import Scenario, disturbance_times_s, load_scenario
 from sitl.vehicle_config import PlantConfig, load_vehicle
@@ -279,7 +279,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=DEFAULT_SERVICE_CONFIG)
     parser.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE_CONFIG)
     parser.add_argument("--seed", type=int, default=1)
+    ardusub.add_arguments(parser)
     args = parser.parse_args(argv)
+    firmware = ardusub.from_arguments(parser, args)
 
     try:
         scenario = load_scenario(args.scenario)
@@ -299,17 +301,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     controllers = CONTROLLERS if args.controller == "all" else (args.controller,)
     mode = "real time" if args.realtime else "lockstep"
+    if firmware is not None:
+        mode = f"ArduSub firmware, --speedup {firmware.speedup:g}"
     print(f"scenario {args.scenario} ({scenario.duration_s:g} s, {mode}) -> {out_dir}")
     runs: list[report.RunData] = []
     verdicts: dict[str, judge.Verdict] = {}
+    fly = run_one if firmware is None else firmware.run_one
     for name in controllers:
         try:
-            paths = run_one(
+            paths = fly(
                 name, args.scenario, scenario, out_dir,
                 service_config=args.config, vehicle_config=args.vehicle,
                 realtime=args.realtime, seed=args.seed,
             )  # fmt: skip
-        except ExperimentError as exc:
+        except (ExperimentError, ardusub.FirmwareError) as exc:
             print(f"\nerror: {exc}", file=sys.stderr)
             return 1
         try:
@@ -337,6 +342,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         + (f", here {judgement.kind}" if scenario.judge != judgement.kind else "")
         + f"; docs/campaigns.md): {judgement.words}. Times are on the vehicle's clock.",
     ]
+    if firmware is not None:
+        notes.insert(0, firmware.describe())
     estimating = [r for r in runs if report.estimates(r)]
     if estimating:
         notes.append(report.estimation_text(estimating))

@@ -27,7 +27,8 @@ from collections.abc import Sequence
 from types import FrameType
 
 from auv_common.settings import ConfigError
-from sitl.config import DEFAULT_CONFIG_PATH, EndpointConfig, load_sitl_config
+from sitl import ardupilot_json
+from sitl.config import DEFAULT_CONFIG_PATH, EndpointConfig, SitlConfig, load_sitl_config
 from sitl.endpoint import Endpoint, Options
 from sitl.links import Link, LinkInUseError, LinkUrlError, PtyLink, UdpLink, parse_url
 from sitl.record import TruthRecorder
@@ -35,6 +36,8 @@ from sitl.scenario import MAX_TIME_S, Scenario, load_scenario
 from sitl.simulation import Simulation
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
+ARDUPILOT_JSON_PORT = ardupilot_json.DEFAULT_PORT
+DEFAULT_HOLD_S = 25.0  # the firmware's ground pressure settles and its EKF origin is set by ~20 s
 EXIT_USAGE = 2
 EXIT_IN_USE = 1  # a listen address already bound
 
@@ -77,6 +80,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_positive_seconds, metavar="S", help="stop after S sim s")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
     p.add_argument("--record", metavar="FILE", help="ground truth per physics step, JSON Lines")
+    p.add_argument(
+        "--ardupilot-json",
+        nargs="?",
+        const=str(ARDUPILOT_JSON_PORT),
+        metavar="[HOST:]PORT",
+        help="serve ArduPilot's JSON physics interface instead of MAVLink: the physics of "
+        f"an ArduSub SITL run with --model JSON (default port {ARDUPILOT_JSON_PORT})",
+    )
+    p.add_argument(
+        "--servo",
+        type=int,
+        default=9,
+        choices=range(1, 33),
+        metavar="N",
+        help="--ardupilot-json: the firmware's output driving the stern plane (default 9)",
+    )
+    p.add_argument(
+        "--hold",
+        type=_positive_seconds,
+        default=DEFAULT_HOLD_S,
+        metavar="S",
+        help="--ardupilot-json: physics seconds at the surface before the dive, while the "
+        f"firmware calibrates (default {DEFAULT_HOLD_S:g}; SIGUSR1 starts it at once)",
+    )
     p.add_argument(
         "--log-level",
         default="INFO",
@@ -128,6 +155,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"auv-sitl: configuration error:\n{exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.ardupilot_json is not None:
+        return _run_ardupilot_json(args, cfg, scenario)
     try:
         listen, outs = _open_links(args, cfg.mavlink)
     except LinkUrlError as exc:
@@ -169,6 +198,46 @@ def main(argv: Sequence[str] | None = None) -> int:
         endpoint.close()
         if recorder is not None:
             recorder.close(stats or endpoint.final_stats())
+    print("auv-sitl stats " + json.dumps(stats), flush=True)
+    return 0
+
+
+def _run_ardupilot_json(args: argparse.Namespace, cfg: SitlConfig, scenario: Scenario) -> int:
+    """``--ardupilot-json``: the physics of an ArduPilot SITL (sitl/ardupilot_json.py)."""
+    try:
+        ardupilot_json.parse_address(args.ardupilot_json)
+        recorder = TruthRecorder(args.record) if args.record else None
+    except ValueError as exc:
+        print(f"auv-sitl: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"auv-sitl: --record {args.record}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
+
+    def on_server(server: ardupilot_json.JsonServer) -> None:
+        def stop(signum: int, _frame: FrameType | None) -> None:
+            log.info("signal %s: stopping", signal.Signals(signum).name)
+            server.request_stop()
+
+        signal.signal(signal.SIGINT, stop)
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGUSR1, lambda *_: server.physics.start_dive())
+
+    stats: dict[str, int] = {}
+    try:
+        stats = ardupilot_json.serve(
+            cfg, scenario, args.ardupilot_json, seed=args.seed, servo=args.servo,
+            hold_s=args.hold, duration_s=args.duration, record=recorder, on_server=on_server,
+        )  # fmt: skip
+    except ValueError as exc:
+        print(f"auv-sitl: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"auv-sitl: cannot listen on {args.ardupilot_json}: {exc.strerror}", file=sys.stderr)
+        return EXIT_IN_USE
+    finally:
+        if recorder is not None:
+            recorder.close(stats or None)
     print("auv-sitl stats " + json.dumps(stats), flush=True)
     return 0
 

@@ -1,0 +1,562 @@
+"""Run a scenario through real ArduSub firmware: ``auv-experiment SCENARIO --ardusub PATH``.
+
+Three processes and one ground-station connection, all on loopback:
+
+- the firmware, an ArduSub SITL binary (built with ``./waf configure --board sitl && ./waf
+  sub``; GPL, run as it is from its own path) in its own scratch folder (it writes
+  ``eeprom.bin`` and logs), instance ``-I N`` with N chosen so that its ports are free
+  (every port shifts by 10 N), ``--model JSON`` so that its physics is
+- ``auv-sitl --ardupilot-json`` (:mod:`sitl.ardupilot_json`): the bundled REMUS 100, held at
+  the surface until this runner starts the dive with SIGUSR1;
+- the service, ``autopilot run --connect tcp:127.0.0.1:5762+10N``: the firmware's SERIAL1,
+  its only connection;
+- :class:`GroundStation`: a pymavlink connection on SERIAL0 (TCP 5760 + 10 N: the firmware
+  waits for it before it runs) as system 255: it reads the firmware's version
+  (STATUSTEXT), waits until the firmware is ready, sets it up and sends the scenario's depth
+  targets, as a pilot at a ground station would.
+
+The firmware is ready when its EKF has set its origin and reports a healthy vertical
+solution, and its ground pressures (``BARO1/2_GND_PRESS``, calibrated at boot while
+disarmed) have stopped moving. Then: ``BARO_SPEC_GRAV`` 1.024 (the simulated water is sea
+water, 10,041 Pa per metre), ``SERVO9_FUNCTION`` checked (DO_SET_SERVO is refused on an
+output that has a function), MANUAL mode, armed, thrusters neutral (MANUAL_CONTROL at
+rest, also the pilot-input heartbeat). The service starts after that, disengaged (the
+elevator at trim), so it reads the settled ground pressure; once it reports a depth, the
+first depth targets are sent, the dive starts (SIGUSR1 to the physics) and the controller
+is engaged (``AP_CONTROLLER``), all at once. Later targets go out on the firmware's clock.
+
+The service's whole record is kept as ``service-flight.jsonl``; ``flight.jsonl`` holds the
+dive only, from the tick the controller was engaged, with times counted from there, so
+that the metrics and plots read it as they read a bundled-SITL run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import signal
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from auv_common.processes import Child, children, console_script, service_argv, start
+from sitl.ardupilot_json import DIVE_TEXT
+from sitl.scenario import Scenario
+
+ENV_BINARY = "ARDUSUB_SITL"
+GCS_ID = (255, 190)
+SERVICE_ID = (1, 191)
+SEA_WATER_SPEC_GRAV = 1.024  # the firmware simulates sea water (10,041 Pa per metre)
+SIM_RATE_HZ = 400  # one physics frame per ArduSub main-loop tick (its default is 1200)
+ARDUSUB_MANUAL = 19
+EKF_READY = (
+    mavlink.EKF_ATTITUDE | mavlink.EKF_VELOCITY_VERT | mavlink.EKF_POS_VERT_ABS
+)  # what a depth loop needs of the firmware's EKF
+# SERVOn_FUNCTION values DO_SET_SERVO may drive (ArduPilot's AP_ServoRelayEvents).
+SET_SERVO_FUNCTIONS = frozenset({0, 1, 22, 23, 28, *range(51, 67)})
+CONTROLLER_NUMBER = {"asmc": 1, "smc": 2, "pid": 3}  # AP_CONTROLLER
+
+
+class FirmwareError(RuntimeError):
+    """The firmware run did not complete; the message says what and where to look."""
+
+
+def binary_from_env() -> str | None:
+    """``$ARDUSUB_SITL`` when it names an executable file, else None."""
+    path = os.environ.get(ENV_BINARY, "")
+    return path if path and os.path.isfile(path) and os.access(path, os.X_OK) else None
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--ardusub [PATH]`` and ``--speedup S`` of ``auv-experiment``."""
+    parser.add_argument(
+        "--ardusub",
+        nargs="?",
+        const="",
+        metavar="PATH",
+        help=f"fly through this ArduSub SITL binary (no PATH: ${ENV_BINARY}) with the bundled "
+        "vehicle as its physics, instead of the bundled SITL alone",
+    )
+    parser.add_argument(
+        "--speedup",
+        type=float,
+        default=1.0,
+        help="--ardusub: the firmware's --speedup (1: real time, the service on its wall "
+        "clock; faster: the service on the firmware's clock)",
+    )
+
+
+def from_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Firmware | None:
+    """The :class:`Firmware` the arguments ask for (None: the bundled SITL); a usage error
+    names a missing binary or a bad speed-up."""
+    if args.ardusub is None:
+        return None
+    path = args.ardusub or os.environ.get(ENV_BINARY, "")
+    if not path:
+        parser.error(f"--ardusub: no PATH given and ${ENV_BINARY} is not set")
+    if not (os.path.isfile(path) and os.access(path, os.X_OK)):
+        parser.error(f"--ardusub: {path} is not an executable file")
+    if not (math.isfinite(args.speedup) and 1.0 <= args.speedup <= 20.0):
+        parser.error(f"--speedup: {args.speedup:g} is outside 1..20")
+    return Firmware(Path(path).resolve(), args.speedup)
+
+
+def _free(kind: int, port: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_instance(first: int = 1, last: int = 60) -> int:
+    """An instance number N whose ports (TCP 5760-5763 + 10 N, UDP 9002 + 10 N and the
+    SITL's RC input 5501 + 10 N) are free now."""
+    for n in range(first, last + 1):
+        tcp = [5760 + 10 * n + i for i in range(4)]
+        udp = [9002 + 10 * n, 5501 + 10 * n]
+        if all(_free(socket.SOCK_STREAM, p) for p in tcp) and all(
+            _free(socket.SOCK_DGRAM, p) for p in udp
+        ):
+            return n
+    raise FirmwareError(f"no free ArduPilot SITL instance between {first} and {last}")
+
+
+@dataclass
+class FirmwareState:
+    """What the ground station has heard from the firmware (written by its reader thread)."""
+
+    time_boot_ms: int = 0
+    version: str = ""
+    texts: list[tuple[int, str]] = field(default_factory=list)  # (time_boot_ms, text)
+    custom_mode: int | None = None
+    armed: bool = False
+    ekf_flags: int = 0
+    params: dict[str, float] = field(default_factory=dict)
+    acks: dict[int, int] = field(default_factory=dict)  # command -> result
+    modes: list[tuple[int, int]] = field(default_factory=list)  # (time_boot_ms, custom_mode)
+    service_seen: bool = False
+
+
+class GroundStation:
+    """The pilot's connection on the firmware's SERIAL0, as system 255 (a reader thread)."""
+
+    def __init__(self, port: int, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                self.conn = mavutil.mavlink_connection(
+                    f"tcp:127.0.0.1:{port}", source_system=GCS_ID[0],
+                    source_component=GCS_ID[1], autoreconnect=False,
+                )  # fmt: skip
+                break
+            except OSError as exc:
+                if time.monotonic() > deadline:
+                    raise FirmwareError(f"cannot connect to the firmware on TCP {port}") from exc
+                time.sleep(0.2)
+        self.state = FirmwareState()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gcs", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        with contextlib.suppress(OSError):
+            self.conn.close()
+
+    def send(self, msg: Any) -> None:
+        with self._lock, contextlib.suppress(OSError):
+            self.conn.mav.send(msg)
+
+    def _run(self) -> None:
+        next_hb = next_rc = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_hb:
+                next_hb = now + 1.0
+                self.send(
+                    mavlink.MAVLink_heartbeat_message(
+                        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3
+                    )
+                )
+            if now >= next_rc:  # the sticks at rest: thrusters neutral, pilot input alive
+                next_rc = now + 0.1
+                self.send(mavlink.MAVLink_manual_control_message(1, 0, 0, 500, 0, 0))
+            try:
+                msg = self.conn.recv_match(blocking=True, timeout=0.05)
+            except (OSError, ValueError):
+                if self._stop.wait(0.05):
+                    return
+                continue
+            if msg is not None:
+                self._on(msg)
+
+    def _on(self, msg: Any) -> None:
+        st = self.state
+        kind = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src == SERVICE_ID:
+            st.service_seen = True
+            return
+        if src != (1, 1):
+            return
+        t = getattr(msg, "time_boot_ms", None)
+        if t is not None:
+            st.time_boot_ms = max(st.time_boot_ms, int(t))
+        if kind == "STATUSTEXT":
+            text = str(msg.text)
+            st.texts.append((st.time_boot_ms, text))
+            if text.startswith("ArduSub V") and not st.version:
+                st.version = text
+        elif kind == "HEARTBEAT":
+            if st.custom_mode != msg.custom_mode:
+                st.modes.append((st.time_boot_ms, int(msg.custom_mode)))
+            st.custom_mode = int(msg.custom_mode)
+            st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif kind == "EKF_STATUS_REPORT":
+            st.ekf_flags = int(msg.flags)
+        elif kind == "PARAM_VALUE":
+            st.params[str(msg.param_id)] = float(msg.param_value)
+        elif kind == "COMMAND_ACK":
+            st.acks[int(msg.command)] = int(msg.result)
+
+    # ------------------------------------------------------------------ requests
+    def wait(self, what: str, pred: Callable[[], bool], timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not pred():
+            if time.monotonic() > deadline:
+                raise FirmwareError(f"firmware: {what} not within {timeout_s:.0f} s")
+            time.sleep(0.02)
+
+    def wait_time(self, time_boot_ms: int, timeout_s: float) -> None:
+        """Until the firmware's clock reaches ``time_boot_ms``."""
+        self.wait("firmware time", lambda: self.state.time_boot_ms >= time_boot_ms, timeout_s)
+
+    def read_param(self, name: str, timeout_s: float = 5.0) -> float:
+        self.state.params.pop(name, None)
+        deadline = time.monotonic() + timeout_s
+        while name not in self.state.params:
+            if time.monotonic() > deadline:
+                raise FirmwareError(f"firmware: no answer to PARAM_REQUEST_READ {name}")
+            self.send(mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+            end = time.monotonic() + 0.5
+            while name not in self.state.params and time.monotonic() < end:
+                time.sleep(0.01)
+        return self.state.params[name]
+
+    def set_param(
+        self, name: str, value: float, ptype: int = mavlink.MAV_PARAM_TYPE_REAL32
+    ) -> None:
+        for _ in range(5):
+            self.state.params.pop(name, None)
+            self.send(mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, ptype))
+            with contextlib.suppress(FirmwareError):
+                self.wait(f"PARAM_VALUE {name}", lambda: name in self.state.params, 1.0)
+            if abs(self.state.params.get(name, math.nan) - value) < 1e-4:
+                return
+        raise FirmwareError(f"firmware: PARAM_SET {name} {value:g} not taken")
+
+    def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
+        p = [*params, *([0.0] * (7 - len(params)))]
+        self.state.acks.pop(command, None)
+        deadline = time.monotonic() + timeout_s
+        while command not in self.state.acks and time.monotonic() < deadline:
+            self.send(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p))
+            end = time.monotonic() + 0.5
+            while command not in self.state.acks and time.monotonic() < end:
+                time.sleep(0.01)
+        if command not in self.state.acks:
+            raise FirmwareError(f"firmware: no COMMAND_ACK for command {command}")
+        return self.state.acks[command]
+
+    def depth_target(self, depth_m: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED to the service (routed by the firmware)."""
+        mask = 0xFFF & ~mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+        self.send(
+            mavlink.MAVLink_set_position_target_local_ned_message(
+                self.state.time_boot_ms, *SERVICE_ID, mavlink.MAV_FRAME_LOCAL_NED, mask,
+                0, 0, depth_m, 0, 0, 0, 0, 0, 0, 0, 0,
+            )
+        )  # fmt: skip
+
+    def engage(self, controller: str) -> None:
+        """AP_CONTROLLER on the service (PARAM_SET routed by the firmware)."""
+        self.send(
+            mavlink.MAVLink_param_set_message(
+                *SERVICE_ID, b"AP_CONTROLLER", float(CONTROLLER_NUMBER[controller]),
+                mavlink.MAV_PARAM_TYPE_REAL32,
+            )
+        )  # fmt: skip
+
+
+def _last_rows(path: Path, n: int = 5) -> list[dict[str, Any]]:
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            f.seek(max(0, f.tell() - 16384))
+            lines = f.read().splitlines()[-n:]
+    except OSError:
+        return []
+    out = []
+    for line in lines:
+        with contextlib.suppress(ValueError):
+            out.append(json.loads(line))
+    return out
+
+
+def _has_depth(path: Path) -> bool:
+    return any(isinstance(r.get("depth_m"), (int, float)) for r in _last_rows(path))
+
+
+def dive_record(raw: Path, out: Path) -> int:
+    """The dive part of the service's record: from the first tick with the controller
+    engaged, times counted from it. Returns the rows written (0: never engaged)."""
+    rows = 0
+    t0: float | None = None
+    with open(raw, encoding="utf-8") as src, open(out, "w", encoding="utf-8") as dst:
+        for line in src:
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue
+            if t0 is None:
+                if row.get("controller", "off") == "off" or "t_s" not in row:
+                    continue
+                t0 = float(row["t_s"])
+            row["t_s"] = round(float(row["t_s"]) - t0, 6)
+            dst.write(json.dumps(row) + "\n")
+            rows += 1
+    return rows
+
+
+@dataclass
+class Firmware:
+    """One ArduSub SITL binary and how to run it; :meth:`run_one` flies one controller."""
+
+    binary: Path
+    speedup: float = 1.0
+    home: str = "33.810313,-118.393867,0,0"
+    versions: list[str] = field(default_factory=list)
+
+    def clock(self) -> str:
+        """The service's clock: its wall clock in real time, the firmware's when faster."""
+        return "wall" if self.speedup == 1.0 else "vehicle"
+
+    def describe(self) -> str:
+        version = self.versions[0] if self.versions else "version not reported"
+        return (
+            f"**Through ArduSub firmware** `{self.binary}` ({version}; SITL, --speedup "
+            f"{self.speedup:g}, physics `auv-sitl --ardupilot-json`, service on its "
+            f"{self.clock()} clock connected only to the firmware's SERIAL1)"
+        )
+
+    def run_one(
+        self,
+        controller: str,
+        scenario_path: Path,
+        scenario: Scenario,
+        out_dir: Path,
+        *,
+        service_config: Path,
+        vehicle_config: Path,
+        realtime: bool = True,
+        seed: int = 1,
+        progress: bool = True,
+        service_overrides: dict[str, Any] | None = None,
+    ) -> Any:
+        """Fly ``scenario`` with ``controller`` through the firmware; the same RunPaths as
+        :func:`auv_lab.experiment.run_one` (``realtime`` is the firmware's: ignored)."""
+        from auv_lab.experiment import Progress, RunPaths
+
+        run_dir = out_dir / controller
+        scratch = run_dir / "ardusub"
+        scratch.mkdir(parents=True, exist_ok=True)
+        paths = RunPaths(controller, run_dir, run_dir / "flight.jsonl", run_dir / "truth.jsonl")
+        raw = run_dir / "service-flight.jsonl"
+        for p in (paths.flight, paths.truth, raw):
+            p.unlink(missing_ok=True)
+        n = free_instance()
+        cfg = _service_config(
+            controller, service_config, run_dir / "autopilot.yaml", service_overrides
+        )
+        noise_m = _depth_noise_m(vehicle_config)
+        # The firmware's baro noise is uniform in +-RND (m): the vehicle file's standard
+        # deviation for both (its default Bar30 noise, 0.2 m, is ten times a Bar30's).
+        rnd = noise_m * math.sqrt(3.0)
+        (scratch / "auv.parm").write_text(
+            f"SIM_RATE_HZ {SIM_RATE_HZ}\nSIM_BARO_RND {rnd:.4f}\nSIM_BAR2_RND {rnd:.4f}\n",
+            encoding="utf-8",
+        )
+        physics_cmd = [
+            *console_script("auv-sitl"), "--ardupilot-json", f"127.0.0.1:{9002 + 10 * n}",
+            "--config", str(vehicle_config), "--scenario", str(scenario_path),
+            "--seed", str(seed), "--record", str(paths.truth), "--hold", "3600",
+        ]  # fmt: skip
+        fw_cmd = [
+            str(self.binary), "--model", "JSON:127.0.0.1", "--speedup", f"{self.speedup:g}",
+            "--home", self.home, "--defaults", "auv.parm", "-I", str(n), "-w",
+        ]  # fmt: skip
+        svc_cmd = service_argv(
+            cfg, f"tcp:127.0.0.1:{5762 + 10 * n}", clock=self.clock(), record_path=raw
+        )
+        fw_s = 1.0 / self.speedup  # wall seconds per firmware second (ideal)
+        with children(run_dir) as started:
+            physics = start(started, "physics", physics_cmd, run_dir)
+            _wait_output(physics, "JSON physics on", 20.0)
+            firmware = start(started, "ardusub", fw_cmd, scratch, cwd=scratch)
+            gcs = GroundStation(5760 + 10 * n, 20.0)
+            try:
+                self._prepare(gcs, firmware, fw_s)
+                service = start(started, "autopilot", svc_cmd, run_dir)
+                gcs.wait(
+                    "the service's first depth",
+                    lambda: _has_depth(raw) and gcs.state.service_seen,
+                    30.0 + 30.0 * fw_s,
+                )
+                _check_alive(service, firmware, physics)
+                self._fly(gcs, controller, scenario, physics, service, firmware, paths, progress)
+                if progress:
+                    Progress(controller, scenario.duration_s).finish()
+                self.versions.append(gcs.state.version)
+                (run_dir / "firmware.json").write_text(
+                    json.dumps(
+                        {"version": gcs.state.version, "instance": n, "modes": gcs.state.modes,
+                         "texts": gcs.state.texts[-200:]}, indent=1,
+                    ) + "\n", encoding="utf-8",
+                )  # fmt: skip
+            finally:
+                gcs.close()
+            code = service.stop()
+            if code != 0:
+                raise FirmwareError(
+                    f"{controller}: autopilot exited with {code}; see {service.log_path}"
+                )
+        if dive_record(raw, paths.flight) == 0:
+            raise FirmwareError(f"{controller}: the controller was never engaged; see {raw}")
+        return paths
+
+    def _prepare(self, gcs: GroundStation, firmware: Child, fw_s: float) -> None:
+        """Wait until the firmware is ready, then set it up for a dive (module docstring)."""
+        st = gcs.state
+        boot_s = 60.0 * fw_s + 60.0
+        gcs.wait("EKF origin set", lambda: any("origin set" in t for _, t in st.texts), boot_s)
+        gcs.wait("EKF healthy", lambda: st.ekf_flags & EKF_READY == EKF_READY, 20.0 + 10 * fw_s)
+        last = (math.nan, math.nan)
+        while True:  # ground pressure calibrated: two reads a firmware second apart agree
+            now = (gcs.read_param("BARO1_GND_PRESS"), gcs.read_param("BARO2_GND_PRESS"))
+            if now == last:
+                break
+            last = now
+            gcs.wait_time(st.time_boot_ms + 1000, 30.0 + 5 * fw_s)
+            if firmware.poll() is not None:
+                raise FirmwareError(f"the firmware exited; see {firmware.log_path}")
+        gcs.command(mavlink.MAV_CMD_DO_SEND_BANNER)  # the version STATUSTEXT, on this link
+        with contextlib.suppress(FirmwareError):
+            gcs.wait("version banner", lambda: bool(st.version), 5.0)
+        gcs.set_param("BARO_SPEC_GRAV", SEA_WATER_SPEC_GRAV)
+        function = int(gcs.read_param("SERVO9_FUNCTION"))
+        if function not in SET_SERVO_FUNCTIONS:
+            gcs.set_param("SERVO9_FUNCTION", 0, mavlink.MAV_PARAM_TYPE_INT16)
+        custom = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        if gcs.command(mavlink.MAV_CMD_DO_SET_MODE, custom, ARDUSUB_MANUAL) != 0:
+            raise FirmwareError("firmware: MANUAL mode refused")
+        if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != 0:
+            raise FirmwareError(f"firmware: arming refused; texts {st.texts[-5:]}")
+        gcs.wait("armed", lambda: st.armed, 10.0 + 5 * fw_s)
+
+    def _fly(
+        self, gcs: GroundStation, controller: str, scenario: Scenario, physics: Child,
+        service: Child, firmware: Child, paths: Any, progress: bool,
+    ) -> None:  # fmt: skip
+        """Start the dive and send the depth targets on the firmware's clock until the
+        physics ends the scenario."""
+        from auv_lab.experiment import Progress
+
+        st = gcs.state
+        targets = [e for e in scenario.events if e.kind == "depth_target"]
+        first = [e for e in targets if e.time_s <= 0.0]
+        for ev in first:
+            gcs.depth_target(float(ev.params["depth_m"]))
+        time.sleep(0.2)  # the target is in force before the controller takes over
+        physics.signal(signal.SIGUSR1)
+        gcs.engage(controller)
+        dive_ms = st.time_boot_ms
+        pending = [e for e in targets if e.time_s > 0.0]
+        bar = Progress(controller, scenario.duration_s) if progress else None
+        deadline = time.monotonic() + (scenario.duration_s / self.speedup) * 3.0 + 60.0
+        while physics.poll() is None:
+            _check_alive(service, firmware, None)
+            t_s = (st.time_boot_ms - dive_ms) / 1000.0
+            while pending and t_s >= pending[0].time_s:
+                gcs.depth_target(float(pending.pop(0).params["depth_m"]))
+            if bar is not None:
+                bar.show(t_s)
+            if time.monotonic() > deadline:
+                raise FirmwareError(
+                    f"{controller}: the scenario did not end in time; see {physics.log_path}"
+                )
+            time.sleep(0.01)
+        if physics.poll() != 0:
+            raise FirmwareError(
+                f"{controller}: the physics exited with {physics.poll()}; see {physics.log_path}"
+            )
+        if DIVE_TEXT not in physics.output():
+            raise FirmwareError(f"{controller}: the physics never started the dive")
+
+
+def _check_alive(service: Child, firmware: Child, physics: Child | None) -> None:
+    for child in (service, firmware, physics):
+        if child is not None and child.poll() is not None:
+            raise FirmwareError(
+                f"{child.name} exited early with {child.poll()}; see {child.log_path}"
+            )
+
+
+def _wait_output(child: Child, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in child.output():
+        if child.poll() is not None or time.monotonic() > deadline:
+            raise FirmwareError(f"{child.name} did not start: {child.output()[-2000:]}")
+        time.sleep(0.05)
+
+
+def _service_config(
+    controller: str, base: Path, out: Path, overrides: dict[str, Any] | None
+) -> Path:
+    """The service config for a firmware run: ``controller``, disengaged until the dive."""
+    data = yaml.safe_load(base.read_text(encoding="utf-8")) or {}
+    data.setdefault("control", {})["controller"] = controller
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key] = {**data[key], **value}
+        else:
+            data[key] = value
+    data["engaged"] = False
+    out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return out
+
+
+def _depth_noise_m(vehicle_config: Path) -> float:
+    from sitl.vehicle_config import load_vehicle
+
+    return float(load_vehicle(vehicle_config).sensors.depth_noise_m)
+
+
+__all__ = ["ENV_BINARY", "Firmware", "FirmwareError", "binary_from_env", "dive_record"]
