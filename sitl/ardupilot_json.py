@@ -167,7 +167,7 @@ def json_reply(t_s: float, k: Kinematics, heading_rad: float) -> bytes:
     qw, qx, qy, qz = pitch_heading_quaternion(k.pitch_rad, heading_rad)
     g, a, p, v = k.gyro_radps, k.accel_body_mps2, k.position_m, k.velocity_mps
     return (
-        f'{{"timestamp":{t_s:.6f},"imu":{{"gyro":[{g[0]:.7g},{g[1]:.7g},{g[2]:.7g}],'
+        f'{{"timestamp":{t_s:.9f},"imu":{{"gyro":[{g[0]:.7g},{g[1]:.7g},{g[2]:.7g}],'
         f'"accel_body":[{a[0]:.7g},{a[1]:.7g},{a[2]:.7g}]}},'
         f'"position":[{p[0]:.6f},{p[1]:.6f},{p[2]:.6f}],'
         f'"quaternion":[{qw:.9f},{qx:.9f},{qy:.9f},{qz:.9f}],'
@@ -249,7 +249,7 @@ class JsonPhysics:
     def on_packet(self, pkt: ServoPacket) -> bytes:
         """Advance one frame for a new ``frame_count`` and return the reply line."""
         last = self._last_count
-        if last is not None and pkt.frame_count == last:
+        if (last is not None and pkt.frame_count == last) or self.done:
             self.stats["frames_resent"] += 1
             return self._reply
         if last is not None and pkt.frame_count < last:
@@ -354,15 +354,20 @@ class JsonServer:
                     continue
                 with contextlib.suppress(OSError):
                     sock.sendto(phys.on_packet(pkt), addr)
+                if self._finished(duration_s):
+                    break
             waited = time.monotonic()
-            sim = phys.sim
-            if sim is not None and (
-                sim.done or (duration_s is not None and sim.time_s >= duration_s - 1e-9)
-            ):
+            if self._finished(duration_s):
                 break
         out = phys.final_stats()
         out["bad_packets"] = self.bad_packets
         return out
+
+    def _finished(self, duration_s: float | None) -> bool:
+        sim = self.physics.sim
+        if sim is None:
+            return False
+        return sim.done or (duration_s is not None and sim.time_s >= duration_s - 1e-9)
 
     def close(self) -> None:
         self.sock.close()
