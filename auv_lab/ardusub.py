@@ -306,6 +306,40 @@ class GroundStation:
         )  # fmt: skip
 
 
+class RecordTail:
+    """Reads the service's record as it is written: the first engaged tick's time, and
+    ``offset_s``, an upper bound of the monotonic time at the record's t = 0 (a row is read
+    after it was written), so ``time.monotonic() - offset_s`` never runs ahead of it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._pos = 0
+        self._partial = b""
+        self.engaged_s: float | None = None
+        self.offset_s = math.inf
+
+    def poll(self) -> None:
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self._pos)
+                data = f.read()
+        except OSError:
+            return
+        now = time.monotonic()
+        self._pos += len(data)
+        lines = (self._partial + data).split(b"\n")
+        self._partial = lines.pop()
+        for line in lines:
+            try:
+                row = json.loads(line)
+                t = float(row["t_s"])
+            except (ValueError, KeyError, TypeError):
+                continue
+            self.offset_s = min(self.offset_s, now - t)
+            if self.engaged_s is None and row.get("controller", "off") != "off":
+                self.engaged_s = t
+
+
 def _last_rows(path: Path, n: int = 5) -> list[dict[str, Any]]:
     try:
         with open(path, "rb") as f:
@@ -467,6 +501,8 @@ class Firmware:
             gcs.wait_time(st.time_boot_ms + 1000, 30.0 + 5 * fw_s)
             if firmware.poll() is not None:
                 raise FirmwareError(f"the firmware exited; see {firmware.log_path}")
+        # the firmware's clock on this link at 50 Hz (the runner's view of vehicle time)
+        gcs.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 2, 20000)
         gcs.command(mavlink.MAV_CMD_DO_SEND_BANNER)  # the version STATUSTEXT, on this link
         with contextlib.suppress(FirmwareError):
             gcs.wait("version banner", lambda: bool(st.version), 5.0)
@@ -491,28 +527,39 @@ class Firmware:
 
         st = gcs.state
         targets = [e for e in scenario.events if e.kind == "depth_target"]
-        first = [e for e in targets if e.time_s <= 0.0]
-        for ev in first:
+        for ev in (e for e in targets if e.time_s <= 0.0):
             gcs.depth_target(float(ev.params["depth_m"]))
         time.sleep(0.2)  # the target is in force before the controller takes over
         physics.signal(signal.SIGUSR1)
         gcs.engage(controller)
-        dive_ms = st.time_boot_ms
+        # The scenario clock is the service's record from its first engaged tick (the
+        # physics started the dive just before): later targets go out when the service's
+        # clock has passed their time, never before (clock_s: a lower bound of it).
+        tail = RecordTail(paths.flight.with_name("service-flight.jsonl"))
+        vehicle = self.clock() == "vehicle"
+
+        def clock_s() -> float:
+            if vehicle:
+                return st.time_boot_ms / 1000.0
+            return time.monotonic() - tail.offset_s
+
         pending = [e for e in targets if e.time_s > 0.0]
         bar = Progress(controller, scenario.duration_s) if progress else None
         deadline = time.monotonic() + (scenario.duration_s / self.speedup) * 3.0 + 60.0
         while physics.poll() is None:
             _check_alive(service, firmware, None)
-            t_s = (st.time_boot_ms - dive_ms) / 1000.0
-            while pending and t_s >= pending[0].time_s:
-                gcs.depth_target(float(pending.pop(0).params["depth_m"]))
-            if bar is not None:
-                bar.show(t_s)
+            tail.poll()
+            if tail.engaged_s is not None:
+                t_s = clock_s() - tail.engaged_s
+                while pending and t_s >= pending[0].time_s:
+                    gcs.depth_target(float(pending.pop(0).params["depth_m"]))
+                if bar is not None:
+                    bar.show(t_s)
             if time.monotonic() > deadline:
                 raise FirmwareError(
                     f"{controller}: the scenario did not end in time; see {physics.log_path}"
                 )
-            time.sleep(0.01)
+            time.sleep(0.005)
         if physics.poll() != 0:
             raise FirmwareError(
                 f"{controller}: the physics exited with {physics.poll()}; see {physics.log_path}"
@@ -549,6 +596,8 @@ def _service_config(
         else:
             data[key] = value
     data["engaged"] = False
+    # rows reach the file within a tick or two: the runner reads the engaged tick from it
+    data["record"] = {**(data.get("record") or {}), "flush_s": 0.05}
     out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return out
 

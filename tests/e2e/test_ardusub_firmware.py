@@ -1,0 +1,113 @@
+"""The service flying through real ArduSub firmware (an ArduSub SITL binary named by
+``ARDUSUB_SITL``) with the bundled REMUS 100 as the firmware's physics
+(``auv-sitl --ardupilot-json``): ``auv-experiment --ardusub`` exactly as a user runs it.
+
+The firmware runs at ``--speedup 4`` with the service on the firmware's clock (SYSTEM_TIME),
+well under the lockstep ceiling of about 8x on two cores; docs/sitl-ardusub.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from auv_common.record import read, read_columns
+from auv_lab.ardusub import ENV_BINARY, binary_from_env
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIOS = ROOT / "config" / "scenarios"
+SPEEDUP = "4"
+BINARY = binary_from_env()
+
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        BINARY is None,
+        reason=f"{ENV_BINARY} does not name an ArduSub SITL binary (build one with "
+        "./waf configure --board sitl && ./waf sub; docs/sitl-ardusub.md)",
+    ),
+]
+
+
+def _experiment(scenario: Path, out: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(
+        [sys.executable, "-m", "auv_lab.experiment", str(scenario), "--controller", "asmc",
+         "--ardusub", str(BINARY), "--speedup", SPEEDUP, "--out", str(out), *extra],
+        cwd=ROOT, capture_output=True, text=True, timeout=400, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc
+
+
+def _service_events(run: Path) -> list[dict]:
+    out = []
+    for line in (run / "autopilot.log").read_text(encoding="utf-8").splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out
+
+
+@pytest.mark.timeout(450)
+def test_paper_scenario_through_the_firmware_meets_the_spec(tmp_path: Path) -> None:
+    _experiment(SCENARIOS / "paper.yaml", tmp_path)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())["asmc"]
+    verdict = {k: v for k, v in metrics.items() if k.startswith("pass_")}
+    assert set(verdict) == {
+        "pass_settling", "pass_overshoot", "pass_steady_before", "pass_steady_final",
+        "pass_recovery",
+    }  # fmt: skip
+    assert all(verdict.values()), metrics
+    run = tmp_path / "asmc"
+    firmware = json.loads((run / "firmware.json").read_text())
+    assert firmware["version"].startswith("ArduSub V"), firmware["version"]
+    report = (tmp_path / "report.md").read_text()
+    assert "Through ArduSub firmware" in report and firmware["version"] in report
+    # the service took its depth reference from the firmware: the calibrated ground
+    # pressure and the sea water the runner set
+    refs = [e for e in _service_events(run) if e.get("event") == "depth reference"]
+    assert refs and refs[-1]["source"] == "BARO2_GND_PRESS, BARO_SPEC_GRAV", refs
+    assert refs[-1]["spec_grav"] == pytest.approx(1.024, abs=1e-6)
+    assert 100_000 < refs[-1]["surface_pa"] < 103_000
+    # the whole 50 s dive at the 20 Hz tick, on the firmware's clock
+    rec = read_columns(run / "flight.jsonl")
+    assert len(rec["t_s"]) >= 0.98 * 50 * 20
+    assert rec["t_s"][-1] == pytest.approx(50.0, abs=0.2)
+    # the truth agrees with what the service measured through the firmware's baro
+    truth = [r for r in read(run / "truth.jsonl") if "depth_m" in r]
+    assert truth[-1]["t_s"] == pytest.approx(50.0)
+    assert abs(truth[-1]["depth_m"] - rec["depth_m"][-1]) < 0.1
+    assert max(abs(r["fin_cmd_rad"]) for r in truth) > math.radians(5.0)  # servo 9 moved it
+
+
+@pytest.mark.timeout(450)
+def test_jammed_fin_through_the_firmware_ends_in_surface_mode(tmp_path: Path) -> None:
+    """The stern plane jams in the physics at 20 s as a dive to 10 m starts: the service's
+    authority monitor says lost, asks the firmware for SURFACE (DO_SET_MODE 9), and the
+    firmware's HEARTBEAT confirms custom_mode 9."""
+    config = yaml.safe_load((ROOT / "config" / "autopilot.yaml").read_text())
+    config["authority"] = {"action": "surface"}
+    cfg = tmp_path / "surface.yaml"
+    cfg.write_text(yaml.safe_dump(config))
+    _experiment(SCENARIOS / "fin-stuck-dive.yaml", tmp_path / "out", "--config", str(cfg))
+    run = tmp_path / "out" / "asmc"
+    rows = read(run / "flight.jsonl")
+    lost = [r["t_s"] for r in rows if r["authority_health"] == 2]
+    assert lost, "the authority monitor never said lost"
+    assert 20.0 <= lost[0] <= 23.0, lost[0]  # never before the jam; within 3 s of it
+    events = _service_events(run)
+    assert any(e.get("event") == "surface mode requested" for e in events)
+    assert any(e.get("event") == "surface mode confirmed" for e in events), events[-5:]
+    firmware = json.loads((run / "firmware.json").read_text())
+    modes = [mode for _, mode in firmware["modes"]]
+    assert modes[0] == 19 and modes[-1] == 9, firmware["modes"]  # MANUAL, then SURFACE
+    truth = [r for r in read(run / "truth.jsonl") if "fin_fault" in r]
+    assert all(r["fin_fault"] == 1.0 for r in truth if r["t_s"] > 20.0)
