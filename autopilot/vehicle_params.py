@@ -31,6 +31,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -67,7 +68,8 @@ BARO_EXTERNAL = 2  # ArduSub: BARO1 the flight controller's own sensor, BARO2 th
 # STATUSTEXT "Updating barometer calibration", then "Barometer calibration complete",
 # and a COMMAND_ACK of MAV_CMD_PREFLIGHT_CALIBRATION; "Calibrating barometer" /
 # "barometer calibration complete" at boot in the older vehicles.
-BARO_CALIBRATED_TEXT = "barometer calibration complete"
+BARO_CALIBRATED_TEXT = re.compile(r"barometer (\d+ )?calibration complete")
+# (ArduSub 4.7 at boot: "Barometer 1 calibration complete", one per sensor.)
 STANDARD_SPEC_GRAV = 1.0  # ArduSub's BARO_SPEC_GRAV default (fresh water)
 
 
@@ -390,7 +392,7 @@ def is_baro_calibration(msg: Any) -> bool:
         text = msg.text
         if isinstance(text, bytes):
             text = text.decode("ascii", errors="replace")
-        return BARO_CALIBRATED_TEXT in str(text).lower()
+        return BARO_CALIBRATED_TEXT.search(str(text).lower()) is not None
     if kind == "COMMAND_ACK":
         return (
             msg.command == mavlink.MAV_CMD_PREFLIGHT_CALIBRATION

@@ -30,17 +30,17 @@ class MessageRates:
     """
 
     heartbeat_hz: float = param(1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="HEARTBEAT")
-    sys_status_hz: float = param(1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYS_STATUS")
+    sys_status_hz: float = param(2.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYS_STATUS")
     system_time_hz: float = param(
-        1.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYSTEM_TIME in real-time mode"
+        3.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SYSTEM_TIME in real-time mode"
     )
     attitude_hz: float = param(10.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="ATTITUDE")
     scaled_pressure2_hz: float = param(
         2.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SCALED_PRESSURE2 (external Bar30)"
     )
-    vfr_hud_hz: float = param(4.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="VFR_HUD")
+    vfr_hud_hz: float = param(10.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="VFR_HUD")
     global_position_int_hz: float = param(
-        4.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="GLOBAL_POSITION_INT"
+        3.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="GLOBAL_POSITION_INT"
     )
     servo_output_raw_hz: float = param(
         2.0, lo=0.0, hi=_MAX_RATE_HZ, unit="Hz", doc="SERVO_OUTPUT_RAW"

@@ -78,14 +78,14 @@ mavlink:
     reversed: false
     limit_deg: 20.0
   rc_override_timeout_s: 3.0   # RC_OVERRIDE_TIME
-  rates:                       # ArduSub default stream rates; SET_MESSAGE_INTERVAL changes them
-    heartbeat_hz: 1.0
-    sys_status_hz: 1.0
-    system_time_hz: 1.0        # real-time mode; in lockstep SYSTEM_TIME ends every frame
+  rates:                       # ArduSub's stream rates on SERIAL1 (its SRn_* defaults, measured
+    heartbeat_hz: 1.0          # with ArduSub 4.7); SET_MESSAGE_INTERVAL changes them
+    sys_status_hz: 2.0
+    system_time_hz: 3.0        # real-time mode; in lockstep SYSTEM_TIME ends every frame
     attitude_hz: 10.0
     scaled_pressure2_hz: 2.0
-    vfr_hud_hz: 4.0
-    global_position_int_hz: 4.0
+    vfr_hud_hz: 10.0
+    global_position_int_hz: 3.0
     servo_output_raw_hz: 2.0
   max_message_hz: 200.0
   frame_hz: 20.0               # lockstep frame = the service's tick

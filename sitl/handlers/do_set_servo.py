@@ -34,6 +34,11 @@ def handle(fc: FlightController, msg: Any, link: Link) -> int:
         return mavlink.MAV_RESULT_DENIED
     number = round(servo)
     output = number + offset
+    if number == servo and SERVO_OUTPUTS < number <= 2 * SERVO_OUTPUTS:
+        # ArduSub without SERVO_32_ENABLE has no such output: it refuses it as in use
+        fc.stats["cmd_set_servo_refused"] += 1
+        fc.emit(statustext.build(fc, f"ServoRelayEvent: Channel {number} is already in use"), link)
+        return mavlink.MAV_RESULT_FAILED
     if number != servo or not 1 <= number <= SERVO_OUTPUTS or not 1 <= output <= SERVO_OUTPUTS:
         fc.bad("bad_servo_number", f"DO_SET_SERVO servo {servo:g}")
         return mavlink.MAV_RESULT_DENIED

@@ -52,7 +52,8 @@ def test_motor_function_on_servo9_is_function_in_use_and_exits_1(tmp_path: Path)
 def test_command_landing_on_another_output_is_a_wrong_channel(tmp_path: Path) -> None:
     code, out = _fin_check(tmp_path, {"output_channel_offset": 1})
     assert code == 1, out
-    assert "servo 9 output stayed at 1500 us, not 1600 us; output 10 did" in out
+    # never driven, the elevator's output reads 0, as ArduSub's does
+    assert "servo 9 output stayed at 0 us, not 1600 us; output 10 did" in out
     assert "verdict: wrong channel" in out
 
 

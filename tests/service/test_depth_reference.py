@@ -62,6 +62,14 @@ def test_arducopter_style_calibration_reports_are_recognised(make_decoded) -> No
     assert not is_baro_calibration(make_decoded(other))
 
 
+def test_ardusub_per_sensor_calibration_reports_are_recognised(make_decoded) -> None:
+    """ArduSub 4.7 reports each barometer at boot ("Barometer 2 calibration complete")."""
+    for text in (b"Barometer 1 calibration complete", b"Barometer 2 calibration complete"):
+        assert is_baro_calibration(make_decoded(mavlink.MAVLink_statustext_message(6, text)))
+    for text in (b"Calibrating barometer", b"Barometer 2 calibration failed"):
+        assert not is_baro_calibration(make_decoded(mavlink.MAVLink_statustext_message(6, text)))
+
+
 class _Wire:
     """Stands in for the elevator output (no vehicle to send to here)."""
 

@@ -183,7 +183,8 @@ def test_rc_override_from_a_foreign_sysid_is_ignored_and_the_gcs_one_times_out_t
         client.set_actuator(math.nan)  # NaN = unchanged: ends the wait, moves nothing
 
     frames = _run(client, 10, foreign_then_hold)
-    assert {_first(f, "SERVO_OUTPUT_RAW").servo9_raw for f in frames[1:]} == {1500}
+    # nothing has driven the elevator: its output reads 0, as ArduSub's before a command
+    assert {_first(f, "SERVO_OUTPUT_RAW").servo9_raw for f in frames[1:]} == {0}
     # From the GCS id it is obeyed, and released to trim 3 s after the last one.
     t0 = client.frame()[-1].time_boot_ms
     client.rc_override(1900)  # this frame's command

@@ -79,7 +79,7 @@ def test_message_intervals_are_honoured_within_ten_percent(rt: RT) -> None:
     rates = _rates(client.collect(3.0))
     assert rates["ATTITUDE"] == pytest.approx(50.0, rel=TOLERANCE)
     assert rates["SCALED_PRESSURE2"] == pytest.approx(25.0, rel=TOLERANCE)
-    assert rates["GLOBAL_POSITION_INT"] == pytest.approx(4.0, rel=TOLERANCE)  # ArduSub default
+    assert rates["GLOBAL_POSITION_INT"] == pytest.approx(3.0, rel=TOLERANCE)  # ArduSub default
     assert rates["SERVO_OUTPUT_RAW"] == pytest.approx(2.0, rel=TOLERANCE)
     assert "VFR_HUD" not in rates
     # 0 returns a message to its default rate.

@@ -156,4 +156,4 @@ def test_output_channel_offset_moves_the_next_output_not_the_elevator(tmp_path: 
     for client in _sitl(tmp_path, {"output_channel_offset": 1}):
         assert _ack(client, 1700).result == mavlink.MAV_RESULT_ACCEPTED
         m = client.wait_for("SERVO_OUTPUT_RAW", 3.0, lambda m: m.servo10_raw == 1700)
-        assert m is not None and m.servo9_raw == 1500  # the elevator stays at trim
+        assert m is not None and m.servo9_raw == 0  # the elevator was never driven
