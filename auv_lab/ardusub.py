@@ -34,15 +34,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import fcntl
 import json
 import math
 import os
 import signal
 import socket
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
 
@@ -114,16 +116,25 @@ def _free(kind: int, port: int) -> bool:
     return True
 
 
-def free_instance(first: int = 1, last: int = 60) -> int:
+def free_instance(first: int = 1, last: int = 60) -> tuple[int, IO[bytes]]:
     """An instance number N whose ports (TCP 5760-5763 + 10 N, UDP 9002 + 10 N and the
-    SITL's RC input 5501 + 10 N) are free now."""
+    SITL's RC input 5501 + 10 N) are free now, and a lock on N (a file in the temporary
+    folder, flock'ed) that keeps other runners on this computer off it until it is closed:
+    two runs started together would otherwise find the same ports free."""
     for n in range(first, last + 1):
+        lock = open(Path(tempfile.gettempdir()) / f"auv-ardusub-instance-{n}.lock", "wb")  # noqa: SIM115
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
         tcp = [5760 + 10 * n + i for i in range(4)]
         udp = [9002 + 10 * n, 5501 + 10 * n]
         if all(_free(socket.SOCK_STREAM, p) for p in tcp) and all(
             _free(socket.SOCK_DGRAM, p) for p in udp
         ):
-            return n
+            return n, lock
+        lock.close()
     raise FirmwareError(f"no free ArduPilot SITL instance between {first} and {last}")
 
 
@@ -238,16 +249,31 @@ class Firmware:
     ) -> Any:
         """Fly ``scenario`` with ``controller`` through the firmware; the same RunPaths as
         :func:`auv_lab.experiment.run_one` (``realtime`` is the firmware's: ignored)."""
-        from auv_lab.experiment import Progress, RunPaths
+        from auv_lab.experiment import RunPaths
 
         run_dir = out_dir / controller
-        scratch = run_dir / "ardusub"
-        scratch.mkdir(parents=True, exist_ok=True)
+        (run_dir / "ardusub").mkdir(parents=True, exist_ok=True)
         paths = RunPaths(controller, run_dir, run_dir / "flight.jsonl", run_dir / "truth.jsonl")
         raw = run_dir / "service-flight.jsonl"
         for p in (paths.flight, paths.truth, raw):
             p.unlink(missing_ok=True)
-        n = free_instance()
+        n, lock = free_instance()
+        with lock:
+            return self._run_instance(
+                n, controller, scenario_path, scenario, paths, raw, service_config,
+                vehicle_config, seed, progress, service_overrides,
+            )  # fmt: skip
+
+    def _run_instance(
+        self, n: int, controller: str, scenario_path: Path, scenario: Scenario, paths: Any,
+        raw: Path, service_config: Path, vehicle_config: Path, seed: int, progress: bool,
+        service_overrides: dict[str, Any] | None,
+    ) -> Any:  # fmt: skip
+        """:meth:`run_one` on instance ``n`` (locked by the caller)."""
+        from auv_lab.experiment import Progress
+
+        run_dir = paths.directory
+        scratch = run_dir / "ardusub"
         cfg = _service_config(
             controller, service_config, run_dir / "autopilot.yaml", service_overrides
         )

@@ -37,7 +37,7 @@ from sitl.simulation import Simulation
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14560"
 ARDUPILOT_JSON_PORT = ardupilot_json.DEFAULT_PORT
-DEFAULT_HOLD_S = 25.0  # the firmware's ground pressure settles and its EKF origin is set by ~20 s
+DEFAULT_HOLD_S = 30.0  # ArduSub 4.7: ground pressure settled by ~15 s, EKF origin set at ~23 s
 EXIT_USAGE = 2
 EXIT_IN_USE = 1  # a listen address already bound
 
