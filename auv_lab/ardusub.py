@@ -60,6 +60,7 @@ from sitl.scenario import Scenario
 
 ENV_BINARY = "ARDUSUB_SITL"
 SEA_WATER_SPEC_GRAV = 1.024  # the firmware simulates sea water (10,041 Pa per metre)
+NICE = ("nice", "-n", "10")  # the vehicle's processes (below the service's priority)
 SIM_RATE_HZ = 400  # one physics frame per ArduSub main-loop tick (its default is 1200)
 ARDUSUB_MANUAL = 19
 EKF_READY = (
@@ -299,9 +300,11 @@ class Firmware:
         )
         fw_s = 1.0 / self.speedup  # wall seconds per firmware second (ideal)
         with children(run_dir) as started:
-            physics = start(started, "physics", physics_cmd, run_dir)
+            # The vehicle (firmware + physics, in lockstep) yields the CPU to the service: on a
+            # busy computer it runs slower, never the service late in vehicle time.
+            physics = start(started, "physics", [*NICE, *physics_cmd], run_dir)
             _wait_output(physics, "JSON physics on", 20.0)
-            firmware = start(started, "ardusub", fw_cmd, scratch, cwd=scratch)
+            firmware = start(started, "ardusub", [*NICE, *fw_cmd], scratch, cwd=scratch)
             gcs = GroundStation(5760 + 10 * n, 20.0)
             try:
                 self._prepare(gcs, firmware, fw_s)

@@ -3,7 +3,9 @@
 (``auv-sitl --ardupilot-json``): ``auv-experiment --ardusub`` exactly as a user runs it.
 
 The firmware runs at ``--speedup 4`` with the service on the firmware's clock (SYSTEM_TIME),
-well under the lockstep ceiling of about 8x on two cores; docs/sitl-ardusub.md.
+under the lockstep ceiling of about 8x on two cores; the vehicle's processes run below the
+service's priority, so a busy computer slows the vehicle, not the service's answers
+(docs/sitl-ardusub.md).
 """
 
 from __future__ import annotations
@@ -65,6 +67,11 @@ def test_paper_scenario_through_the_firmware_meets_the_spec(tmp_path: Path) -> N
         "pass_settling", "pass_overshoot", "pass_steady_before", "pass_steady_final",
         "pass_recovery",
     }  # fmt: skip
+    print(
+        "\nthrough ArduSub firmware: settling {settling_time_s:.2f} s, overshoot "
+        "{overshoot_m:.3f} m, steady RMS {steady_rms_before_m:.3f} / {steady_rms_final_m:.3f} m, "
+        "recovery {recovery_time_s:.2f} s".format(**metrics)
+    )
     assert all(verdict.values()), metrics
     run = tmp_path / "asmc"
     firmware = json.loads((run / "firmware.json").read_text())
