@@ -217,3 +217,19 @@ def test_cli_answers_every_servo_packet_over_udp_and_ends_with_the_scenario(
     assert rows[-1]["stats"]["sim_time_ms"] == 500
     assert rows[-2]["fin_cmd_rad"] == pytest.approx(math.radians(20.0))
     assert '"frames":' in out.split("auv-sitl stats ")[-1]
+
+
+@pytest.mark.e2e
+def test_cli_refuses_a_bad_address_and_a_scenario_it_cannot_fly(tmp_path: Path) -> None:
+    scenario = tmp_path / "loss.yaml"
+    events = [{"time_s": 1.0, "kind": "link_loss", "duration_s": 1.0}]
+    scenario.write_text(yaml.safe_dump({**PAPERISH, "events": events}))
+    cases = [
+        (["--ardupilot-json", "127.0.0.1:x"], "expected [HOST:]PORT"),
+        (["--ardupilot-json", "9002", "--scenario", str(scenario)], "link_loss at 1 s"),
+    ]
+    with children(tmp_path) as kids:
+        for i, (args, text) in enumerate(cases):
+            child = start(kids, f"cli{i}", [*console_script("auv-sitl"), *args], tmp_path)
+            assert child.wait(30) == 2, child.output()
+            assert text in child.output(), child.output()
