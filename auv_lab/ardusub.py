@@ -97,6 +97,8 @@ def from_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) ->
     """The :class:`Firmware` the arguments ask for (None: the bundled SITL); a usage error
     names a missing binary or a bad speed-up."""
     if args.ardusub is None:
+        if args.speedup != 1.0:
+            parser.error("--speedup: only with --ardusub (the bundled SITL runs in lockstep)")
         return None
     path = args.ardusub or os.environ.get(ENV_BINARY, "")
     if not path:

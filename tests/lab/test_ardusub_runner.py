@@ -77,3 +77,6 @@ def test_ardusub_option_names_what_is_missing(monkeypatch, capsys, tmp_path: Pat
     with pytest.raises(SystemExit):
         main(["config/scenarios/paper.yaml", "--ardusub", str(tmp_path / "nope")])
     assert "is not an executable file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["config/scenarios/paper.yaml", "--speedup", "4"])
+    assert "--speedup: only with --ardusub" in capsys.readouterr().err
