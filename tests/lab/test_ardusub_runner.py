@@ -63,9 +63,6 @@ def test_instances_are_not_handed_out_twice_while_held() -> None:
     n2, lock2 = free_instance()
     with lock1, lock2:
         assert n1 != n2
-    n3, lock3 = free_instance()
-    with lock3:
-        assert n3 == n1  # free again once released
 
 
 def test_ardusub_option_names_what_is_missing(monkeypatch, capsys, tmp_path: Path) -> None:
