@@ -60,6 +60,9 @@ from sitl.scenario import Scenario
 
 ENV_BINARY = "ARDUSUB_SITL"
 SEA_WATER_SPEC_GRAV = 1.024  # the firmware simulates sea water (10,041 Pa per metre)
+# The waits allow the vehicle this many times real time (whatever --speedup asked): at low
+# priority on a busy computer it may run well below real time.
+SLOW = 3.0
 NICE = ("nice", "-n", "10")  # the vehicle's processes (below the service's priority)
 SIM_RATE_HZ = 400  # one physics frame per ArduSub main-loop tick (its default is 1200)
 ARDUSUB_MANUAL = 19
@@ -300,7 +303,6 @@ class Firmware:
         svc_cmd = service_argv(
             cfg, f"tcp:127.0.0.1:{5762 + 10 * n}", clock=self.clock(), record_path=raw
         )
-        fw_s = 1.0 / self.speedup  # wall seconds per firmware second (ideal)
         with children(run_dir) as started:
             # The vehicle (firmware + physics, in lockstep) yields the CPU to the service: on a
             # busy computer it runs slower, never the service late in vehicle time.
@@ -309,12 +311,12 @@ class Firmware:
             firmware = start(started, "ardusub", [*NICE, *fw_cmd], scratch, cwd=scratch)
             gcs = GroundStation(5760 + 10 * n, 20.0)
             try:
-                self._prepare(gcs, firmware, fw_s)
+                self._prepare(gcs, firmware)
                 service = start(started, "autopilot", svc_cmd, run_dir)
                 gcs.wait(
                     "the service's first depth",
                     lambda: _has_depth(raw) and gcs.state.service_seen,
-                    30.0 + 30.0 * fw_s,
+                    SLOW * 20.0,
                 )
                 _check_alive(service, firmware, physics)
                 self._fly(gcs, controller, scenario, physics, service, firmware, paths, progress)
@@ -338,19 +340,19 @@ class Firmware:
             raise FirmwareError(f"{controller}: the controller was never engaged; see {raw}")
         return paths
 
-    def _prepare(self, gcs: GroundStation, firmware: Child, fw_s: float) -> None:
+    def _prepare(self, gcs: GroundStation, firmware: Child) -> None:
         """Wait until the firmware is ready, then set it up for a dive (module docstring)."""
         st = gcs.state
-        boot_s = 60.0 * fw_s + 60.0
+        boot_s = SLOW * 40.0  # origin set at about 23 s of vehicle time
         gcs.wait("EKF origin set", lambda: any("origin set" in t for _, t in st.texts), boot_s)
-        gcs.wait("EKF healthy", lambda: st.ekf_flags & EKF_READY == EKF_READY, 20.0 + 10 * fw_s)
+        gcs.wait("EKF healthy", lambda: st.ekf_flags & EKF_READY == EKF_READY, SLOW * 10)
         last = (math.nan, math.nan)
         while True:  # ground pressure calibrated: two reads a firmware second apart agree
             now = (gcs.read_param("BARO1_GND_PRESS"), gcs.read_param("BARO2_GND_PRESS"))
             if now == last:
                 break
             last = now
-            gcs.wait_time(st.time_boot_ms + 1000, 30.0 + 5 * fw_s)
+            gcs.wait_time(st.time_boot_ms + 1000, SLOW * 5.0)
             if firmware.poll() is not None:
                 raise FirmwareError(f"the firmware exited; see {firmware.log_path}")
         # the firmware's clock on this link at 50 Hz (the runner's view of vehicle time)
@@ -367,7 +369,7 @@ class Firmware:
             raise FirmwareError("firmware: MANUAL mode refused")
         if gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != 0:
             raise FirmwareError(f"firmware: arming refused; texts {st.texts[-5:]}")
-        gcs.wait("armed", lambda: st.armed, 10.0 + 5 * fw_s)
+        gcs.wait("armed", lambda: st.armed, SLOW * 5.0)
 
     def _fly(
         self, gcs: GroundStation, controller: str, scenario: Scenario, physics: Child,
@@ -397,7 +399,7 @@ class Firmware:
 
         pending = [e for e in targets if e.time_s > 0.0]
         bar = Progress(controller, scenario.duration_s) if progress else None
-        deadline = time.monotonic() + (scenario.duration_s / self.speedup) * 3.0 + 60.0
+        deadline = time.monotonic() + SLOW * scenario.duration_s + 60.0
         while physics.poll() is None:
             _check_alive(service, firmware, None)
             tail.poll()
