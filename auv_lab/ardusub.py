@@ -25,9 +25,12 @@ elevator at trim), so it reads the settled ground pressure; once it reports a de
 first depth targets are sent, the dive starts (SIGUSR1 to the physics) and the controller
 is engaged (``AP_CONTROLLER``), all at once. Later targets go out on the firmware's clock.
 
+The scenario's clock is the firmware's, counted from the dive's start (the firmware's
+newest time the runner had heard when it signalled the physics: at or just before it).
 The service's whole record is kept as ``service-flight.jsonl``; ``flight.jsonl`` holds the
-dive only, from the tick the controller was engaged, with times counted from there, so
-that the metrics and plots read it as they read a bundled-SITL run.
+dive only, from the tick the controller was engaged, with its vehicle clock counted from
+the dive's start (:func:`dive_record`), so that the judges and plots read it as they read
+a bundled-SITL run.
 """
 
 from __future__ import annotations
@@ -144,40 +147,6 @@ def free_instance(first: int = 1, last: int = 60) -> tuple[int, IO[bytes]]:
     raise FirmwareError(f"no free ArduPilot SITL instance between {first} and {last}")
 
 
-class RecordTail:
-    """Reads the service's record as it is written: the first engaged tick's time, and
-    ``offset_s``, an upper bound of the monotonic time at the record's t = 0 (a row is read
-    after it was written), so ``time.monotonic() - offset_s`` never runs ahead of it."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self._pos = 0
-        self._partial = b""
-        self.engaged_s: float | None = None
-        self.offset_s = math.inf
-
-    def poll(self) -> None:
-        try:
-            with open(self.path, "rb") as f:
-                f.seek(self._pos)
-                data = f.read()
-        except OSError:
-            return
-        now = time.monotonic()
-        self._pos += len(data)
-        lines = (self._partial + data).split(b"\n")
-        self._partial = lines.pop()
-        for line in lines:
-            try:
-                row = json.loads(line)
-                t = float(row["t_s"])
-            except (ValueError, KeyError, TypeError):
-                continue
-            self.offset_s = min(self.offset_s, now - t)
-            if self.engaged_s is None and row.get("controller", "off") != "off":
-                self.engaged_s = t
-
-
 def _last_rows(path: Path, n: int = 5) -> list[dict[str, Any]]:
     try:
         with open(path, "rb") as f:
@@ -197,22 +166,29 @@ def _has_depth(path: Path) -> bool:
     return any(isinstance(r.get("depth_m"), (int, float)) for r in _last_rows(path))
 
 
-def dive_record(raw: Path, out: Path) -> int:
-    """The dive part of the service's record: from the first tick with the controller
-    engaged, times counted from it. Returns the rows written (0: never engaged)."""
+def dive_record(raw: Path, out: Path, dive_vehicle_s: float) -> int:
+    """The dive part of the service's record, on the scenario's clock: the rows from the
+    first tick with the controller engaged, the vehicle's clock (``vehicle_time_s``, the
+    firmware's time since boot) counted from ``dive_vehicle_s`` (the firmware's time at
+    the dive's start) and the tick clock (``t_s``) shifted with it (the first engaged
+    tick's). Returns the rows written (0: never engaged)."""
     rows = 0
-    t0: float | None = None
+    shift: float | None = None
     with open(raw, encoding="utf-8") as src, open(out, "w", encoding="utf-8") as dst:
         for line in src:
             try:
                 row = json.loads(line)
-            except ValueError:
+                t = float(row["t_s"])
+            except (ValueError, KeyError, TypeError):
                 continue
-            if t0 is None:
-                if row.get("controller", "off") == "off" or "t_s" not in row:
+            vt = row.get("vehicle_time_s")
+            if shift is None:
+                if row.get("controller", "off") == "off" or not isinstance(vt, (int, float)):
                     continue
-                t0 = float(row["t_s"])
-            row["t_s"] = round(float(row["t_s"]) - t0, 6)
+                shift = t - (vt - dive_vehicle_s)  # the tick clock beside the vehicle's
+            row["t_s"] = round(t - shift, 6)
+            if isinstance(vt, (int, float)):
+                row["vehicle_time_s"] = round(vt - dive_vehicle_s, 6)
             dst.write(json.dumps(row) + "\n")
             rows += 1
     return rows
@@ -319,7 +295,9 @@ class Firmware:
                     SLOW * 20.0,
                 )
                 _check_alive(service, firmware, physics)
-                self._fly(gcs, controller, scenario, physics, service, firmware, paths, progress)
+                dive_s = self._fly(
+                    gcs, controller, scenario, physics, service, firmware, paths, progress
+                )
                 if progress:
                     Progress(controller, scenario.duration_s).finish()
                 self.versions.append(gcs.state.version)
@@ -336,7 +314,7 @@ class Firmware:
                 raise FirmwareError(
                     f"{controller}: autopilot exited with {code}; see {service.log_path}"
                 )
-        if dive_record(raw, paths.flight) == 0:
+        if dive_record(raw, paths.flight, dive_s) == 0:
             raise FirmwareError(f"{controller}: the controller was never engaged; see {raw}")
         return paths
 
@@ -374,9 +352,9 @@ class Firmware:
     def _fly(
         self, gcs: GroundStation, controller: str, scenario: Scenario, physics: Child,
         service: Child, firmware: Child, paths: Any, progress: bool,
-    ) -> None:  # fmt: skip
+    ) -> float:  # fmt: skip
         """Start the dive and send the depth targets on the firmware's clock until the
-        physics ends the scenario."""
+        physics ends the scenario; returns the firmware's time (s) at the dive's start."""
         from auv_lab.experiment import Progress
 
         st = gcs.state
@@ -384,31 +362,23 @@ class Firmware:
         for ev in (e for e in targets if e.time_s <= 0.0):
             gcs.depth_target(float(ev.params["depth_m"]))
         time.sleep(0.2)  # the target is in force before the controller takes over
+        # The scenario's clock is the firmware's from the dive's start: the physics starts
+        # it at the first frame after the signal, so the firmware's newest time heard here
+        # before the signal is at or before it. Later targets go out when the firmware's
+        # clock has passed their time: never before it in the record.
+        dive_ms = st.time_boot_ms
         physics.signal(signal.SIGUSR1)
         gcs.engage(controller)
-        # The scenario clock is the service's record from its first engaged tick (the
-        # physics started the dive just before): later targets go out when the service's
-        # clock has passed their time, never before (clock_s: a lower bound of it).
-        tail = RecordTail(paths.flight.with_name("service-flight.jsonl"))
-        vehicle = self.clock() == "vehicle"
-
-        def clock_s() -> float:
-            if vehicle:
-                return st.time_boot_ms / 1000.0
-            return time.monotonic() - tail.offset_s
-
         pending = [e for e in targets if e.time_s > 0.0]
         bar = Progress(controller, scenario.duration_s) if progress else None
         deadline = time.monotonic() + SLOW * scenario.duration_s + 60.0
         while physics.poll() is None:
             _check_alive(service, firmware, None)
-            tail.poll()
-            if tail.engaged_s is not None:
-                t_s = clock_s() - tail.engaged_s
-                while pending and t_s >= pending[0].time_s:
-                    gcs.depth_target(float(pending.pop(0).params["depth_m"]))
-                if bar is not None:
-                    bar.show(t_s)
+            t_s = (st.time_boot_ms - dive_ms) / 1000.0
+            while pending and t_s >= pending[0].time_s:
+                gcs.depth_target(float(pending.pop(0).params["depth_m"]))
+            if bar is not None:
+                bar.show(t_s)
             if time.monotonic() > deadline:
                 raise FirmwareError(
                     f"{controller}: the scenario did not end in time; see {physics.log_path}"
@@ -420,6 +390,7 @@ class Firmware:
             )
         if DIVE_TEXT not in physics.output():
             raise FirmwareError(f"{controller}: the physics never started the dive")
+        return dive_ms / 1000.0
 
 
 def _check_alive(service: Child, firmware: Child, physics: Child | None) -> None:
@@ -450,8 +421,6 @@ def _service_config(
         else:
             data[key] = value
     data["engaged"] = False
-    # rows reach the file within a tick or two: the runner reads the engaged tick from it
-    data["record"] = {**(data.get("record") or {}), "flush_s": 0.05}
     out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return out
 

@@ -6,6 +6,7 @@
 # section 11); with `authority: {action: surface}` the service then asks for SURFACE mode.
 name: fin-stuck-dive
 description: dive to 5 m, stern plane jams at 20 s as a dive to 10 m starts, noise on
+judge: authority
 duration_s: 30.0
 noise: true
 initial:

@@ -61,18 +61,17 @@ def _service_events(run: Path) -> list[dict]:
 @pytest.mark.timeout(450)
 def test_paper_scenario_through_the_firmware_meets_the_spec(tmp_path: Path) -> None:
     _experiment(SCENARIOS / "paper.yaml", tmp_path)
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["asmc"]
-    verdict = {k: v for k, v in metrics.items() if k.startswith("pass_")}
-    assert set(verdict) == {
-        "pass_settling", "pass_overshoot", "pass_steady_before", "pass_steady_final",
-        "pass_recovery",
-    }  # fmt: skip
+    asmc = json.loads((tmp_path / "metrics.json").read_text())["asmc"]
+    assert asmc["judged"] == "steps"
+    (step,) = asmc["sections"]  # the paper's one step, judged by the same spec as the SITL's
+    assert step["limits"]["settling_time_s"] == pytest.approx(1.35 * 10.0 / 0.85)
+    assert len(step["pass"]) == 5
     print(
         "\nthrough ArduSub firmware: settling {settling_time_s:.2f} s, overshoot "
         "{overshoot_m:.3f} m, steady RMS {steady_rms_before_m:.3f} / {steady_rms_final_m:.3f} m, "
-        "recovery {recovery_time_s:.2f} s".format(**metrics)
+        "recovery {recovery_time_s:.2f} s".format(**step["metrics"])
     )
-    assert all(verdict.values()), metrics
+    assert all(step["pass"].values()) and asmc["meets_spec"] is True, step
     run = tmp_path / "asmc"
     firmware = json.loads((run / "firmware.json").read_text())
     assert firmware["version"].startswith("ArduSub V"), firmware["version"]
