@@ -55,6 +55,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from autopilot.config import load as load_service_config
 from autopilot.vehicle_params import SET_SERVO_FUNCTIONS
 from auv_common.processes import Child, children, console_script, service_argv, start
 from auv_lab.ardusub_gcs import FirmwareError, GroundStation
@@ -259,6 +260,7 @@ class Firmware:
         cfg = _service_config(
             controller, service_config, run_dir / "autopilot.yaml", service_overrides
         )
+        servo = load_service_config(cfg).output.servo  # the stern plane's output (AUX1: 9)
         noise_m = _depth_noise_m(vehicle_config)
         # The firmware's baro noise is uniform in +-RND (m): the vehicle file's standard
         # deviation for both (its default Bar30 noise, 0.2 m, is ten times a Bar30's).
@@ -271,6 +273,7 @@ class Firmware:
             *console_script("auv-sitl"), "--ardupilot-json", f"127.0.0.1:{9002 + 10 * n}",
             "--config", str(vehicle_config), "--scenario", str(scenario_path),
             "--seed", str(seed), "--record", str(paths.truth), "--hold", "3600",
+            "--servo", str(servo),
         ]  # fmt: skip
         fw_cmd = [
             str(self.binary), "--model", "JSON:127.0.0.1", "--speedup", f"{self.speedup:g}",
@@ -287,7 +290,7 @@ class Firmware:
             firmware = start(started, "ardusub", [*NICE, *fw_cmd], scratch, cwd=scratch)
             gcs = GroundStation(5760 + 10 * n, 20.0)
             try:
-                self._prepare(gcs, firmware)
+                self._prepare(gcs, firmware, servo)
                 service = start(started, "autopilot", svc_cmd, run_dir)
                 gcs.wait(
                     "the service's first depth",
@@ -318,7 +321,7 @@ class Firmware:
             raise FirmwareError(f"{controller}: the controller was never engaged; see {raw}")
         return paths
 
-    def _prepare(self, gcs: GroundStation, firmware: Child) -> None:
+    def _prepare(self, gcs: GroundStation, firmware: Child, servo: int) -> None:
         """Wait until the firmware is ready, then set it up for a dive (module docstring)."""
         st = gcs.state
         boot_s = SLOW * 40.0  # origin set at about 23 s of vehicle time
@@ -339,9 +342,9 @@ class Firmware:
         with contextlib.suppress(FirmwareError):
             gcs.wait("version banner", lambda: bool(st.version), 5.0)
         gcs.set_param("BARO_SPEC_GRAV", SEA_WATER_SPEC_GRAV)
-        function = int(gcs.read_param("SERVO9_FUNCTION"))
-        if function not in SET_SERVO_FUNCTIONS:
-            gcs.set_param("SERVO9_FUNCTION", 0, mavlink.MAV_PARAM_TYPE_INT16)
+        function = int(gcs.read_param(f"SERVO{servo}_FUNCTION"))
+        if function not in SET_SERVO_FUNCTIONS:  # e.g. a motor: DO_SET_SERVO is refused
+            gcs.set_param(f"SERVO{servo}_FUNCTION", 0, mavlink.MAV_PARAM_TYPE_INT16)
         custom = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
         if gcs.command(mavlink.MAV_CMD_DO_SET_MODE, custom, ARDUSUB_MANUAL) != 0:
             raise FirmwareError("firmware: MANUAL mode refused")
