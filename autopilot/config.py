@@ -369,11 +369,11 @@ class RecordConfig:
         "of the set (STEM.0001.SUFFIX, ...), never splitting a row",
     )
     keep: int = param(
-        28,
+        30,
         lo=1,
         hi=100_000,
         doc="files of the set kept, the one being written included; the oldest beyond are "
-        "deleted (28 x 128 MB = 3.6 GB: a day at 50 Hz, at most ~720 B a row, is 3.1 GB)",
+        "deleted (30 x 128 MB = 3.8 GB: a day at 50 Hz, at most ~860 B a row, is 3.7 GB)",
     )
     backlog_mb: float = param(
         32.0,
@@ -417,6 +417,51 @@ class AuthorityActionConfig:
         doc="surface: DO_SET_MODE is sent at most this many times; unconfirmed after the "
         "last one's retry_s: log + STATUSTEXT CRITICAL",
         live=True,
+    )
+
+
+@dataclass(frozen=True)
+class ActuationConfig:
+    """How the fate of each elevator command is judged, and what a command that does not
+    take effect leads to (docs/service.md "Command fate and no_actuation")."""
+
+    ack_timeout_ticks: int = param(
+        10,
+        lo=0,
+        hi=1000,
+        doc="servo/actuator forms: commands left this many ticks in a row with no COMMAND_ACK "
+        "of their kind: unanswered (0 = the vehicle is not expected to answer: no ACK evidence)",
+    )
+    echo_tolerance_rad: float = param(
+        0.035,
+        lo=0.001,
+        hi=0.5,
+        unit="rad",
+        doc="the servo echo (SERVO_OUTPUT_RAW) further than this from every command of the "
+        "last echo_latency_s contradicts them",
+    )
+    echo_latency_s: float = param(
+        0.3,
+        lo=0.0,
+        hi=5.0,
+        unit="s",
+        doc="an echo may show any command sent this long before the tick (servo-stream period, "
+        "link latency)",
+    )
+    echo_contradict_s: float = param(
+        0.5,
+        lo=0.0,
+        hi=30.0,
+        unit="s",
+        doc="the echo contradicting the commands this long: contradicted",
+    )
+    critical_s: float = param(
+        3.0,
+        lo=0.0,
+        hi=600.0,
+        unit="s",
+        doc="no_actuation this long: STATUSTEXT CRITICAL, heartbeat EMERGENCY and the "
+        "configured authority.action (as a lost stern plane)",
     )
 
 
@@ -466,6 +511,9 @@ class ServiceConfig:
     gcs: GcsConfig = section(GcsConfig)
     record: RecordConfig = section(RecordConfig)
     debug: DebugConfig = section(DebugConfig, doc="test hooks (off)")
+    actuation: ActuationConfig = section(
+        ActuationConfig, doc="command fate: ACK, servo echo, no_actuation and its escalation"
+    )
     authority: AuthorityActionConfig = section(
         AuthorityActionConfig, doc="the action on the stern-plane authority monitor's verdict"
     )

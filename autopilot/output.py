@@ -12,17 +12,24 @@ Every form clamps to the stern-plane limit and maps through the configured
 :class:`~auv_common.pwm.PwmMap` (trim, min, max, reversal). A non-finite angle is
 refused with a ValueError: the tick loop replaces it with the safe position before
 it gets here, so this is the last line of defence, not the failsafe.
+
+:class:`CommandFate` is what became of the commands: it reads the evidence each form
+has (the COMMAND_ACK of DO_SET_SERVO and DO_SET_ACTUATOR; the servo echo,
+SERVO_OUTPUT_RAW, for every form; RC override has no ACK) and says, each tick, whether
+the last commands took effect (docs/service.md "Command fate and no_actuation"). It is
+pure: no I/O, no clock; the tick hands it the times.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from autopilot.config import OutputConfig, ServiceConfig
+from autopilot.config import ActuationConfig, OutputConfig, ServiceConfig
 from autopilot.link import mavlink
 
 _F32 = struct.Struct("<f")
@@ -184,3 +191,143 @@ def make_output(
 ) -> ElevatorOutput:
     """The configured output form, clamping to ``limit_rad`` (the fin limit)."""
     return FORMS[cfg.form](link, cfg, target, limit_rad)
+
+
+# ------------------------------------------------------------------ command fate
+#: The command each acknowledged form sends (RC override has no COMMAND_ACK).
+ACKED_COMMAND = {
+    "servo": mavlink.MAV_CMD_DO_SET_SERVO,
+    "actuator": mavlink.MAV_CMD_DO_SET_ACTUATOR,
+}
+#: Fates in which the commands took effect, as far as the evidence goes.
+GOOD_FATES = ("accepted", "echoed", "pending", "unconfirmed")
+#: Fates in which they did not: the tick is not ``control``.
+BAD_FATES = ("not_sent", "refused", "unanswered", "contradicted")
+_RESULT_NAMES = {
+    mavlink.MAV_RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
+    mavlink.MAV_RESULT_DENIED: "denied",
+    mavlink.MAV_RESULT_UNSUPPORTED: "unsupported",
+    mavlink.MAV_RESULT_FAILED: "failed",
+}
+
+
+@dataclass(frozen=True)
+class Fate:
+    """What became of the last commands: ``fate`` (one of :data:`GOOD_FATES` or
+    :data:`BAD_FATES`) and, when bad, why (for the record, STATUSTEXT and the log)."""
+
+    fate: str
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.fate in GOOD_FATES
+
+
+class CommandFate:
+    """The fate of one output form's commands, from the evidence that form has.
+
+    - **not sent**: the last command did not leave (:attr:`Sent.sent` False; the link
+      says why);
+    - **refused**: the newest COMMAND_ACK of the form's command is not ACCEPTED (FAILED,
+      DENIED, UNSUPPORTED, TEMPORARILY_REJECTED; IN_PROGRESS is not an answer yet);
+    - **unanswered**: ``ack_timeout_ticks`` commands in a row left with no ACK of their
+      kind (ACKs carry no sequence number: any one answers the oldest; one lost ACK is
+      not a fault, a run of them is);
+    - **contradicted**: the servo echo (a fresh SERVO_OUTPUT_RAW angle) has been further
+      than ``echo_tolerance_rad`` from every command sent in the last ``echo_latency_s``
+      for ``echo_contradict_s``.
+
+    Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
+    agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
+    at all: RC override without an echo). Bad ones take precedence in the order above.
+    """
+
+    def __init__(self, form: str, cfg: ActuationConfig) -> None:
+        self.form = form
+        self.command = ACKED_COMMAND.get(form)  # None: no ACK for this form
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every piece of evidence (a new link, a new output)."""
+        self._history: deque[tuple[float, float]] = deque()  # (t_s, angle) sent
+        self._unacked = 0  # commands left since the last ACK of their kind
+        self._acks = 0
+        self._result: int | None = None  # newest final ACK result
+        self._not_sent = ""  # why the last command did not leave ("" = it left)
+        self._contra_since: float | None = None
+        self._contra_text = ""
+
+    def reconfigure(self, cfg: ServiceConfig) -> None:
+        self.cfg = cfg.actuation
+
+    @property
+    def uses_ack(self) -> bool:
+        """Whether this form's commands are answered (and the vehicle is expected to)."""
+        return self.command is not None and self.cfg.ack_timeout_ticks > 0
+
+    def sent(self, t_s: float, angle_rad: float, left: bool, why: str = "") -> None:
+        """One command of this tick: what it asked for and whether it left."""
+        if not left:
+            self._not_sent = why or "the link failed to send it"
+            return
+        self._not_sent = ""
+        self._unacked += 1
+        hist = self._history
+        hist.append((t_s, angle_rad))
+        keep = t_s - self.cfg.echo_latency_s
+        # keep the newest command older than the window too: it was in force at its start
+        while len(hist) > 2 and hist[1][0] <= keep:
+            hist.popleft()
+
+    def on_ack(self, command: int, result: int) -> bool:
+        """A COMMAND_ACK addressed to us; True if it answers this form's command."""
+        if self.command is None or command != self.command:
+            return False
+        if result == mavlink.MAV_RESULT_IN_PROGRESS:
+            return True  # not an answer yet
+        self._acks += 1
+        self._unacked = 0
+        self._result = int(result)
+        return True
+
+    def _echo(self, t_s: float, echo_rad: float | None) -> str:
+        """ "" or why the echo contradicts the commands (held long enough: contradicted)."""
+        if echo_rad is None or not math.isfinite(echo_rad) or not self._history:
+            self._contra_since = None
+            return ""
+        lo = min(a for _, a in self._history)
+        hi = max(a for _, a in self._history)
+        off = max(lo - echo_rad, echo_rad - hi, 0.0)
+        if off <= self.cfg.echo_tolerance_rad:
+            self._contra_since = None
+            return ""
+        if self._contra_since is None:
+            self._contra_since = t_s
+        held = t_s - self._contra_since
+        if held + 1e-9 < self.cfg.echo_contradict_s:
+            return ""
+        return (
+            f"servo echo {math.degrees(echo_rad):+.1f}deg, commanded "
+            f"{math.degrees(lo):+.1f}..{math.degrees(hi):+.1f}deg for {held:.1f}s"
+        )
+
+    def verdict(self, t_s: float, echo_rad: float | None) -> Fate:
+        """The fate at tick time ``t_s`` from the evidence so far; ``echo_rad`` is the fresh
+        servo echo (None: no fresh one)."""
+        contra = self._echo(t_s, echo_rad)
+        if self._not_sent:
+            return Fate("not_sent", f"command not sent: {self._not_sent}")
+        if self.uses_ack:
+            r = self._result
+            if r is not None and r != mavlink.MAV_RESULT_ACCEPTED:
+                name = _RESULT_NAMES.get(r, f"result {r}")
+                return Fate("refused", f"command refused by the vehicle ({name})")
+            if self._unacked >= self.cfg.ack_timeout_ticks:
+                return Fate("unanswered", f"no COMMAND_ACK for {self._unacked} commands")
+        if contra:
+            return Fate("contradicted", contra)
+        if self.uses_ack:
+            return Fate("accepted" if self._result is not None else "pending")
+        return Fate("echoed" if echo_rad is not None and math.isfinite(echo_rad) else "unconfirmed")

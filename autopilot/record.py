@@ -11,9 +11,10 @@ clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
 ``s``, ``a1``, ``a2``, ``b``, ``pred_error``, ``law_scale``, ``drift_mps`` (controller
 internals; ``law_scale`` is the law's ``B1`` over the nominal model's, ``drift_mps`` the
 depth observer's vertical drift ``w_b``), ``controller``,
-``mode`` (``control``, ``failsafe``, ``off``, ``authority_lost``), ``failsafe_reason``
-(``""`` unless failsafe), ``lateness_s`` (tick start minus its deadline; in ``vehicle``
-mode, minus the frame's arrival), plus ``fallback`` (identifier fell back to the
+``mode`` (``control``, ``failsafe``, ``off``, ``authority_lost``, ``no_actuation``),
+``failsafe_reason`` (``""`` unless failsafe or no_actuation), ``command_fate``,
+``lateness_s`` (tick start minus its deadline; in ``vehicle`` mode, minus the frame's
+arrival), plus ``fallback`` (identifier fell back to the
 nominal model), ``authority_health`` (0 ok, 1 degraded, 2 lost) and
 ``authority_effectiveness`` (:mod:`autopilot.authority_action`), ``missed`` (deadlines
 skipped before this tick) and ``rejected``

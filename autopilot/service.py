@@ -44,6 +44,7 @@ from typing import Any
 
 from autopilot import config as config_mod
 from autopilot import logs
+from autopilot.actuation import ActuationWatch
 from autopilot.authority_action import AuthorityAction, monitor_status
 from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
 from autopilot.config import ServiceConfig
@@ -52,7 +53,7 @@ from autopilot.failsafe import Assessment, Failsafe, Transition
 from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
 from autopilot.link import Link, mavlink
 from autopilot.logs import RateLimit
-from autopilot.output import make_output
+from autopilot.output import CommandFate, make_output
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
 from autopilot.signing import key_fingerprint, open_signing_key, signature_state
@@ -205,6 +206,7 @@ class Service:
         self.output = make_output(
             self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
         )
+        self.fate = CommandFate(cfg.output.form, cfg.actuation)  # what became of the commands
         self.gcs = Gcs(
             self.link,
             cfg,
@@ -214,6 +216,7 @@ class Service:
             log=self.log,
         )
         self.authority = AuthorityAction(cfg, self.gcs, self.link, self.vehicle, self.log)
+        self.actuation = ActuationWatch(cfg.actuation, self.gcs, self.log)
         self.clock: Clock
         if self.vehicle_clock:
             self.clock = VehicleClock(
@@ -361,6 +364,10 @@ class Service:
                 self.authority.on_heartbeat(msg)
             elif kind == "COMMAND_ACK":
                 self.authority.on_ack(msg)
+                if getattr(msg, "target_system", 0) in (0, self.link.mav.srcSystem) and getattr(
+                    msg, "target_component", 0
+                ) in (0, self.link.mav.srcComponent):  # ours, not another sender's answer
+                    self.fate.on_ack(msg.command, msg.result)
                 ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
                 self.stats["vehicle_ack_ok" if ok else "vehicle_ack_refused"] += 1
                 if ok and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -570,11 +577,19 @@ class Service:
         if self.target_depth_m is None and a.meas is not None:
             g = self.cfg.gcs
             self._adopt_target(min(g.target_max_m, max(g.target_min_m, a.meas.depth_m)), "hold")
+        # What became of the last commands (ACK, servo echo): a fin that does not act is not
+        # flown (docs/service.md "Command fate and no_actuation").
+        fate = self.fate.verdict(tick.t_s, self._echo(now, tick))
+        if self.actuation.update(fate, tick.t_s) and self.cfg.failsafe.reset_on_resume:
+            self.controller.reset()
         status: ControlStatus | None = None
         stepped = False  # the controller stepped: its status snapshot is taken after the send
         cmd = self.failsafe.safe_elevator_rad
         if not self.engaged:
             mode, cmd = "off", 0.0
+        elif control and a.meas is not None and self.actuation.active:
+            mode = "no_actuation"
+            cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
         elif control and a.meas is not None and self.target_depth_m is not None:
             target_m = self.failsafe.control_target(self.target_depth_m)
             try:
@@ -597,19 +612,22 @@ class Service:
                 mode = "failsafe"
         else:
             mode = "failsafe"
-        self.authority.update(monitor_status(self.controller), tick.t_s)
+        self.authority.update(
+            self.actuation.authority_status(monitor_status(self.controller)), tick.t_s
+        )
         if mode == "control" and self.authority.lost:  # the fin does not act: hold it safe
             mode = "authority_lost"
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
         sent = self.output.command(cmd)
         t_sent = time.monotonic()
+        self.fate.sent(tick.t_s, sent.angle_rad, sent.sent, "" if sent.sent else self.link.unable())
         if sent.sent:
             self.last_command_rad = sent.angle_rad
             self._tx_problem = ""
         else:  # the record must not say "control" for a command that never left
             self.stats["command_not_sent"] += 1
             self._tx_problem = self.link.unable() or "the link failed to send it"
-            if mode in ("control", "authority_lost"):
+            if mode in ("control", "authority_lost", "no_actuation"):
                 mode = "failsafe"
                 t = self.failsafe.force("link_tx", f"cannot send: {self._tx_problem}")
                 if t is not None:
@@ -681,6 +699,14 @@ class Service:
         step = align_step(age, period, self.cfg.align_margin_s, ALIGN_GAIN, ALIGN_MAX_STEP * period)
         self.clock.slew(step)
 
+    def _echo(self, now: float, tick: Tick) -> float | None:
+        """The fresh servo echo (SERVO_OUTPUT_RAW) angle, else None."""
+        el = self.telemetry.elevator
+        if el is None or not el.valid:
+            return None
+        age = self.telemetry.age_s(el, now, tick.vehicle_ms, self.vehicle_clock)
+        return el.value if age <= self.cfg.failsafe.stale_s else None
+
     def _latency(self, tick: Tick, t_sent: float) -> None:
         if not self.keep_latencies or tick.timed_out:
             return
@@ -713,7 +739,9 @@ class Service:
             **status_values(status),
             "controller": self.controller_name,
             "mode": mode,
-            "failsafe_reason": self.failsafe.reason if mode == "failsafe" else "",
+            "failsafe_reason": self.failsafe.reason
+            if mode == "failsafe"
+            else (self.actuation.fate.reason if mode == "no_actuation" else ""),
             "lateness_s": tick.lateness_s,
             "fallback": bool(status.fallback) if status else False,
             "identifier_change": "",
@@ -722,6 +750,7 @@ class Service:
             "authority_effectiveness": auth_eff,
             "missed": tick.missed,
             "rejected": self.rejections(),
+            "command_fate": self.actuation.fate.fate,
         }
 
     def _announce(self, t: Transition) -> None:
@@ -753,6 +782,9 @@ class Service:
             return mavlink.MAV_STATE_BOOT
         if self.mode == "failsafe":
             return mavlink.MAV_STATE_CRITICAL
+        if self.mode == "no_actuation":  # the fin does not act; past critical_s: emergency
+            escalated = self.actuation.escalated
+            return mavlink.MAV_STATE_EMERGENCY if escalated else mavlink.MAV_STATE_CRITICAL
         return mavlink.MAV_STATE_ACTIVE
 
     def _send_heartbeat(self) -> None:
@@ -834,6 +866,7 @@ class Service:
             "gcs": dict(self.gcs.stats),
             "service": dict(self.stats),
             "authority": dict(self.authority.stats),
+            "actuation": dict(self.actuation.stats),
         }
 
     def rejections(self) -> int:
@@ -878,6 +911,7 @@ class Service:
             "elev_cmd": self.last_command_rad,
             "target": self._target_or_nan(),
             "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
+            "no_act": float(self.actuation.active) + float(self.actuation.escalated),
             "fallback": 1.0 if self.fallback else 0.0,
             "rejected": float(self.rejections()),
             **dict(zip(("auth", "auth_eff"), map(float, self.authority.values()), strict=True)),
@@ -950,7 +984,8 @@ class Service:
         """Hand a new configuration to every part that has live settings. The controller
         goes first: it may refuse (ValueError), and then nothing has changed."""
         self.controller.reconfigure(new.control)
-        for part in (self.failsafe, self.output, self.gcs, self.authority):
+        parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
+        for part in parts:
             part.reconfigure(new)
         self.cfg = new
 

@@ -50,10 +50,11 @@ FIELDS = (
     "authority_effectiveness",
     "missed",
     "rejected",
+    "command_fate",
 )
 
 
-_TEXT_FIELDS = ("controller", "mode", "failsafe_reason", "identifier_change")
+_TEXT_FIELDS = ("controller", "mode", "failsafe_reason", "identifier_change", "command_fate")
 
 
 def _clean(value: Any) -> Any:

@@ -44,6 +44,11 @@ def test_holds_a_depth_target_one_command_per_frame(loop, tools, form: str) -> N
     assert stats["sim_fin_nonfinite_ignored"] == 0
     controlled = [r for r in rows if r["mode"] == "control"]
     assert len(controlled) >= len(rows) - 3, _summary(rows)
+    # every command's fate known and good: acknowledged (servo, actuator), or echoed by
+    # SERVO_OUTPUT_RAW (RC override has no ACK); never a bad fate on a healthy vehicle
+    good = "echoed" if form == "rc_override" else "accepted"
+    assert all(r["command_fate"] == good for r in controlled), {r["command_fate"] for r in rows}
+    assert not any(r["mode"] == "no_actuation" for r in rows)
     tail = [r for r in rows if r["t_s"] >= 10.0]
     assert tail and max(abs(r["depth_m"] - 5.0) for r in tail) < 0.1, _summary(rows)
     assert all(abs(r["elevator_cmd_rad"]) <= math.radians(20) + 1e-9 for r in rows)

@@ -167,13 +167,15 @@ def service_config(port: int, **over: Any) -> Any:
     """A ServiceConfig talking to ``udpout:127.0.0.1:port`` with ``over`` merged in.
 
     The depth reference is pinned to the standard atmosphere and fresh water: the stub
-    vehicles here encode depth with it and answer no parameter requests (pass
+    vehicles here encode depth with it and answer no parameter requests nor commands (pass
     ``telemetry={"surface_pa": None}`` to test the reference read from the vehicle)."""
     from autopilot.config import from_mapping
 
     data: dict[str, Any] = {
         "link": {"connect": f"udpout:127.0.0.1:{port}"},
         "telemetry": {"surface_pa": 101325.0, "spec_grav": 1.0},
+        # the stub vehicles answer no commands: no COMMAND_ACK evidence expected of them
+        "actuation": {"ack_timeout_ticks": 0},
     }
     for key, value in over.items():
         if isinstance(value, dict):

@@ -47,6 +47,7 @@ def test_contract_fields_are_all_there() -> None:
         "authority_effectiveness",
         "missed",
         "rejected",
+        "command_fate",
     ]  # docs/contracts.md section 5, in order
     assert list(FIELDS) == contract
 

@@ -1,0 +1,99 @@
+"""The service's mode when its commands do not take effect: ``no_actuation``.
+
+:class:`autopilot.output.CommandFate` says each tick what became of the elevator
+commands (accepted, refused, unanswered, not sent, contradicted by the servo echo).
+This part turns a bad fate into the service's state and what the operator sees
+(docs/service.md "Command fate and no_actuation"):
+
+- the tick is recorded ``no_actuation`` with the reason (``failsafe_reason``), the
+  elevator is commanded to its safe position and the controller is not stepped (its
+  fin would not act; it is reset when commands take effect again);
+- entering it is announced once, STATUSTEXT WARNING ``No actuation: <reason>``, and
+  logged; the heartbeat's ``system_status`` is CRITICAL;
+- after ``actuation.critical_s`` without actuation it escalates: STATUSTEXT CRITICAL,
+  heartbeat EMERGENCY, and the stern plane counts as lost for
+  :class:`autopilot.authority_action.AuthorityAction` (:meth:`authority_status`), which
+  runs the configured ``authority.action`` (alert, or SURFACE mode asked for and confirmed);
+- when a command takes effect again: STATUSTEXT NOTICE ``Actuation back: ...`` and
+  ``control`` from that tick on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+from autopilot.config import ActuationConfig, ServiceConfig
+from autopilot.control.authority import AuthorityStatus
+from autopilot.link import mavlink
+from autopilot.output import Fate
+
+
+class ActuationWatch:
+    """No-actuation state across ticks: entry, escalation and recovery, each said once."""
+
+    def __init__(self, cfg: ActuationConfig, gcs: Any, log: Any) -> None:
+        self.cfg = cfg
+        self.gcs = gcs
+        self.log = log
+        self.stats: Counter[str] = Counter()
+        self.fate = Fate("pending")
+        self.since_s = math.nan  # tick time no_actuation began (NaN: commands act)
+        self.escalated = False
+
+    def reconfigure(self, cfg: ServiceConfig) -> None:
+        self.cfg = cfg.actuation
+
+    @property
+    def active(self) -> bool:
+        """The commands do not take effect (this tick is ``no_actuation``)."""
+        return not self.fate.ok
+
+    def update(self, fate: Fate, t_s: float) -> bool:
+        """This tick's fate at tick time ``t_s``; True when actuation just came back (the
+        caller resets the controller)."""
+        old, self.fate = self.fate, fate
+        self.stats[f"fate_{fate.fate}"] += 1
+        if not fate.ok:
+            if old.ok:
+                self.since_s = t_s
+                self.stats["no_actuation"] += 1
+                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"No actuation: {fate.reason}")
+                self.log.warning("no actuation", fate=fate.fate, reason=fate.reason)
+            elif fate.fate != old.fate:
+                self.log.warning("no actuation", fate=fate.fate, reason=fate.reason)
+            held = t_s - self.since_s
+            if not self.escalated and held + 1e-9 >= self.cfg.critical_s:
+                self.escalated = True
+                self.stats["no_actuation_critical"] += 1
+                self.gcs.statustext(
+                    mavlink.MAV_SEVERITY_CRITICAL, f"No actuation for {held:.1f}s: {fate.reason}"
+                )
+                self.log.error("no actuation: critical", held_s=held, reason=fate.reason)
+            return False
+        if old.ok:
+            return False
+        held = t_s - self.since_s
+        self.since_s, self.escalated = math.nan, False
+        self.stats["actuation_back"] += 1
+        self.gcs.statustext(
+            mavlink.MAV_SEVERITY_NOTICE,
+            f"Actuation back: commands {fate.fate} (none for {held:.1f}s)",
+        )
+        self.log.warning("actuation back", fate=fate.fate, after_s=held)
+        return True
+
+    def authority_status(self, monitor: AuthorityStatus) -> AuthorityStatus:
+        """The verdict the authority action acts on: the monitor's, or ``lost`` once the
+        commands have not taken effect for ``critical_s``."""
+        if not self.escalated:
+            return monitor
+        return AuthorityStatus(
+            health="lost",
+            reason=f"no actuation ({self.fate.reason})",
+            response_effectiveness=monitor.response_effectiveness,
+            response_std=monitor.response_std,
+            identified_effectiveness=monitor.identified_effectiveness,
+            time_s=monitor.time_s,
+        )
