@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sitl.config import SitlConfig
-from sitl.fc_params import ParamTable
+from sitl.fc_params import ParamError, ParamTable
 from sitl.flight_controller import (
     BAD_INPUT_KINDS,
     TIME_EPS_S,
@@ -109,6 +109,7 @@ class Endpoint:
             Router(self.mcfg.sysid, self.mcfg.compid, self.links) if len(self.links) > 1 else None
         )
         self._wall_t0: float | None = None  # real-time mode: wall time of the scenario start
+        self._stall_until_s = -1.0  # a read_stall event: nothing is read before this time
 
     # ------------------------------------------------------------------ public
     def request_stop(self) -> None:
@@ -178,6 +179,11 @@ class Endpoint:
             if sim.link_up:
                 self._send_targets(now_s)
                 self._send_due(now_s, lockstep=True)
+                if not self._reading:  # read_stall: the command waits unread, so no wait
+                    stats["frames_read_stalled"] += 1
+                    stats["frames"] += 1
+                    sim.advance(period_s, record)
+                    continue
                 fc.got_command = False
                 start = clock()
                 deadline = start + timeout_s
@@ -237,10 +243,16 @@ class Endpoint:
         d = self.opt.duration_s
         return self.sim.done or (d is not None and now_s >= d - TIME_EPS_S)
 
+    @property
+    def _reading(self) -> bool:
+        """False during a read_stall event: what is sent to us waits in its buffer."""
+        return self.sim.time_s >= self._stall_until_s - TIME_EPS_S
+
     def _select(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for datagrams and handle all that are pending."""
+        readers = self._readers if not self.started or self._reading else [self._wake_r]
         try:
-            ready, _, _ = select.select(self._readers, [], [], timeout_s)
+            ready, _, _ = select.select(readers, [], [], timeout_s)
         except InterruptedError:  # pragma: no cover - PEP 475 retries, kept for safety
             return
         if ready and self.started:
@@ -321,8 +333,17 @@ class Endpoint:
         for ev in self.sim.take_events():
             if ev.kind == "depth_target":
                 self._pending_targets.append(ev)
-            else:
-                log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
+                continue
+            log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
+            if ev.kind == "read_stall":
+                end_s = ev.time_s + float(ev.params["duration_s"])
+                self._stall_until_s = max(self._stall_until_s, end_s)
+            elif ev.kind == "servo_function":
+                name = f"SERVO{int(ev.params['servo'])}_FUNCTION"
+                try:  # as a ground station's PARAM_SET would
+                    self.fc.params.set(name, float(ev.params["function"]))
+                except ParamError as exc:
+                    log.warning("servo_function: %s", exc)
 
     # ------------------------------------------------------------------ input
     def _new_parser(self) -> Any:

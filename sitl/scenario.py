@@ -127,6 +127,28 @@ class LinkLoss:
     duration_s: float = param(1.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="outage length")
 
 
+@dataclass(frozen=True)
+class ReadStall:
+    """The flight controller stops reading its links for a while (a UART it no longer
+    services): what is sent to it waits (a serial pty, a socket buffer) and is read after
+    the stall, while its telemetry keeps flowing. Lockstep frames do not wait for a command
+    meanwhile."""
+
+    time_s: float = _time()
+    duration_s: float = param(5.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="stall length")
+
+
+@dataclass(frozen=True)
+class ServoFunction:
+    """A ground station sets SERVOn_FUNCTION in flight (as a PARAM_SET would): given a
+    function DO_SET_SERVO may not drive (a motor, 33), the output refuses every further
+    DO_SET_SERVO with MAV_RESULT_FAILED and "Channel n is already in use", as ArduSub."""
+
+    time_s: float = _time()
+    servo: int = param(9, lo=1, hi=16, doc="output number (SERVOn)")
+    function: int = param(33, lo=-1, hi=200, doc="SERVOn_FUNCTION value (33 = motor 1)")
+
+
 def _fault_duration() -> Any:
     return param(None, lo=0.0, hi=MAX_TIME_S, unit="s", doc="fault length (absent: until the end)")
 
@@ -177,10 +199,16 @@ EVENT_KINDS: dict[str, type] = {
     "sensor_freeze": SensorWindow,
     "sensor_glitch": SensorGlitch,
     "link_loss": LinkLoss,
+    "read_stall": ReadStall,
+    "servo_function": ServoFunction,
     "fin_stuck": FinStuck,
     "fin_disconnected": FinDisconnected,
     "fin_gain": FinGain,
 }
+
+
+#: Kinds the MAVLink endpoint acts on (the simulation only passes them on).
+ENDPOINT_KINDS = frozenset(("depth_target", "read_stall", "servo_function"))
 
 
 @dataclass(frozen=True)

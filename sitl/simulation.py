@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable
 
 from sitl.plant import Coefficients, Plant
-from sitl.scenario import Event, Scenario
+from sitl.scenario import ENDPOINT_KINDS, Event, Scenario
 from sitl.sensors import Sensed, Sensors
 from sitl.vehicle_config import PlantConfig, SensorConfig
 
@@ -303,6 +303,8 @@ class Simulation:
         kind = ev.kind
         if kind == "depth_target":
             self._target_depth_m = a["depth_m"]
+        elif kind in ENDPOINT_KINDS:
+            pass  # the flight controller's side: sitl.endpoint acts on it
         elif kind == "scale_coefficients":
             p.set_operating_point(scale=a["factor"], scale_added_mass=a.get("added_mass", True))
         elif kind == "displace_depth":

@@ -60,6 +60,8 @@ def test_every_event_kind_of_the_contract_is_declared() -> None:
         "sensor_freeze",
         "sensor_glitch",
         "link_loss",
+        "read_stall",
+        "servo_function",
         "fin_stuck",
         "fin_disconnected",
         "fin_gain",

@@ -1,0 +1,173 @@
+"""Commands that do not take effect, over MAVLink: ``autopilot run`` against ``auv-sitl
+--lockstep`` on loopback UDP, the SITL attacked the way a real flight controller fails.
+
+What the service said is read from its flight record (mode, reason, command fate per tick)
+and its tlog (STATUSTEXT, NAMED_VALUE_FLOAT, the vehicle's COMMAND_ACK and STATUSTEXT).
+Figures in docs/service.md ("Command fate and no_actuation").
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+MAV = mavutil.mavlink
+FRAME_S = 0.05  # the lockstep frame and tick period (20 Hz)
+
+
+def _scenario(tmp: Path, name: str, duration_s: float, events: list[dict[str, Any]]) -> Path:
+    body = {
+        "name": name,
+        "duration_s": duration_s,
+        "noise": True,
+        "initial": {"depth_m": 5.0, "pitch_deg": 0.0, "speed_mps": 1.5},
+        "events": [{"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0}, *events],
+    }
+    path = tmp / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(body))
+    return path
+
+
+def tlog_messages(tlog: Path) -> list[Any]:
+    """Every message of a tlog (both directions)."""
+    out = []
+    mlog = mavutil.mavlink_connection(str(tlog))
+    while (m := mlog.recv_match()) is not None:
+        out.append(m)
+    return out
+
+
+def statustexts(msgs: list[Any], src_component: int = 191) -> list[tuple[int, str]]:
+    """(severity, text) of the STATUSTEXTs one component sent (191: the service), the
+    chunks of a long one (MAVLink 2 ``id``, ``chunk_seq``) joined."""
+    out: list[tuple[int, str]] = []
+    open_ids: dict[int, int] = {}  # STATUSTEXT id -> its index in out
+    for m in msgs:
+        if m.get_type() != "STATUSTEXT" or m.get_srcComponent() != src_component:
+            continue
+        sid = getattr(m, "id", 0)
+        if sid and sid in open_ids and getattr(m, "chunk_seq", 0) > 0:
+            i = open_ids[sid]
+            out[i] = (out[i][0], out[i][1] + m.text)
+            continue
+        if sid:
+            open_ids[sid] = len(out)
+        out.append((m.severity, m.text))
+    return out
+
+
+def _window(rows: list[dict[str, Any]], t0: float, t1: float) -> list[dict[str, Any]]:
+    return [r for r in rows if t0 <= r["t_s"] < t1]
+
+
+@pytest.mark.timeout(180)
+def test_a_flight_controller_that_starts_refusing_do_set_servo_is_no_actuation_at_once(
+    loop: Any, tools: Any
+) -> None:
+    """A ground station sets SERVO9_FUNCTION to a motor at 8 s (the SITL then answers each
+    DO_SET_SERVO 9 with MAV_RESULT_FAILED and "Channel 9 is already in use", as ArduSub)
+    and back to disabled at 16 s. Every tick from the first refusal's ACK (one frame later)
+    to the first accepted one is ``no_actuation`` with the reason; one WARNING, one
+    CRITICAL after 3 s, the authority action's ``lost``, and the way back announced."""
+    refuse_s, restore_s = 8.0, 16.0
+    events = [
+        {"time_s": refuse_s, "kind": "servo_function", "servo": 9, "function": 33},
+        {"time_s": restore_s, "kind": "servo_function", "servo": 9, "function": 0},
+    ]
+    scen = _scenario(loop.tmp, "refused", 24.0, events)
+    tlog = loop.tmp / "refused.tlog"
+    sitl = loop.sitl(scen)
+    cfg = {"target_depth_m": 5.0, "record": {"tlog": str(tlog)}, "gcs": {"status_hz": 20.0}}
+    svc = loop.service(config=cfg)
+    assert tools.finish(sitl, svc, 120) == 0, svc.output()[-3000:]
+    rows = loop.rows()
+    msgs = tlog_messages(tlog)
+    stats = tools.sitl_stats(sitl)
+    assert stats["cmd_set_servo_refused"] > 100, stats
+    # the vehicle's own words, as ArduSub says them
+    fc_texts = [t for _, t in statustexts(msgs, src_component=1)]
+    assert "ServoRelayEvent: Channel 9 is already in use" in fc_texts
+    before = _window(rows, 2.0, refuse_s)
+    assert before and {r["mode"] for r in before} == {"control"}, {r["mode"] for r in before}
+    assert {r["command_fate"] for r in before} == {"accepted"}
+    # the first refused command is the one of the tick at refuse_s; its ACK comes with the
+    # next frame: from that tick on, no_actuation until the first accepted ACK (the same
+    # one frame after restore_s)
+    refused = _window(rows, refuse_s + FRAME_S - 1e-6, restore_s + FRAME_S - 1e-6)
+    assert refused and all(r["mode"] == "no_actuation" for r in refused), [
+        (r["t_s"], r["mode"]) for r in refused if r["mode"] != "no_actuation"
+    ]
+    assert all(r["command_fate"] == "refused" for r in refused)
+    assert all(r["failsafe_reason"] == "command refused by the vehicle (failed)" for r in refused)
+    assert all(r["elevator_cmd_rad"] == 0.0 for r in refused)  # the safe position (trim)
+    first_bad = next(r["t_s"] for r in rows if r["mode"] == "no_actuation")
+    detection_s = first_bad - refuse_s
+    # after critical_s (3 s) the stern plane counts as lost: the authority action's verdict
+    escalated = [r for r in refused if r["authority_health"] == 2]
+    assert escalated and escalated[0]["t_s"] - first_bad == pytest.approx(3.0, abs=FRAME_S)
+    after = _window(rows, restore_s + FRAME_S - 1e-6, 30.0)
+    assert after and {r["mode"] for r in after} == {"control"}, {r["mode"] for r in after}
+    assert {r["authority_health"] for r in after} == {0}
+    texts = statustexts(msgs)
+    ours = [(s, t) for s, t in texts if t.startswith(("No actuation", "Actuation back"))]
+    assert ours == [
+        (MAV.MAV_SEVERITY_WARNING, "No actuation: command refused by the vehicle (failed)"),
+        (MAV.MAV_SEVERITY_CRITICAL,
+         "No actuation for 3.0s: command refused by the vehicle (failed)"),
+        (MAV.MAV_SEVERITY_NOTICE, ours[2][1]),
+    ], ours  # fmt: skip
+    assert ours[2][1].startswith("Actuation back: commands accepted (none for 8.")
+    lost = [(s, t) for s, t in texts if t.startswith("Authority lost")]
+    assert lost == [(MAV.MAV_SEVERITY_CRITICAL,
+                     "Authority lost: no actuation (command refused by the vehicle (failed)); "
+                     "elevator safe")], texts  # fmt: skip
+    published = {m.value for m in msgs if m.get_type() == "NAMED_VALUE_FLOAT"
+                 and m.name == "no_act"}  # fmt: skip
+    assert {1.0, 2.0} <= published, published
+    back_s = after[0]["t_s"]
+    print(f"\nrefused from {refuse_s} s: no_actuation from {first_bad:.2f} s "
+          f"(+{detection_s:.2f} s), {len(refused)} ticks, back at {back_s:.2f} s")  # fmt: skip
+    assert detection_s == pytest.approx(FRAME_S)
+
+
+@pytest.mark.timeout(120)
+def test_the_heartbeat_says_critical_then_emergency_while_commands_are_refused(
+    loop: Any, tools: Any
+) -> None:
+    """Real time (the heartbeat runs on the wall clock at 1 Hz): the vehicle refuses every
+    DO_SET_SERVO from 3 s on. The service's HEARTBEAT ``system_status`` goes ACTIVE ->
+    CRITICAL (no_actuation) -> EMERGENCY (past critical_s)."""
+    refuse = {"time_s": 3.0, "kind": "servo_function", "servo": 9, "function": 33}
+    scen = _scenario(loop.tmp, "refused-rt", 12.0, [refuse])
+    tlog = loop.tmp / "refused-rt.tlog"
+    sitl = loop.sitl(scen, lockstep=False)
+    svc = loop.service(config={"target_depth_m": 5.0, "record": {"tlog": str(tlog)},
+                               "tick_hz": 20.0}, clock="wall")  # fmt: skip
+    sitl.wait(60)
+    time.sleep(0.2)
+    assert tools.finish(sitl, svc, 5) == 0, svc.output()[-3000:]
+    msgs = tlog_messages(tlog)
+    states = [m.system_status for m in msgs if m.get_type() == "HEARTBEAT"
+              and m.get_srcComponent() == 191]  # fmt: skip
+    seen = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    active, critical, emergency = (
+        MAV.MAV_STATE_ACTIVE,
+        MAV.MAV_STATE_CRITICAL,
+        MAV.MAV_STATE_EMERGENCY,
+    )
+    assert active in seen and critical in seen and emergency in seen, seen
+    assert seen.index(active) < seen.index(critical) < seen.index(emergency), seen
+    rows = loop.rows()
+    tail = [r for r in rows if r["mode"] != "failsafe"][-20:]
+    assert {r["mode"] for r in tail} == {"no_actuation"}
