@@ -59,6 +59,11 @@ RX_BYTES_PER_TURN = 16384
 # A byte stream (serial, TCP) is not cut: what is over this turn's budget waits for the next
 # turns, up to this much; only beyond it are the oldest bytes dropped (counted).
 RX_BACKLOG_MAX = 65536
+# A byte stream's write side (TCP here; serial in autopilot/serial_port.py, the same
+# figures): at most this many bytes wait for the kernel, and a buffer not emptied within
+# TX_STALL_S means the peer stopped reading: writes are refused (not sent) until it drains.
+TX_MAX = 16384
+TX_STALL_S = 1.0
 
 
 def frame_span(data: bytes, max_frames: int, max_bytes: int) -> tuple[int, int]:
@@ -265,6 +270,7 @@ class Link:
         self.on_transport: Callable[[bool], None] | None = None
         self._server: asyncio.AbstractServer | None = None
         self._closed = False
+        self._tx_since: float | None = None  # TCP: when the write buffer became non-empty
         self._loop: asyncio.AbstractEventLoop | None = None
         self._turn_left: list[int] | None = None  # [frames, bytes] left this loop turn
         self._backlog = bytearray()  # stream bytes over the budget, parsed on the next turns
@@ -647,11 +653,29 @@ class Link:
         if self.endpoint.kind == "udpin" and self._peer is None:
             trusted = "validly signed " if self._signing is not None else ""
             return f"udpin: no peer to send to (no {trusted}frame received yet)"
-        return ""
+        if self._serial is not None:
+            return self._serial.blocked
+        return self._stream_blocked()
+
+    def _stream_blocked(self) -> str:
+        """TCP: why nothing we write leaves ("" when it does): asyncio's write buffer (what
+        the kernel would not take) has not emptied for :data:`TX_STALL_S`."""
+        t = self._transport
+        if t is None or self.endpoint.kind not in ("tcp", "tcpin"):
+            return ""
+        queued = t.get_write_buffer_size()  # type: ignore[attr-defined]
+        if not queued:
+            self._tx_since = None
+            return ""
+        now = time.monotonic()
+        if self._tx_since is None:
+            self._tx_since = now
+        waited = now - self._tx_since
+        if waited < TX_STALL_S:
+            return ""
+        return f"{self.endpoint.kind}: peer not reading ({queued} bytes for {waited:.1f}s)"
 
     def _write(self, buf: bytes) -> None:
-        if self.tlog is not None:
-            self.tlog.write(buf)
         try:
             if self._serial is not None:
                 if not self._serial.write(buf):
@@ -667,13 +691,21 @@ class Link:
                     self._transport.sendto(buf)
                 else:
                     self._transport.sendto(buf, self._peer)
-            else:
+            else:  # a byte stream (TCP): bounded, and refused while the peer does not read
+                if self._stream_blocked():
+                    self.stats["tx_refused_blocked"] += 1
+                    return
+                if self._transport.get_write_buffer_size() + len(buf) > TX_MAX:  # type: ignore[attr-defined]
+                    self.stats["tx_overflow"] += 1
+                    return
                 self._transport.write(buf)
         except Exception:
             self.stats["tx_error"] += 1
             return
         self.stats["tx_msgs"] += 1
         self._sent_ok = True
+        if self.tlog is not None:  # only what left: the tlog never shows a frame that did not
+            self.tlog.write(buf)
 
     @property
     def peer(self) -> tuple[str, int] | None:

@@ -15,8 +15,12 @@ module makes that an event, not a failure mode:
   now points to a new device is followed); when that works it logs ``serial
   device back`` and calls ``on_state(True)``;
 - writes never block: what the port cannot take now waits in a bounded buffer
-  flushed by ``loop.add_writer``; while the device is gone writes are dropped
-  and counted.
+  (``TX_MAX``) flushed by ``loop.add_writer``; while the device is gone writes are
+  dropped and counted. A buffer that has not emptied within ``stall_s`` (1 s: the
+  other end stopped reading, or the line is slower than what we send) makes the port
+  **blocked** (:attr:`SerialPort.blocked`, one log line, ``tx_stalled``): further
+  writes are refused (``tx_refused_blocked``) until the buffer has drained, so no
+  caller reports a frame as sent that only waits, and nothing piles up.
 
 The owner (:class:`autopilot.link.Link`) feeds the bytes to its MAVLink parser,
 so frames split across reads are reassembled there.
@@ -27,6 +31,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -36,6 +41,7 @@ from autopilot import logs
 TX_MAX = 16384  # bytes queued for a slow serial port before frames are dropped
 REOPEN_S = 1.0  # how often a gone device is looked for again
 READ_MAX = 4096
+STALL_S = 1.0  # a write buffer not emptied this long: the port is blocked
 
 
 class SerialPort:
@@ -50,6 +56,8 @@ class SerialPort:
         on_state: Callable[[bool], None] | None = None,
         stats: Counter[str] | None = None,
         reopen_s: float = REOPEN_S,
+        stall_s: float = STALL_S,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.path = path
         self.baud = baud
@@ -58,12 +66,34 @@ class SerialPort:
         self._on_state = on_state
         self.stats: Counter[str] = stats if stats is not None else Counter()
         self.reopen_s = reopen_s
+        self.stall_s = stall_s
+        self._clock = clock
+        self._tx_since: float | None = None  # when the write buffer last became non-empty
+        self._blocked = False
         self._serial: Any = None
         self._fd: int | None = None
         self._tx = bytearray()
         self._closed = False
         self._reopen: asyncio.TimerHandle | None = None
         self.log = logs.get("serial")
+
+    @property
+    def blocked(self) -> str:
+        """Why nothing we write leaves now ("" when it does): the write buffer has not
+        emptied for ``stall_s``."""
+        since = self._tx_since
+        if since is None or not self._tx:
+            return ""
+        waited = self._clock() - since
+        if waited < self.stall_s:
+            return ""
+        if not self._blocked:
+            self._blocked = True
+            self.stats["tx_stalled"] += 1
+            self.log.warning(
+                "serial write blocked", device=self.path, queued=len(self._tx), waited_s=waited
+            )
+        return f"serial: {self.path} not draining ({len(self._tx)} bytes for {waited:.1f}s)"
 
     @property
     def is_open(self) -> bool:
@@ -108,6 +138,9 @@ class SerialPort:
             self.stats["serial_tx_while_gone"] += 1
             return False
         if self._tx:
+            if self.blocked:
+                self.stats["tx_refused_blocked"] += 1
+                return False
             if len(self._tx) + len(buf) > TX_MAX:
                 self.stats["tx_overflow"] += 1
                 return False
@@ -122,6 +155,7 @@ class SerialPort:
             return False
         if n < len(buf):
             self._tx += buf[n:]
+            self._tx_since = self._clock()
             self._loop.add_writer(self._fd, self._flush)
         return True
 
@@ -139,6 +173,10 @@ class SerialPort:
         del self._tx[:n]
         if not self._tx:
             self._loop.remove_writer(fd)
+            self._tx_since = None
+            if self._blocked:
+                self._blocked = False
+                self.log.info("serial write drained", device=self.path)
 
     # ----------------------------------------------------------------- gone / back
     def _release(self) -> None:
@@ -146,6 +184,7 @@ class SerialPort:
         self._fd = None
         self._serial = None
         self._tx.clear()
+        self._tx_since, self._blocked = None, False
         if fd is not None:
             with contextlib.suppress(Exception):
                 self._loop.remove_reader(fd)

@@ -60,6 +60,7 @@ from sitl.streams import heartbeat, scheduled_streams, set_position_target_local
 from sitl.wire import decode_datagram
 
 log = logging.getLogger("sitl.endpoint")
+_FIN_COMMANDS = frozenset((mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_DO_SET_ACTUATOR))
 
 __all__ = ["BAD_INPUT_KINDS", "Endpoint", "Options", "SimulationLike"]
 
@@ -109,7 +110,8 @@ class Endpoint:
             Router(self.mcfg.sysid, self.mcfg.compid, self.links) if len(self.links) > 1 else None
         )
         self._wall_t0: float | None = None  # real-time mode: wall time of the scenario start
-        self._stall_until_s = -1.0  # a read_stall event: nothing is read before this time
+        self._stall_until_s = -1.0  # a read_stall event: nothing is handled before this time
+        self._unread: list[tuple[Any, Link]] = []  # what arrived during it, handled after
 
     # ------------------------------------------------------------------ public
     def request_stop(self) -> None:
@@ -175,15 +177,13 @@ class Endpoint:
             self._collect_events()
             if self._finished(now_s):
                 break
+            self._read_backlog()
             fc.check_rc_timeout(now_s)
             if sim.link_up:
                 self._send_targets(now_s)
                 self._send_due(now_s, lockstep=True)
-                if not self._reading:  # read_stall: the command waits unread, so no wait
+                if not self._reading:
                     stats["frames_read_stalled"] += 1
-                    stats["frames"] += 1
-                    sim.advance(period_s, record)
-                    continue
                 fc.got_command = False
                 start = clock()
                 deadline = start + timeout_s
@@ -217,6 +217,7 @@ class Endpoint:
             self._collect_events()
             if self._finished(now_s):
                 break
+            self._read_backlog()
             fc.check_rc_timeout(now_s)
             if sim.link_up:
                 self._send_targets(now_s)
@@ -245,14 +246,26 @@ class Endpoint:
 
     @property
     def _reading(self) -> bool:
-        """False during a read_stall event: what is sent to us waits in its buffer."""
+        """False during a read_stall event: what is sent to us waits unhandled."""
         return self.sim.time_s >= self._stall_until_s - TIME_EPS_S
+
+    def _read_backlog(self) -> None:
+        """After a read_stall: everything that waited is handled now, in its order (a
+        UART's backlog read at once: the last fin command wins, each is answered)."""
+        if not self._unread or not self._reading:
+            return
+        unread, self._unread = self._unread, []
+        log.info("read stall over: %d messages handled", len(unread))
+        for msg, link in unread:
+            handler = MESSAGE_HANDLERS.get(msg.get_type())
+            if handler is not None:
+                handler(self.fc, msg, link)
+        self.fc.flush()
 
     def _select(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for datagrams and handle all that are pending."""
-        readers = self._readers if not self.started or self._reading else [self._wake_r]
         try:
-            ready, _, _ = select.select(readers, [], [], timeout_s)
+            ready, _, _ = select.select(self._readers, [], [], timeout_s)
         except InterruptedError:  # pragma: no cover - PEP 475 retries, kept for safety
             return
         if ready and self.started:
@@ -419,6 +432,15 @@ class Endpoint:
         handler = MESSAGE_HANDLERS.get(mtype)
         if handler is None:
             stats["rx_ignored"] += 1
+            return
+        if self.started and not self._reading:  # read_stall: it waits, unhandled
+            self._unread.append((msg, link))
+            stats["rx_read_stall_deferred"] += 1
+            # lockstep pacing only (the frame's command has arrived); it acts after the stall
+            if mtype == "RC_CHANNELS_OVERRIDE" or (
+                mtype == "COMMAND_LONG" and msg.command in _FIN_COMMANDS
+            ):
+                self.fc.got_command = True
             return
         handler(self.fc, msg, link)
 

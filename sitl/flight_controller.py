@@ -77,6 +77,8 @@ STAT_KINDS: tuple[str, ...] = (
     "rx_not_for_us",
     "rx_own_echo",
     "rx_dropped_link_loss",
+    "frames_read_stalled",
+    "rx_read_stall_deferred",
     "tx_messages",
     "tx_nonfinite_skipped",
     "depth_targets_sent",

@@ -129,10 +129,10 @@ class LinkLoss:
 
 @dataclass(frozen=True)
 class ReadStall:
-    """The flight controller stops reading its links for a while (a UART it no longer
-    services): what is sent to it waits (a serial pty, a socket buffer) and is read after
-    the stall, while its telemetry keeps flowing. Lockstep frames do not wait for a command
-    meanwhile."""
+    """The flight controller stops servicing what it receives for a while (a UART it no
+    longer reads): every message that arrives waits, unhandled and unanswered, and is
+    handled in order when the stall ends (the backlog read at once), while its telemetry
+    keeps flowing. In lockstep an elevator command still ends a frame's wait (pacing only)."""
 
     time_s: float = _time()
     duration_s: float = param(5.0, lo=0.0, hi=MAX_TIME_S, unit="s", doc="stall length")

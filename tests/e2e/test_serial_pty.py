@@ -147,3 +147,65 @@ def test_unplugged_serial_device_failsafe_no_busy_loop_and_replugged_by_its_name
     assert out.count("serial device gone") == 1, out[-3000:]  # one line, not one per read
     print(f"service CPU while the device was gone: {share * 100:.1f} % of a core")
     assert share < 0.05, share  # a few % of a core at most (the old loop spun at ~97 %)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_a_flight_controller_that_stops_reading_its_uart_is_no_actuation_within_a_second(
+    tmp_path: Path,
+) -> None:
+    """The SITL on a pty stops reading for 5 s from 6 s on (``read_stall``) while its
+    telemetry keeps flowing, in lockstep at 20 Hz: the DO_SET_SERVO ACKs stop, and after
+    ``actuation.ack_timeout_ticks`` (10 ticks, 0.5 s) every tick is ``no_actuation``
+    (unanswered) until the SITL reads its backlog and answers; one WARNING, one CRITICAL
+    after 3 s, back to control announced."""
+    import yaml
+
+    from tests.e2e.test_command_fate_mavlink import statustexts, tlog_messages
+
+    stall_s, length_s, frame_s = 6.0, 5.0, 0.05
+    scen = tmp_path / "stall.yaml"
+    scen.write_text(yaml.safe_dump({
+        "name": "read-stall", "duration_s": 16.0, "noise": True,
+        "initial": {"depth_m": 5.0, "pitch_deg": 0.0, "speed_mps": 1.5},
+        "events": [{"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0},
+                   {"time_s": stall_s, "kind": "read_stall", "duration_s": length_s}],
+    }))  # fmt: skip
+    tlog = tmp_path / "stall.tlog"
+    cfg = tmp_path / "svc.yaml"
+    cfg.write_text(yaml.safe_dump({"target_depth_m": 5.0, "record": {"tlog": str(tlog)}}))
+    with children(tmp_path / "logs") as kids:
+        sitl = start(kids, "sitl", [*console_script("auv-sitl"), "--listen", "serial:pty",
+                     "--lockstep", "--scenario", str(scen)], tmp_path)  # fmt: skip
+        argv = [*console_script("autopilot"), "run", "--config", str(cfg), "--connect",
+                f"{_pty_device(sitl)},921600", "--clock", "vehicle",
+                "--record", str(tmp_path / "svc.jsonl")]  # fmt: skip
+        svc = start(kids, "svc", argv, tmp_path)
+        assert sitl.wait(150) == 0, sitl.output()[-2000:]
+        svc.signal(signal.SIGTERM)
+        assert svc.wait(10) == 0, svc.output()[-2000:]
+    stats = _stats(sitl)
+    assert stats["frames_read_stalled"] == round(length_s / frame_s), stats
+    from auv_common.record import read
+
+    rows = read(tmp_path / "svc.jsonl")
+    t, mode = [r["t_s"] for r in rows], [r["mode"] for r in rows]
+    fate, reason = [r["command_fate"] for r in rows], [r["failsafe_reason"] for r in rows]
+    before = [m for ts, m in zip(t, mode, strict=True) if 2.0 <= ts < stall_s]
+    assert before and set(before) == {"control"}, set(before)
+    first = next(ts for ts, m in zip(t, mode, strict=True) if m == "no_actuation")
+    detection_s = first - stall_s
+    # the command of the tick at stall_s is the first one left unread: ten ticks later
+    assert detection_s == pytest.approx(10 * frame_s, abs=1e-6)
+    stalled = [i for i, ts in enumerate(t) if first <= ts < stall_s + length_s]
+    assert stalled and all(mode[i] == "no_actuation" for i in stalled)
+    assert all(fate[i] == "unanswered" and "no COMMAND_ACK for" in reason[i] for i in stalled)
+    after = [m for ts, m in zip(t, mode, strict=True) if ts >= stall_s + length_s + 2 * frame_s]
+    assert after and set(after) == {"control"}, set(after)
+    texts = [(s, x) for s, x in statustexts(tlog_messages(tlog))
+             if x.startswith(("No actuation", "Actuation back"))]  # fmt: skip
+    sev = [s for s, _ in texts]
+    assert sev == [4, 2, 5], texts  # WARNING, CRITICAL (3 s later), NOTICE
+    assert texts[0][1] == "No actuation: no COMMAND_ACK for 10 commands"
+    print(f"\nread stall {stall_s}-{stall_s + length_s} s over the pty: no_actuation from "
+          f"{first:.2f} s (+{detection_s:.2f} s), {len(stalled)} ticks")  # fmt: skip
