@@ -35,6 +35,7 @@ from autopilot.link import mavlink
 
 SEVERITY = {
     "lost": mavlink.MAV_SEVERITY_CRITICAL,
+    "no_authority": mavlink.MAV_SEVERITY_WARNING,
     "degraded": mavlink.MAV_SEVERITY_NOTICE,
     "ok": mavlink.MAV_SEVERITY_INFO,
 }
@@ -48,7 +49,8 @@ def monitor_status(controller: Any) -> AuthorityStatus:
 
 
 def health_code(health: str) -> int:
-    """0 ok, 1 degraded, 2 lost (the record's and NAMED_VALUE_FLOAT's number)."""
+    """0 ok, 1 degraded, 2 lost, 3 no authority at this speed (the record's and
+    NAMED_VALUE_FLOAT's number)."""
     return HEALTH_STATES.index(health)
 
 
@@ -79,8 +81,10 @@ class AuthorityAction:
 
     @property
     def lost(self) -> bool:
-        """The stern plane is declared lost: the elevator goes to its safe position."""
-        return self.status.health == "lost"
+        """The stern plane is declared lost, or has no authority at this speed: the elevator
+        goes to its safe position (a fin held at its stop for minutes does nothing but
+        harm). Only a loss asks for the SURFACE mode."""
+        return self.status.health in ("lost", "no_authority")
 
     def values(self) -> tuple[int, float]:
         """``(health code, response effectiveness)`` for the record and the GCS (the
@@ -109,9 +113,9 @@ class AuthorityAction:
         self.status = status
         if status.health != old.health:
             self._announce(old.health, status)
-            if old.health == "lost":
+            if old.health == "lost" and status.health != "lost":
                 self._reset_surface()  # a reset monitor: a later loss surfaces again
-        if self.lost and self.cfg.action == "surface":
+        if status.health == "lost" and self.cfg.action == "surface":
             self._surface(t_s)
 
     def _announce(self, old: str, st: AuthorityStatus) -> None:
@@ -120,6 +124,8 @@ class AuthorityAction:
             text = f"Authority ok (was {old})"
         elif st.health == "lost":
             text = f"Authority lost: {st.reason}; elevator safe"
+        elif st.health == "no_authority":
+            text = f"No fin authority: {st.reason}; elevator safe"
         else:
             text = f"Authority degraded: {st.reason}"
         self.gcs.statustext(SEVERITY[st.health], text)

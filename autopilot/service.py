@@ -739,9 +739,7 @@ class Service:
             **status_values(status),
             "controller": self.controller_name,
             "mode": mode,
-            "failsafe_reason": self.failsafe.reason
-            if mode == "failsafe"
-            else (self.actuation.fate.reason if mode == "no_actuation" else ""),
+            "failsafe_reason": self._mode_reason(mode),
             "lateness_s": tick.lateness_s,
             "fallback": bool(status.fallback) if status else False,
             "identifier_change": "",
@@ -752,6 +750,14 @@ class Service:
             "rejected": self.rejections(),
             "command_fate": self.actuation.fate.fate,
         }
+
+    def _mode_reason(self, mode: str) -> str:
+        """Why a tick is not ``control`` (the record's ``failsafe_reason``)."""
+        if mode == "failsafe":
+            return self.failsafe.reason
+        if mode == "no_actuation":
+            return self.actuation.fate.reason
+        return self.authority.status.reason if mode == "authority_lost" else ""
 
     def _announce(self, t: Transition) -> None:
         if t.kind == "resume":

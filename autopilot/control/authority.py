@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 from auv_common.settings import param
 
-HEALTH_STATES = ("ok", "degraded", "lost")
+HEALTH_STATES = ("ok", "degraded", "lost", "no_authority")
 
 
 @dataclass(frozen=True)
@@ -124,6 +124,42 @@ class AuthorityConfig:
         doc="law at its stop with abs(s) growing this long, and the response estimate plus "
         "one std below lost_effectiveness: lost (0 = off: it raised false alarms)",
     )
+    min_pitch_authority_rad: float = param(
+        0.1745,
+        lo=0.0,
+        hi=1.5,
+        unit="rad",
+        doc="the fin at its limit must hold at least this pitch against the restoring moment "
+        "(nominal model: B1 u_lim / |A12|, which grows as u0^2); below it the fin has no "
+        "authority at this speed (REMUS, 20 deg fin: 10 deg below 0.69 m/s). 0 = off",
+    )
+    stop_response_s: float = param(
+        1.0,
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="the law at its stop (one side) this long while neither the pitch nor the pitch "
+        "rate has moved the way the fin pushes since the run began: lost (0 = off). A fin with "
+        "no effect at a small error, and a jam the law fights (the vehicle accelerating "
+        "against the command); the pitch-only model is not used (at large pitch the heave "
+        "makes it wrong by several times)",
+    )
+    stop_pitch_tolerance_rad: float = param(
+        0.01,
+        lo=0.0,
+        hi=0.5,
+        unit="rad",
+        doc="a run at the stop whose pitch has moved less than this the fin's way counts as no "
+        "pitch response (attitude noise is a few mrad)",
+    )
+    stop_rate_tolerance_radps: float = param(
+        0.02,
+        lo=0.0,
+        hi=1.0,
+        unit="rad/s",
+        doc="a run at the stop whose pitch rate has moved less than this the fin's way counts "
+        "as no pitch-rate response (gyro noise 0.005 rad/s per sample)",
+    )
     degraded_effectiveness: float = param(
         0.2,
         lo=0.0,
@@ -196,13 +232,15 @@ class AuthoritySample:
     b_prior_variance: float = math.nan
     saturated: bool = False
     s: float = math.nan
+    nominal_a12: float = math.nan  # the nominal model's A12 (with limit_rad: the pitch the
+    limit_rad: float = math.nan  # fin at its limit holds; NaN: that check is off)
 
 
 @dataclass(frozen=True)
 class AuthorityStatus:
     """The monitor's verdict and the figures behind it."""
 
-    health: str = "ok"  # ok | degraded | lost
+    health: str = "ok"  # ok | degraded | lost | no_authority (too slow for the fin)
     reason: str = ""
     law_scale: float = 1.0  # multiply a fixed model's B1 by this (1 unless degraded)
     response_effectiveness: float = math.nan  # kappa, relative to nominal
@@ -210,6 +248,9 @@ class AuthorityStatus:
     identified_effectiveness: float = math.nan  # B1_hat / B1_nom
     identifier_confident: bool = False
     saturated_growing_s: float = 0.0
+    stop_run_s: float = 0.0  # how long the law has been at its stop (one side)
+    stop_pitch_toward_rad: float = math.nan  # pitch moved the fin's way over that run
+    stop_rate_toward_radps: float = math.nan  # pitch rate moved the fin's way over that run
     lost_since_s: float = math.nan  # monitor time at which lost was declared
     time_s: float = 0.0  # monitor time (sum of dt_s since reset)
 
@@ -230,8 +271,13 @@ class AuthorityMonitor:
         self._sat_s = 0.0
         self._sat_s_abs = math.nan
         self._sat_run_s = 0.0
+        self._stop_sign = 0  # the way the fin at its stop pushes q (+1, -1; 0: not at a stop)
+        self._stop_s = 0.0
+        self._stop_q0 = self._stop_th0 = 0.0  # q, theta when the run began
+        self._stop_dq = self._stop_dth = math.nan  # moved the fin's way since then
         self._weak_s = 0.0
         self._strong_s = 0.0
+        self._slow = ""  # why the fin has no authority at this speed ("" = it has)
         self._degraded = False
         self._t_s = 0.0
         self._a11 = self._a12 = math.nan
@@ -260,7 +306,7 @@ class AuthorityMonitor:
     def ok(self) -> bool:
         """The verdict is ``ok`` (what :meth:`status` would say, without building it: the
         controller asks every tick)."""
-        return not (self._raw[4] and (self._lost_reason or self._degraded))
+        return not (self._raw[4] and (self._lost_reason or self._slow or self._degraded))
 
     def status(self) -> AuthorityStatus:
         """The verdict after the last step (built on demand: the tick only keeps numbers)."""
@@ -274,6 +320,8 @@ class AuthorityMonitor:
         else:
             if self._lost_reason:
                 health, reason, scale = "lost", self._lost_reason, 1.0
+            elif self._slow:
+                health, reason, scale = "no_authority", self._slow, 1.0
             elif self._degraded:
                 health = "degraded"
                 scale = min(1.0, max(cfg.scale_min, ident_eff))
@@ -289,6 +337,9 @@ class AuthorityMonitor:
                 identified_effectiveness=ident_eff,
                 identifier_confident=confident,
                 saturated_growing_s=self._sat_s,
+                stop_run_s=self._stop_s,
+                stop_pitch_toward_rad=self._stop_dth,
+                stop_rate_toward_radps=self._stop_dq,
                 lost_since_s=self._lost_at_s,
                 time_s=self._t_s,
             )
@@ -311,6 +362,8 @@ class AuthorityMonitor:
             sample.saturated,
             sample.s,
             dt_s,
+            sample.nominal_a12,
+            sample.limit_rad,
         )
         return self.status()
 
@@ -328,11 +381,15 @@ class AuthorityMonitor:
         saturated: bool,
         s: float,
         dt_s: float,
+        a12n: float = math.nan,
+        limit_rad: float = math.nan,
     ) -> None:
         """:meth:`step` with the sample's fields as plain floats (the controller's hot path).
 
         A sample with a non-finite field, a non-positive ``dt_s`` or no nominal fin is
-        skipped (a gap: the verdict is kept, the n-step history restarts).
+        skipped (a gap: the verdict is kept, the n-step history restarts). ``a12n`` (the
+        nominal model's ``A12``) and ``limit_rad`` (the fin limit) give the fin's pitch
+        authority at this speed; without them that check is off.
         """
         cfg = self.cfg
         if not cfg.enabled:
@@ -347,6 +404,12 @@ class AuthorityMonitor:
             self.gap()
             return
         self._t_s += dt_s
+        if self._too_slow(b1n, a12n, limit_rad):
+            self.gap()  # nothing the fin does now says anything about the fin
+            self._stop_run(0, q, th)
+            self._raw = (math.nan, math.nan, b1 / b1n, False, True)
+            self._status = None
+            return
         # the model's fin-free part, low-passed (model_memory_s): slow to learn a fault
         if math.isfinite(self._a11):
             key = (dt_s, cfg.model_memory_s)
@@ -394,6 +457,16 @@ class AuthorityMonitor:
         else:
             self._sat_s, self._sat_s_abs, self._sat_run_s = 0.0, math.nan, 0.0
 
+        # the response at the stop: over a run of ticks with the law saturated on one side,
+        # how far the measured pitch and pitch rate have moved the way the fin pushes them
+        # (B1 u: a positive stern plane pitches nose-down). The regression above learns
+        # nothing from a fin held still, and the pitch-only model's fin-free prediction is
+        # several times off at large pitch (heave): only the measured motion is used.
+        side = 0
+        if saturated and u != 0.0:
+            side = 1 if b1n * u > 0.0 else -1
+        self._stop_run(side, q, th, dt_s)
+
         # the identifier's b; in closed loop the trace bound keeps P_bb near p0, so a low
         # effectiveness that lasts degraded_hold_s is what confirms it in practice
         ident_eff = b1 / b1n
@@ -423,6 +496,20 @@ class AuthorityMonitor:
                     f"of nominal (< {cfg.lost_effectiveness:g}) for {self._below_s:.2f} s"
                 )
             elif (
+                cfg.stop_response_s > 0.0
+                and self._stop_s + 1e-9 >= cfg.stop_response_s
+                and self._stop_dth < cfg.stop_pitch_tolerance_rad
+                and self._stop_dq < cfg.stop_rate_tolerance_radps
+                and not self._stop_restored(th)
+            ):
+                against = self._stop_dth < 0.0 and self._stop_dq < 0.0
+                self._lost_reason = (
+                    f"fin at its stop {self._stop_s:.1f} s, pitch "
+                    f"{math.degrees(self._stop_dth):+.1f} deg and rate "
+                    f"{self._stop_dq:+.2f} rad/s its way"
+                    + (": the vehicle turns against it" if against else ": no pitch response")
+                )
+            elif (
                 cfg.saturation_lost_s > 0.0
                 and self._sat_s >= cfg.saturation_lost_s
                 and isf(std)
@@ -436,6 +523,45 @@ class AuthorityMonitor:
                 self._lost_at_s = self._t_s
         self._raw = (kappa, std, ident_eff, confident, True)
         self._status = None
+
+    def _too_slow(self, b1n: float, a12n: float, limit_rad: float) -> bool:
+        """Whether the fin at its limit holds less than ``min_pitch_authority_rad`` of pitch
+        against the restoring moment (with 20 % hysteresis on the way back); sets the
+        reason. Not latched: the verdict follows the speed."""
+        floor = self.cfg.min_pitch_authority_rad
+        if floor <= 0.0 or not (math.isfinite(a12n) and a12n != 0.0 and limit_rad > 0.0):
+            self._slow = ""
+            return False
+        held = abs(b1n / a12n) * limit_rad
+        if held < (1.2 * floor if self._slow else floor):
+            self._slow = (
+                f"fin at its limit holds {math.degrees(held):.1f} deg of pitch at this speed "
+                f"(< {math.degrees(floor):.0f} deg)"
+            )
+            return True
+        self._slow = ""
+        return False
+
+    def _stop_restored(self, th: float) -> bool:
+        """The pitch moved against the fin, but back towards level: the restoring moment of
+        a steep pitch beating a healthy fin that the model credits with too much (heave),
+        not a moment of its own. A jam pitches the vehicle away from level."""
+        tol = self.cfg.stop_pitch_tolerance_rad
+        return self._stop_dth < -tol and abs(th) < abs(self._stop_th0)
+
+    def _stop_run(self, side: int, q: float, th: float, dt_s: float = 0.0) -> None:
+        """Follow the run at the stop: ``side`` the way the fin pushes q (0: not at a stop)."""
+        if side == 0:
+            self._stop_sign, self._stop_s = 0, 0.0
+            self._stop_dq = self._stop_dth = math.nan
+        elif side != self._stop_sign:
+            self._stop_sign, self._stop_s = side, 0.0
+            self._stop_q0, self._stop_th0 = q, th
+            self._stop_dq = self._stop_dth = 0.0
+        else:
+            self._stop_s += dt_s
+            self._stop_dq = side * (q - self._stop_q0)
+            self._stop_dth = side * (th - self._stop_th0)
 
     def _add(self, x: float, y: float, dt_s: float) -> None:
         """Forget, shift the window's time axis by ``dt_s`` (now = 0), add ``(x, y)``."""

@@ -819,6 +819,8 @@ class SlidingModeController:
             last.saturated if last is not None else False,
             last.s if last is not None else NAN,
             dt_s,
+            nom.a12,
+            self.cfg.law.elevator_limit_rad,
         )
 
     def _scaled(self, model: DiscreteModel, fallback: bool) -> DiscreteModel:
