@@ -4,8 +4,8 @@ how long after each fault ``lost`` comes, and whether a healthy flight ever rais
     python bench/authority_envelope.py [--seeds N] [--plants N]
 
 Cases (the closed loop of auv_lab.closed_loop: the bundled plant, asmc at 20 Hz):
-- a fin jammed where it stands during a hold at 5 m, nudged 0.3 m up or down half a
-  second before so it stands on either side, at 1.0 / 1.25 / 1.5 / 2.0 m/s;
+- a fin jammed where it stands during a hold at 5 m, 0.3 s after the vehicle is nudged
+  0.5 m down or up (so it stands nose-up or nose-down), at 1.0 / 1.25 / 1.5 / 2.0 m/s;
 - a fin jammed where it stands 2, 5 and 8 s into the paper dive (0 -> 10 m, 1.5 m/s);
 - a fin disconnected from the start while holding 2 m;
 - the vehicle at 0 m/s holding 5 m (the fin has no authority: how long until it says so);
@@ -66,10 +66,13 @@ def first_lost(trace: list, after_s: float = 0.0) -> tuple[float | None, str]:
     return None, ""
 
 
+JAM_S = 14.3  # the hold jam: 0.3 s after the nudge, while the fin corrects it
+
+
 def hold_jam(speed: float, nudge_m: float) -> Any:
     return scenario(30.0, 5.0, speed, [
         {"time_s": 14.0, "kind": "displace_depth", "delta_m": nudge_m},
-        {"time_s": 14.5, "kind": "fin_stuck"},
+        {"time_s": JAM_S, "kind": "fin_stuck"},
     ])  # fmt: skip
 
 
@@ -87,13 +90,13 @@ def main() -> None:
 
     if want("hold"):
         for speed in (1.0, 1.25, 1.5, 2.0):
-            for nudge in (0.3, -0.3):
+            for nudge in (0.5, -0.5):
                 got = []
                 for seed in seeds:
                     tr = fly(hold_jam(speed, nudge), seed)
-                    jam_u = next(u for t, _, u, _ in tr if t >= 14.5)
-                    t, why = first_lost(tr, 14.5)
-                    peak = max(abs(th) for tt, _, _, th in tr if tt >= 14.5)
+                    jam_u = next(u for t, _, u, _ in tr if t >= JAM_S - 0.05)
+                    t, why = first_lost(tr, JAM_S)
+                    peak = max(abs(th) for tt, _, _, th in tr if tt >= JAM_S)
                     got.append(f"{t} (fin {jam_u:+.3f}, peak pitch {peak:.2f})")
                 print(f"hold jam {speed} m/s nudge {nudge:+}: {'; '.join(got)}  {why[:60]}")
     if want("dive"):
