@@ -267,3 +267,92 @@ def test_a_plane_at_30_percent_stays_in_control_over_mavlink(
     entries = sum(1 for a, b in itertools.pairwise(health) if b == 1 and a != 1)
     assert entries == 1 and len(texts) == entries
     assert all(m.severity == mavutil.mavlink.MAV_SEVERITY_NOTICE for m in texts)
+
+
+HOLD_JAM_S = 14.3  # 0.3 s after a 0.5 m nudge, while the fin corrects it
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_a_fin_jammed_where_it_stands_during_a_hold_is_lost_over_mavlink_either_side(
+    loop: Any, tools: Any
+) -> None:
+    """Holding 5 m at 1.25, 1.5 and 2.0 m/s, the vehicle nudged 0.5 m down (the fin then
+    stands nose-up) or up (nose-down) at 14 s and the plane jammed where it stands 0.3 s
+    later: ``lost`` never before the jam and within 3 s of it, announced once (CRITICAL,
+    the stop rule's reason), every tick after it ``authority_lost`` with the elevator at
+    trim and the reason in the record (or failsafe, pitch envelope, once the jammed plane
+    has pitched the vehicle beyond it)."""
+    found: dict[tuple[float, float], float | None] = {}
+    for speed in (1.25, 1.5, 2.0):
+        for nudge in (0.5, -0.5):
+            events = [
+                {"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0},
+                {"time_s": 14.0, "kind": "displace_depth", "delta_m": nudge},
+                {"time_s": HOLD_JAM_S, "kind": "fin_stuck"},
+            ]
+            name = f"hold-jam-{speed:g}-{'down' if nudge > 0 else 'up'}"
+            run = _fly(loop, tools, _scenario(loop.tmp, name, 22.0, 5.0, speed, events), {})
+            rows = run["rows"]
+            jam = next(r for r in rows if r["t_s"] >= HOLD_JAM_S - 0.05 - 1e-6)
+            assert (jam["elevator_cmd_rad"] < 0.0) == (nudge > 0.0), jam  # the side chosen
+            t = _first_lost_s(rows)
+            found[speed, nudge] = None if t is None else round(t - HOLD_JAM_S, 2)
+            assert t is not None and t >= HOLD_JAM_S, (speed, nudge, t)
+            lost = _texts(run["msgs"], "Authority lost")
+            assert len(lost) == 1 and lost[0].severity == mavutil.mavlink.MAV_SEVERITY_CRITICAL
+            # after it: authority_lost, or failsafe once the jammed plane has pitched the
+            # vehicle beyond the pitch envelope; the elevator at trim either way
+            after = [r for r in rows if r["t_s"] > t]
+            assert after and {r["mode"] for r in after} <= {"authority_lost", "failsafe"}
+            assert all(r["elevator_cmd_rad"] == 0.0 for r in after)
+            assert all(r["failsafe_reason"].startswith("fin at its stop") for r in after
+                       if r["mode"] == "authority_lost")  # fmt: skip
+            assert all("pitch" in r["failsafe_reason"] for r in after if r["mode"] == "failsafe")
+    print(f"\nhold jam over MAVLink: detection after the jam (s) {found}")
+    assert all(v is not None and v <= 3.0 for v in found.values()), found
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_a_fin_disconnected_from_the_start_at_a_shallow_hold_is_lost_over_mavlink(
+    loop: Any, tools: Any
+) -> None:
+    """Holding 2 m with the plane disconnected from the start (it streamlines at trim
+    while the servo echoes every command): the law goes to its stop and the vehicle does
+    not answer; ``lost`` within 5 s of the start, the elevator then at trim."""
+    events = [{"time_s": 0.0, "kind": "depth_target", "depth_m": 2.0},
+              {"time_s": 0.0, "kind": "fin_disconnected"}]  # fmt: skip
+    run = _fly(loop, tools, _scenario(loop.tmp, "shallow-loose", 20.0, 2.0, 1.5, events),
+               {"target_depth_m": 2.0})  # fmt: skip
+    rows = run["rows"]
+    t = _first_lost_s(rows)
+    print(f"\ndisconnected from the start at 2 m over MAVLink: lost at {t} s")
+    assert t is not None and t <= 5.0, [(r["t_s"], r["mode"]) for r in rows[::20]]
+    assert all(r["elevator_cmd_rad"] == 0.0 for r in rows if r["t_s"] > t)
+    assert len(_texts(run["msgs"], "Authority lost")) == 1
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_at_0_m_s_the_service_says_no_fin_authority_and_holds_the_elevator_at_trim(
+    loop: Any, tools: Any
+) -> None:
+    """A SITL at 0 m/s (speed from VFR_HUD), ``authority.action: surface``: from the first
+    controlled tick the record says authority_health 3 (no authority) and mode
+    ``authority_lost`` with the reason, the elevator at trim instead of at its stop, one
+    WARNING STATUSTEXT; it is not a loss of the plane, so no SURFACE mode is asked for."""
+    events = [{"time_s": 0.0, "kind": "depth_target", "depth_m": 5.0}]
+    run = _fly(loop, tools, _scenario(loop.tmp, "still", 40.0, 5.0, 0.0, events),
+               {"authority": {"action": "surface"}})  # fmt: skip
+    rows = [r for r in run["rows"] if r["mode"] != "failsafe"]
+    assert len(rows) > 0.9 * len(run["rows"])
+    assert {r["authority_health"] for r in rows} == {3}, {r["authority_health"] for r in rows}
+    assert {r["mode"] for r in rows} == {"authority_lost"}
+    assert all(r["elevator_cmd_rad"] == 0.0 for r in rows)
+    assert all("holds" in r["failsafe_reason"] and "deg of pitch" in r["failsafe_reason"]
+               for r in rows)  # fmt: skip
+    texts = _texts(run["msgs"], "No fin authority")
+    assert len(texts) == 1 and texts[0].severity == mavutil.mavlink.MAV_SEVERITY_WARNING
+    assert not _texts(run["msgs"], "Authority lost")
+    assert run["sitl"]["cmd_set_mode"] == 0
