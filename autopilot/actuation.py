@@ -7,7 +7,9 @@ This part turns a bad fate into the service's state and what the operator sees
 
 - the tick is recorded ``no_actuation`` with the reason (``failsafe_reason``), the
   elevator is commanded to its safe position and the controller is not stepped (its
-  fin would not act; it is reset when commands take effect again);
+  fin would not act; it is reset when commands take effect again); when the servo echo
+  contradicts the commands the law's commands keep going out instead (:attr:`probing`:
+  the safe position may be just where the servo is stuck, and would prove nothing);
 - entering it is announced once, STATUSTEXT WARNING ``No actuation: <reason>``, and
   logged; the heartbeat's ``system_status`` is CRITICAL;
 - after ``actuation.critical_s`` without actuation it escalates: STATUSTEXT CRITICAL,
@@ -46,9 +48,21 @@ class ActuationWatch:
         self.cfg = cfg.actuation
 
     @property
+    def probing(self) -> bool:
+        """The servo echo contradicts the commands: the law's commands keep going out (not
+        the safe position, which may be where the servo is stuck), so the echo following
+        them again is seen."""
+        return self.fate.fate == "contradicted"
+
+    @property
     def active(self) -> bool:
         """The commands do not take effect (this tick is ``no_actuation``)."""
         return not self.fate.ok
+
+    @property
+    def holds_safe(self) -> bool:
+        """No actuation, and the safe position is what to send (not :attr:`probing`)."""
+        return not self.fate.ok and not self.probing
 
     def update(self, fate: Fate, t_s: float) -> bool:
         """This tick's fate at tick time ``t_s``; True when actuation just came back (the

@@ -236,7 +236,8 @@ class CommandFate:
       not a fault, a run of them is);
     - **contradicted**: the servo echo (a fresh SERVO_OUTPUT_RAW angle) has been further
       than ``echo_tolerance_rad`` from every command sent in the last ``echo_latency_s``
-      for ``echo_contradict_s``.
+      for ``echo_contradict_s``. It ends only when the echo agrees again *away from* where
+      it was stuck: commands that happen to pass the stuck angle prove nothing.
 
     Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
     agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
@@ -257,7 +258,7 @@ class CommandFate:
         self._result: int | None = None  # newest final ACK result
         self._not_sent = ""  # why the last command did not leave ("" = it left)
         self._contra_since: float | None = None
-        self._contra_text = ""
+        self._stuck_rad: float | None = None  # the echo when it was found contradicting
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
         self.cfg = cfg.actuation
@@ -300,14 +301,23 @@ class CommandFate:
         lo = min(a for _, a in self._history)
         hi = max(a for _, a in self._history)
         off = max(lo - echo_rad, echo_rad - hi, 0.0)
-        if off <= self.cfg.echo_tolerance_rad:
-            self._contra_since = None
+        tol = self.cfg.echo_tolerance_rad
+        stuck = self._stuck_rad
+        if off <= tol and (stuck is None or abs(echo_rad - stuck) > tol):
+            self._contra_since = self._stuck_rad = None
             return ""
+        if off <= tol:  # agreeing where it was stuck proves nothing: still contradicted
+            return self._contra_text(echo_rad, lo, hi, t_s)
         if self._contra_since is None:
             self._contra_since = t_s
-        held = t_s - self._contra_since
-        if held + 1e-9 < self.cfg.echo_contradict_s:
+        if t_s - self._contra_since + 1e-9 < self.cfg.echo_contradict_s:
             return ""
+        if self._stuck_rad is None:
+            self._stuck_rad = echo_rad
+        return self._contra_text(echo_rad, lo, hi, t_s)
+
+    def _contra_text(self, echo_rad: float, lo: float, hi: float, t_s: float) -> str:
+        held = t_s - (self._contra_since if self._contra_since is not None else t_s)
         return (
             f"servo echo {math.degrees(echo_rad):+.1f}deg, commanded "
             f"{math.degrees(lo):+.1f}..{math.degrees(hi):+.1f}deg for {held:.1f}s"

@@ -587,7 +587,7 @@ class Service:
         cmd = self.failsafe.safe_elevator_rad
         if not self.engaged:
             mode, cmd = "off", 0.0
-        elif control and a.meas is not None and self.actuation.active:
+        elif control and a.meas is not None and self.actuation.holds_safe:
             mode = "no_actuation"
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
         elif control and a.meas is not None and self.target_depth_m is not None:
@@ -600,8 +600,8 @@ class Service:
                 self.stats["controller_error"] += 1
                 self.log.error("controller step failed", error=repr(exc), exc_info=exc)
                 out, problem = math.nan, f"controller error {type(exc).__name__}"
-            if not problem:
-                mode = "control"
+            if not problem:  # (a servo echo that contradicts: the law flies on, unbelieved)
+                mode = "no_actuation" if self.actuation.active else "control"
                 cmd, limited = self.failsafe.envelope_command(out, a.meas)
                 if limited:
                     self.stats["surface_no_climb"] += 1

@@ -130,7 +130,7 @@ class AuthorityConfig:
         hi=1.5,
         unit="rad",
         doc="the fin at its limit must hold at least this pitch against the restoring moment "
-        "(nominal model: B1 u_lim / |A12|, which grows as u0^2); below it the fin has no "
+        "(nominal model: B1 u_lim / abs(A12), which grows as u0^2); below it the fin has no "
         "authority at this speed (REMUS, 20 deg fin: 10 deg below 0.69 m/s). 0 = off",
     )
     stop_response_s: float = param(
@@ -159,6 +159,15 @@ class AuthorityConfig:
         unit="rad/s",
         doc="a run at the stop whose pitch rate has moved less than this the fin's way counts "
         "as no pitch-rate response (gyro noise 0.005 rad/s per sample)",
+    )
+    stop_hold_fraction: float = param(
+        0.25,
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="a pitch that stays put at the stop but is displaced the fin's way by more than "
+        "this share of what the fin at its limit holds (B1 u_lim / abs(A12)) is the fin holding "
+        "it (a steep dive at the limit of a slow plane), not a fin with no response",
     )
     degraded_effectiveness: float = param(
         0.2,
@@ -278,6 +287,7 @@ class AuthorityMonitor:
         self._weak_s = 0.0
         self._strong_s = 0.0
         self._slow = ""  # why the fin has no authority at this speed ("" = it has)
+        self._held_rad = math.nan  # the pitch the fin at its limit holds (nominal model)
         self._degraded = False
         self._t_s = 0.0
         self._a11 = self._a12 = math.nan
@@ -498,16 +508,12 @@ class AuthorityMonitor:
             elif (
                 cfg.stop_response_s > 0.0
                 and self._stop_s + 1e-9 >= cfg.stop_response_s
-                and self._stop_dth < cfg.stop_pitch_tolerance_rad
-                and self._stop_dq < cfg.stop_rate_tolerance_radps
-                and not self._stop_restored(th)
+                and (verdict := self._stop_verdict(th))
             ):
-                against = self._stop_dth < 0.0 and self._stop_dq < 0.0
                 self._lost_reason = (
                     f"fin at its stop {self._stop_s:.1f} s, pitch "
                     f"{math.degrees(self._stop_dth):+.1f} deg and rate "
-                    f"{self._stop_dq:+.2f} rad/s its way"
-                    + (": the vehicle turns against it" if against else ": no pitch response")
+                    f"{self._stop_dq:+.2f} rad/s its way: {verdict}"
                 )
             elif (
                 cfg.saturation_lost_s > 0.0
@@ -529,10 +535,13 @@ class AuthorityMonitor:
         against the restoring moment (with 20 % hysteresis on the way back); sets the
         reason. Not latched: the verdict follows the speed."""
         floor = self.cfg.min_pitch_authority_rad
-        if floor <= 0.0 or not (math.isfinite(a12n) and a12n != 0.0 and limit_rad > 0.0):
-            self._slow = ""
+        if not (math.isfinite(a12n) and a12n != 0.0 and limit_rad > 0.0):
+            self._slow, self._held_rad = "", math.nan
             return False
-        held = abs(b1n / a12n) * limit_rad
+        if floor <= 0.0:
+            self._slow, self._held_rad = "", abs(b1n / a12n) * limit_rad
+            return False
+        held = self._held_rad = abs(b1n / a12n) * limit_rad
         if held < (1.2 * floor if self._slow else floor):
             self._slow = (
                 f"fin at its limit holds {math.degrees(held):.1f} deg of pitch at this speed "
@@ -541,6 +550,22 @@ class AuthorityMonitor:
             return True
         self._slow = ""
         return False
+
+    def _stop_verdict(self, th: float) -> str:
+        """What a run at the stop says ("" = nothing wrong): the vehicle clearly turning
+        against the fin, away from level; or neither pitch nor rate moving the fin's way
+        while the pitch is not one the fin holds."""
+        cfg = self.cfg
+        tol_th, tol_q = cfg.stop_pitch_tolerance_rad, cfg.stop_rate_tolerance_radps
+        dth, dq = self._stop_dth, self._stop_dq
+        if not (dth < tol_th and dq < tol_q) or self._stop_restored(th):
+            return ""
+        if dth < -tol_th and dq < -tol_q:
+            return "the vehicle turns against it"
+        held = self._held_rad
+        if math.isfinite(held) and self._stop_sign * th > cfg.stop_hold_fraction * held:
+            return ""  # a steady pitch the fin's way: the fin is holding it
+        return "no pitch response"
 
     def _stop_restored(self, th: float) -> bool:
         """The pitch moved against the fin, but back towards level: the restoring moment of

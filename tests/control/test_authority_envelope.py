@@ -65,6 +65,25 @@ def test_a_steep_pitch_coming_back_against_the_stop_is_the_restoring_moment_not_
     assert all(s.health == "ok" for s in _at_stop(+0.05, theta0=-0.52))
 
 
+def test_a_steady_pitch_held_the_fins_way_at_its_stop_is_the_fin_working() -> None:
+    # a slow plane diving at 30 deg with the fin at its stop, pitch and rate steady: the fin
+    # is what holds that pitch (at 1.14 m/s it holds 27 deg in the nominal model)
+    b1n = ROW[2] * (1.14 / 1.5) ** 2
+    mon = AuthorityMonitor(AuthorityConfig())
+    rng = random.Random(3)
+    for _ in range(100):
+        sample = AuthoritySample(rng.gauss(0, 0.005), -0.52 + rng.gauss(0, 0.001), LIM, ROW,
+                                 b1n, saturated=True, s=0.3, nominal_a12=ROW[1],
+                                 limit_rad=LIM)  # fmt: skip
+        assert mon.step(sample, T).health == "ok"
+    # the same stillness near level is a fin with no response
+    mon = AuthorityMonitor(AuthorityConfig())
+    sts = [mon.step(AuthoritySample(rng.gauss(0, 0.005), 0.02, LIM, ROW, b1n, saturated=True,
+                                    s=0.3, nominal_a12=ROW[1], limit_rad=LIM), T)
+           for _ in range(40)]  # fmt: skip
+    assert sts[-1].health == "lost" and "no pitch response" in sts[-1].reason
+
+
 def test_too_little_speed_for_the_fin_is_no_authority_and_it_follows_the_speed() -> None:
     a12 = ROW[1]
 

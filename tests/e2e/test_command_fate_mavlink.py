@@ -171,3 +171,43 @@ def test_the_heartbeat_says_critical_then_emergency_while_commands_are_refused(
     rows = loop.rows()
     tail = [r for r in rows if r["mode"] != "failsafe"][-20:]
     assert {r["mode"] for r in tail} == {"no_actuation"}
+
+
+@pytest.mark.timeout(180)
+def test_rc_override_the_vehicle_ignores_is_contradicted_by_the_servo_echo(
+    loop: Any, tools: Any
+) -> None:
+    """Real time. RC override sent as a system id the vehicle does not take as its GCS
+    (SYSID_MYGCS 255, the service configured 254): the vehicle ignores every override, and
+    RC override has no ACK, so the servo echo is the only evidence. Holding 5 m then diving
+    to 8 m at 5 s, the commands move away from the echo (trim): ``contradicted`` after
+    ``echo_contradict_s`` (0.5 s), every tick after it ``no_actuation`` (the law flies on,
+    unbelieved, so the echo following it again would be seen); one WARNING, one CRITICAL."""
+    scen = _scenario(loop.tmp, "rc-ignored", 14.0,
+                     [{"time_s": 5.0, "kind": "depth_target", "depth_m": 8.0}])  # fmt: skip
+    tlog = loop.tmp / "rc.tlog"
+    sitl = loop.sitl(scen, lockstep=False)  # (an ignored override would hold every frame)
+    cfg = {"target_depth_m": 5.0, "record": {"tlog": str(tlog)},
+           "output": {"form": "rc_override", "gcs_sysid": 254}}  # fmt: skip
+    svc = loop.service(config=cfg, clock="wall")
+    assert tools.finish(sitl, svc, 120) == 0, svc.output()[-3000:]
+    stats = tools.sitl_stats(sitl)
+    assert stats["rc_override_foreign"] > 100 and stats["cmd_rc_override"] == 0, stats
+    rows = loop.rows()
+    first = next((r for r in rows if r["mode"] == "no_actuation"), None)
+    assert first is not None, {(r["mode"], r["command_fate"]) for r in rows}
+    assert first["command_fate"] == "contradicted"
+    assert first["failsafe_reason"].startswith("servo echo +0.0deg, commanded")
+    # before it the commands stayed within the tolerance of the echo (trim), or for less
+    # than 0.5 s beyond it: echoed; from it on, no_actuation while they keep differing
+    before = [r for r in rows if r["t_s"] < first["t_s"] and r["mode"] == "control"]
+    assert before and {r["command_fate"] for r in before} == {"echoed"}
+    # no flapping: the stuck echo agreeing with a command that passes trim proves nothing
+    after = [r for r in rows if r["t_s"] >= first["t_s"] and r["mode"] != "failsafe"]
+    assert {r["mode"] for r in after} == {"no_actuation"}, {r["mode"] for r in after}
+    texts = [(s, t) for s, t in statustexts(tlog_messages(tlog))
+             if t.startswith(("No actuation", "Actuation back"))]  # fmt: skip
+    assert [s for s, _ in texts] == [MAV.MAV_SEVERITY_WARNING, MAV.MAV_SEVERITY_CRITICAL], texts
+    assert texts[0][1].startswith("No actuation: servo echo +0.0deg")
+    print(f"\nRC override ignored: no_actuation from {first['t_s']:.2f} s, "
+          f"{sum(r['mode'] == 'no_actuation' for r in rows)} ticks")  # fmt: skip

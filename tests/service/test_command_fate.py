@@ -149,3 +149,13 @@ def test_no_actuation_is_announced_once_escalates_after_critical_s_and_comes_bac
     assert sum(back) == 1 and not watch.active and not watch.escalated
     assert watch.stats["no_actuation"] == 1 and watch.stats["fate_refused"] == 100
     assert math.isnan(watch.since_s)
+
+
+def test_an_echo_stuck_where_the_commands_pass_stays_contradicted_until_it_moves() -> None:
+    fate = CommandFate("rc_override", CFG)
+    got = _fly(fate, 20, 0.0, ack=None, angle=-0.3, echo=0.0)  # ignored: echo stays at trim
+    assert got[-1] == "contradicted"
+    # commands that come back through trim: the stuck echo agrees, but proves nothing
+    assert set(_fly(fate, 20, 1.0, ack=None, angle=0.0, echo=0.0)) == {"contradicted"}
+    # the vehicle obeys again: the echo follows a command away from where it was stuck
+    assert _fly(fate, 20, 2.0, ack=None, angle=-0.3, echo=-0.3)[-1] == "echoed"
