@@ -41,6 +41,7 @@ class ActuationWatch:
         self.log = log
         self.stats: Counter[str] = Counter()
         self.fate = Fate("pending")
+        self._last = self.fate  # the last fate other than not_sent (entry and recovery)
         self.since_s = math.nan  # tick time no_actuation began (NaN: commands act)
         self.escalated = False
 
@@ -54,23 +55,32 @@ class ActuationWatch:
         them again is seen."""
         return self.fate.fate == "contradicted"
 
+    @staticmethod
+    def _bad(fate: Fate) -> bool:
+        """A fate that makes the tick ``no_actuation``: ``not_sent`` is the failsafe's (the
+        link cannot send: recorded ``failsafe``, ``cannot send: ...``, announced there)."""
+        return not fate.ok and fate.fate != "not_sent"
+
     @property
     def active(self) -> bool:
         """The commands do not take effect (this tick is ``no_actuation``)."""
-        return not self.fate.ok
+        return self._bad(self.fate)
 
     @property
     def holds_safe(self) -> bool:
         """No actuation, and the safe position is what to send (not :attr:`probing`)."""
-        return not self.fate.ok and not self.probing
+        return self.active and not self.probing
 
     def update(self, fate: Fate, t_s: float) -> bool:
         """This tick's fate at tick time ``t_s``; True when actuation just came back (the
         caller resets the controller)."""
-        old, self.fate = self.fate, fate
+        self.fate = fate
         self.stats[f"fate_{fate.fate}"] += 1
-        if not fate.ok:
-            if old.ok:
+        if fate.fate == "not_sent":  # the failsafe's: the no_actuation state stays as it was
+            return False
+        old, self._last = self._last, fate
+        if self._bad(fate):
+            if not self._bad(old):
                 self.since_s = t_s
                 self.stats["no_actuation"] += 1
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"No actuation: {fate.reason}")
@@ -86,7 +96,7 @@ class ActuationWatch:
                 )
                 self.log.error("no actuation: critical", held_s=held, reason=fate.reason)
             return False
-        if old.ok:
+        if not self._bad(old):
             return False
         held = t_s - self.since_s
         self.since_s, self.escalated = math.nan, False

@@ -159,3 +159,20 @@ def test_an_echo_stuck_where_the_commands_pass_stays_contradicted_until_it_moves
     assert set(_fly(fate, 20, 1.0, ack=None, angle=0.0, echo=0.0)) == {"contradicted"}
     # the vehicle obeys again: the echo follows a command away from where it was stuck
     assert _fly(fate, 20, 2.0, ack=None, angle=-0.3, echo=-0.3)[-1] == "echoed"
+
+
+def test_a_command_not_sent_is_the_failsafes_and_leaves_the_no_actuation_state_alone() -> None:
+    gcs = _Gcs()
+    watch = ActuationWatch(CFG, gcs, _Log())
+    fate = CommandFate("servo", CFG)
+    for k in range(40):  # unanswered from tick 10, not sent at ticks 20-24, unanswered after
+        t = k * T
+        watch.update(fate.verdict(t, None), t)
+        left = not 20 <= k < 25
+        fate.sent(t, 0.1, left, "" if left else "serial: /dev/ttyACM0 not draining")
+        if k < 2:
+            fate.on_ack(SERVO, ACCEPTED)
+        if k in range(21, 26):
+            assert watch.fate.fate == "not_sent" and not watch.active
+    assert watch.active and watch.fate.fate == "unanswered"
+    assert [t for _, t in gcs.texts] == ["No actuation: no COMMAND_ACK for 10 commands"]
