@@ -303,7 +303,8 @@ def test_at_1_m_s_a_dead_fin_is_not_decided_and_never_early() -> None:
     """At 1.0 m/s (0.44x the fin authority of 1.5 m/s) the response estimate's std stays
     above max_std for most dead fins, and the horizons that would gather enough fin motion
     make healthy slow planes read as weak as a dead one (docs/control.md section 11): the
-    monitor mostly does not decide. The figure is printed; it is never a false early alarm."""
+    response test does not decide, the stop rule finds about half. The figure is printed;
+    it is never a false early alarm."""
     for kind in ("fin_stuck", "fin_disconnected"):
         times = _detections(kind, 1.0)
         print(f"\n{kind} at 1.0 m/s: {_figures(times)}")
