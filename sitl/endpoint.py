@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sitl.config import SitlConfig
-from sitl.fc_params import ParamTable
+from sitl.fc_params import ParamError, ParamTable
 from sitl.flight_controller import (
     BAD_INPUT_KINDS,
     TIME_EPS_S,
@@ -60,6 +60,7 @@ from sitl.streams import heartbeat, scheduled_streams, set_position_target_local
 from sitl.wire import decode_datagram
 
 log = logging.getLogger("sitl.endpoint")
+_FIN_COMMANDS = frozenset((mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_DO_SET_ACTUATOR))
 
 __all__ = ["BAD_INPUT_KINDS", "Endpoint", "Options", "SimulationLike"]
 
@@ -109,6 +110,8 @@ class Endpoint:
             Router(self.mcfg.sysid, self.mcfg.compid, self.links) if len(self.links) > 1 else None
         )
         self._wall_t0: float | None = None  # real-time mode: wall time of the scenario start
+        self._stall_until_s = -1.0  # a read_stall event: nothing is handled before this time
+        self._unread: list[tuple[Any, Link]] = []  # what arrived during it, handled after
 
     # ------------------------------------------------------------------ public
     def request_stop(self) -> None:
@@ -174,10 +177,13 @@ class Endpoint:
             self._collect_events()
             if self._finished(now_s):
                 break
+            self._read_backlog()
             fc.check_rc_timeout(now_s)
             if sim.link_up:
                 self._send_targets(now_s)
                 self._send_due(now_s, lockstep=True)
+                if not self._reading:
+                    stats["frames_read_stalled"] += 1
                 fc.got_command = False
                 start = clock()
                 deadline = start + timeout_s
@@ -211,6 +217,7 @@ class Endpoint:
             self._collect_events()
             if self._finished(now_s):
                 break
+            self._read_backlog()
             fc.check_rc_timeout(now_s)
             if sim.link_up:
                 self._send_targets(now_s)
@@ -236,6 +243,24 @@ class Endpoint:
     def _finished(self, now_s: float) -> bool:
         d = self.opt.duration_s
         return self.sim.done or (d is not None and now_s >= d - TIME_EPS_S)
+
+    @property
+    def _reading(self) -> bool:
+        """False during a read_stall event: what is sent to us waits unhandled."""
+        return self.sim.time_s >= self._stall_until_s - TIME_EPS_S
+
+    def _read_backlog(self) -> None:
+        """After a read_stall: everything that waited is handled now, in its order (a
+        UART's backlog read at once: the last fin command wins, each is answered)."""
+        if not self._unread or not self._reading:
+            return
+        unread, self._unread = self._unread, []
+        log.info("read stall over: %d messages handled", len(unread))
+        for msg, link in unread:
+            handler = MESSAGE_HANDLERS.get(msg.get_type())
+            if handler is not None:
+                handler(self.fc, msg, link)
+        self.fc.flush()
 
     def _select(self, timeout_s: float) -> None:
         """Wait up to ``timeout_s`` for datagrams and handle all that are pending."""
@@ -321,8 +346,17 @@ class Endpoint:
         for ev in self.sim.take_events():
             if ev.kind == "depth_target":
                 self._pending_targets.append(ev)
-            else:
-                log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
+                continue
+            log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
+            if ev.kind == "read_stall":
+                end_s = ev.time_s + float(ev.params["duration_s"])
+                self._stall_until_s = max(self._stall_until_s, end_s)
+            elif ev.kind == "servo_function":
+                name = f"SERVO{int(ev.params['servo'])}_FUNCTION"
+                try:  # as a ground station's PARAM_SET would
+                    self.fc.params.set(name, float(ev.params["function"]))
+                except ParamError as exc:
+                    log.warning("servo_function: %s", exc)
 
     # ------------------------------------------------------------------ input
     def _new_parser(self) -> Any:
@@ -398,6 +432,15 @@ class Endpoint:
         handler = MESSAGE_HANDLERS.get(mtype)
         if handler is None:
             stats["rx_ignored"] += 1
+            return
+        if self.started and not self._reading:  # read_stall: it waits, unhandled
+            self._unread.append((msg, link))
+            stats["rx_read_stall_deferred"] += 1
+            # lockstep pacing only (the frame's command has arrived); it acts after the stall
+            if mtype == "RC_CHANNELS_OVERRIDE" or (
+                mtype == "COMMAND_LONG" and msg.command in _FIN_COMMANDS
+            ):
+                self.fc.got_command = True
             return
         handler(self.fc, msg, link)
 
