@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import select
 import socket
 import time
@@ -56,7 +57,7 @@ from sitl.links import Link
 from sitl.routing import Router
 from sitl.scenario import Event
 from sitl.sensors import Sensed
-from sitl.streams import heartbeat, scheduled_streams, set_position_target_local_ned
+from sitl.streams import heartbeat, param_value, scheduled_streams, set_position_target_local_ned
 from sitl.wire import decode_datagram
 
 log = logging.getLogger("sitl.endpoint")
@@ -347,6 +348,9 @@ class Endpoint:
             if ev.kind == "depth_target":
                 self._pending_targets.append(ev)
                 continue
+            if ev.kind in ("fc_param", "speed_reading"):
+                self._flight_controller_lie(ev)
+                continue
             log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(ev.params))
             if ev.kind == "read_stall":
                 end_s = ev.time_s + float(ev.params["duration_s"])
@@ -357,6 +361,28 @@ class Endpoint:
                     self.fc.params.set(name, float(ev.params["function"]))
                 except ParamError as exc:
                     log.warning("servo_function: %s", exc)
+
+    def _flight_controller_lie(self, ev: Event) -> None:
+        """A scenario's ``fc_param`` (report a parameter as told, broadcast it once) or
+        ``speed_reading`` (VFR_HUD reports the given speeds in turn)."""
+        fc = self.fc
+        a = ev.params
+        log.info("t=%.3f s: %s %s", ev.time_s, ev.kind, dict(a))
+        if ev.kind == "speed_reading":
+            lasts = a.get("duration_s")
+            until = math.inf if lasts is None else ev.time_s + lasts
+            fc.speed_lie = (tuple(a["values_mps"]), until)
+            fc.speed_lie_index = 0
+            return
+        name = a["name"]
+        if fc.params.get(name) is None:
+            log.warning("fc_param: no parameter %r in the table", name)
+            return
+        kind = a.get("param_type", "own")
+        ptype = None if kind == "own" else getattr(mavlink, f"MAV_PARAM_TYPE_{kind.upper()}")
+        fc.params.report(name, float(a["value"]), ptype)
+        fc.emit(param_value.build(fc, name))
+        fc.flush()
 
     # ------------------------------------------------------------------ input
     def _new_parser(self) -> Any:

@@ -81,6 +81,7 @@ class ParamTable:
         self._add("SYSID_THISMAV", m.sysid, INT16)
         self._add("SYSID_MYGCS", m.gcs_sysid, INT16)
         self.names: list[str] = list(self.params)
+        self.lies: dict[str, Param] = {}  # reported instead of the value (report())
         self._limit_rad = m.pwm.limit_rad
 
     def _add(self, name: str, value: float, ptype: int) -> None:
@@ -91,6 +92,17 @@ class ParamTable:
 
     def get(self, name: str) -> Param | None:
         return self.params.get(name)
+
+    def reported(self, name: str) -> Param:
+        """What PARAM_VALUE says of ``name``: a lie of :meth:`report`, else the value."""
+        return self.lies.get(name) or self.params[name]
+
+    def report(self, name: str, value: float, ptype: int | None = None) -> None:
+        """From now on report ``name`` as ``value`` (sent with ``ptype``, default its own
+        type) whatever it is: a lying flight controller (a scenario's ``fc_param``). What
+        the parameter does (the elevator's PWM map) is unchanged."""
+        own = self.params[name].ptype
+        self.lies[name] = Param(value, own if ptype is None else ptype)
 
     def index(self, name: str) -> int:
         return self.names.index(name)

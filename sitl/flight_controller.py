@@ -171,6 +171,9 @@ class FlightController:
         self.temperature_cdeg = round(m.water_temperature_degc * 100.0)
         self.battery_mv = round(m.battery_v * 1000.0)
         self.custom_mode = m.custom_mode  # HEARTBEAT custom_mode; DO_SET_MODE changes it
+        # A speed_reading event: (readings sent in turn, until when); None = the surge speed.
+        self.speed_lie: tuple[tuple[float, ...], float] | None = None
+        self.speed_lie_index = 0
 
     # ------------------------------------------------------------------ output
     def emit(self, frame: bytes | None, only: Link | None = None) -> None:
@@ -295,6 +298,20 @@ class FlightController:
             rate = rate if math.isfinite(rate) else 0.0
             self.burst_depth_rate = rate
         return rate
+
+    def reported_speed(self, speed_mps: float) -> float:
+        """The speed VFR_HUD reports: the surge speed, or the next of a ``speed_reading``
+        event's lies while it lasts."""
+        lie = self.speed_lie
+        if lie is None:
+            return speed_mps
+        values, until_s = lie
+        if self.sim.time_s > until_s + TIME_EPS_S:
+            self.speed_lie = None
+            return speed_mps
+        value = values[self.speed_lie_index % len(values)]
+        self.speed_lie_index += 1
+        return value
 
     def stream_for(self, value: float) -> Stream | None:
         """The scheduled stream whose message id is ``value`` (a float command parameter)."""

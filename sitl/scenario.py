@@ -31,6 +31,7 @@ from sitl.sensors import SENSOR_CHOICES
 
 _DEG = math.pi / 180.0
 MAX_TIME_S = 7 * 24 * 3600.0
+FLOAT32_MAX = 3.4028234663852886e38  # PARAM_VALUE.param_value is a float32
 
 
 @dataclass(frozen=True)
@@ -188,6 +189,44 @@ class FinGain:
     duration_s: float | None = _fault_duration()
 
 
+@dataclass(frozen=True)
+class FcParam:
+    """The flight controller reports parameter ``name`` as ``value`` from now on (a lying or
+    misconfigured flight controller; what it does is unchanged) and broadcasts it once as
+    PARAM_VALUE, as ArduPilot does after a ground station's PARAM_SET."""
+
+    time_s: float = _time()
+    name: str = param("BARO_SPEC_GRAV", doc="parameter name (one of the simulated table's)")
+    value: str = param(
+        "1.0", doc="the value reported, as text so that nan, inf and -inf can be given too"
+    )
+    param_type: str = param(
+        "own",
+        choices=("own", "real32", "uint8", "int8", "uint16", "int16", "uint32", "int32"),
+        doc="the MAV_PARAM_TYPE it is sent with (own: the parameter's real type)",
+    )
+
+    def __post_init__(self) -> None:
+        try:
+            v = float(self.value)
+        except ValueError:
+            raise ValueError(f"value {self.value!r} is not a number (nan and inf are)") from None
+        if math.isfinite(v) and abs(v) > FLOAT32_MAX:
+            raise ValueError(f"value {self.value} does not fit a float32 param_value")
+
+
+@dataclass(frozen=True)
+class SpeedReading:
+    """The speed sensor lies: VFR_HUD reports ``values_mps`` in turn, one per message,
+    instead of the surge speed (the physics is unchanged)."""
+
+    time_s: float = _time()
+    values_mps: tuple[float, ...] = param(
+        (0.0,), lo=-1000.0, hi=1000.0, unit="m/s", doc="readings sent in turn, cycled"
+    )
+    duration_s: float | None = _fault_duration()
+
+
 EVENT_KINDS: dict[str, type] = {
     "depth_target": DepthTarget,
     "scale_coefficients": ScaleCoefficients,
@@ -204,6 +243,8 @@ EVENT_KINDS: dict[str, type] = {
     "fin_stuck": FinStuck,
     "fin_disconnected": FinDisconnected,
     "fin_gain": FinGain,
+    "fc_param": FcParam,
+    "speed_reading": SpeedReading,
 }
 
 

@@ -335,5 +335,7 @@ class Simulation:
         elif kind == "fin_gain":
             p.set_operating_point(fin_gain=a["factor"])
             self._fin_gain_end_s = _end_s(ev)
+        elif kind in ("fc_param", "speed_reading"):
+            pass  # what the flight controller reports: the endpoint acts on it
         else:  # the loader only admits declared kinds
             raise ValueError(f"unknown event kind {kind!r}")

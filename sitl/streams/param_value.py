@@ -12,7 +12,7 @@ if TYPE_CHECKING:
 
 def build(fc: FlightController, name: str) -> bytes:
     table = fc.params
-    param = table.params[name]
+    param = table.reported(name)
     return fc.enc.pack(
         mavlink.MAVLink_param_value_message,
         name.encode(),

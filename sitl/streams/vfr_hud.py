@@ -25,5 +25,5 @@ def build(fc: FlightController, sensed: Sensed | None, _boot_ms: int) -> bytes |
     if d is None:
         return None
     assert sensed is not None
-    speed = sensed.speed_mps
+    speed = fc.reported_speed(sensed.speed_mps)
     return fc.enc.pack(mavlink.MAVLink_vfr_hud_message, speed, speed, 0, 0, -d, -fc.depth_rate())

@@ -65,6 +65,8 @@ def test_every_event_kind_of_the_contract_is_declared() -> None:
         "fin_stuck",
         "fin_disconnected",
         "fin_gain",
+        "fc_param",
+        "speed_reading",
     }
 
 
