@@ -272,7 +272,13 @@ class LawConfig:
         "same in-layer contraction per second (0 = K is per tick at any rate)",
     )
     elevator_limit_rad: float = param(
-        math.radians(20.0), lo=0.0, hi=math.radians(45.0), unit="rad", doc="stern-plane clamp"
+        math.radians(20.0),
+        lo=math.radians(5.0),
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="stern-plane clamp (at least 5 deg: with less the fin cannot hold the REMUS's trim "
+        "and its depth against the current; with none, the reference follows a drifting "
+        "vehicle 2 m past the target)",
     )
     safe_elevator_rad: float = param(
         0.0,
@@ -359,11 +365,13 @@ class GovernorConfig:
     )
     braking_pitch_rate_radps: float = param(
         0.1,
-        lo=0.0,
+        lo=0.01,
         hi=2.0,
         unit="rad/s",
         doc="braking curve: the depth-rate command is also bounded by sqrt(2 u0 q_b |z_t - z_r|), "
-        "the rate a pitch-out at q_b can stop within the remaining distance (0 = off)",
+        "the rate a pitch-out at q_b can stop within the remaining distance; at most "
+        "pitch_rate_max_radps and half pitch_bandwidth_radps (without it the reference "
+        "overshoots the target)",
     )
     drift_in_rate_limit: bool = param(
         True,
@@ -400,6 +408,24 @@ class GovernorConfig:
         "pushed further away (a displacement, a disturbance) pulls z_r along, and the "
         "governor plans the way back (0 = off)",
     )
+
+    def __post_init__(self) -> None:
+        # The braking curve plans a pitch-out at braking_pitch_rate_radps: a reference that
+        # cannot turn that fast, or follows its pitch command slower than that, overshoots
+        # the target by metres when the limit is lowered mid-dive.
+        q_b = self.braking_pitch_rate_radps
+        if q_b > self.pitch_rate_max_radps:
+            raise ValueError(
+                f"governor.pitch_rate_max_radps {self.pitch_rate_max_radps:g} is below the "
+                f"braking pitch rate {q_b:g} (governor.braking_pitch_rate_radps): the "
+                "reference could not pitch out as its braking curve plans"
+            )
+        if q_b > 0.5 * self.pitch_bandwidth_radps:
+            raise ValueError(
+                f"governor.pitch_bandwidth_radps {self.pitch_bandwidth_radps:g} is below the "
+                f"minimum {2.0 * q_b:g} (twice governor.braking_pitch_rate_radps): the pitch "
+                "follower would be slower than the braking pitch-out"
+            )
 
 
 @dataclass(frozen=True)
@@ -481,6 +507,15 @@ class ObserverConfig:
         doc="theta_hat correction toward the attitude sample (complementary filter with "
         "the integrated gyro): gain 1 - exp(-w*T)",
     )
+
+    def __post_init__(self) -> None:
+        # error dynamics s^2 + 2w s + wb^2: damping w/wb; below 1 the drift estimate rings
+        # and the reference, which flies it, overshoots (0.8 m at wb = 20, w = 1.5)
+        if self.bias_bandwidth_radps > self.bandwidth_radps:
+            raise ValueError(
+                f"bias_bandwidth_radps {self.bias_bandwidth_radps:g} is above the maximum "
+                f"{self.bandwidth_radps:g} (bandwidth_radps: the drift estimate would ring)"
+            )
 
 
 @dataclass(frozen=True)

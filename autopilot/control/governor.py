@@ -182,6 +182,16 @@ class ReferenceGovernor:
             # with more heave lag) on a slow vehicle, whose fin has less authority
             ratio = speed_mps / c.braking_reference_speed_mps
             q_b = c.braking_pitch_rate_radps * ratio**c.braking_speed_exponent
+            # the pitch-out is no faster than q_r may turn (GovernorConfig keeps the
+            # configured braking rate within the rate limit; a faster vehicle scales it up)
+            q_b = min(q_b, c.pitch_rate_max_radps)
+            # and it takes q_b/acc to reach that rate: what that takes beyond the
+            # follower's own rise time 1/w, the vehicle covers at half its rate more
+            if acc > 0.0:
+                ramp_s = max(0.0, q_b / acc - 1.0 / c.pitch_bandwidth_radps)
+                left = max(0.0, left - 0.5 * v_r * ramp_s)
+            else:  # no fin authority for a pitch-out at all: brake now
+                left = 0.0
             brake = math.sqrt(2.0 * speed_mps * q_b * left)
             v_des = _clamp(v_des, brake)
         wanted = v_des

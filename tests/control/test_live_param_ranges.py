@@ -1,0 +1,118 @@
+"""Every live control parameter is safe anywhere in its declared range, alone and with the
+others: set mid-dive (a PARAM_SET at 3 s of the paper dive, ``reconfigure()``), it is either
+refused with a reason (a cross-parameter constraint of the config) or flown with the
+reference never more than 0.5 m past the target, every command finite and within the fin
+limit, and no exception. In-process closed loop (the SITL's simulation, no MAVLink); the
+MAVLink side is tests/e2e/test_inputs_mavlink.py."""
+
+from __future__ import annotations
+
+import math
+import random
+from typing import Any
+
+import numpy as np
+import pytest
+
+from autopilot.control.config import ControlConfig, make_controller
+from auv_common.settings import ConfigError, ParamInfo, iter_params, replace_path
+from auv_lab.closed_loop import paper_scenario, run_closed_loop
+from sitl.vehicle_config import PlantConfig, SensorConfig
+
+pytestmark = pytest.mark.slow
+
+BASE = ControlConfig()
+SET_AT_S = 3.0  # mid-dive: the reference is pitched over and descending
+TARGET_M = 10.0
+OVERSHOOT_MAX_M = 0.5
+# before the paper's disturbances at 25 s (a 0.5 m push moves the reference by the leash)
+JUDGED_UNTIL_S = 24.9
+SCENARIO = paper_scenario(50.0)
+LIVE = [
+    p for p in iter_params(ControlConfig, live=True) if p.kind in (int, float) and p.lo is not None
+]
+
+
+def _value(p: ParamInfo, v: float) -> Any:
+    if p.key.endswith("sliding_poles_per_s"):
+        return (v,) * len(BASE.surface.sliding_poles_per_s)
+    return round(v) if p.kind is int else v
+
+
+def _set(cfg: ControlConfig, p: ParamInfo, v: float) -> ControlConfig:
+    return replace_path(cfg, p.key, _value(p, v))
+
+
+def _fly(cfg: ControlConfig) -> str:
+    """Fly the paper dive with ``cfg`` set at SET_AT_S; '' or what went wrong."""
+    ctl = make_controller(BASE, "asmc")
+    done = []
+
+    def hook(t_s: float, c: Any) -> None:
+        if not done and t_s >= SET_AT_S - 1e-9:
+            c.reconfigure(cfg)
+            done.append(t_s)
+
+    try:
+        res = run_closed_loop(ctl, PlantConfig(), SensorConfig(), SCENARIO, 1, before_step=hook)
+    except Exception as exc:  # a crash is a finding, reported with its case
+        return f"raised {exc!r}"
+    c = res.columns
+    judged = c["t_s"] < JUDGED_UNTIL_S
+    over = float(np.nanmax(c["ref_depth_m"][judged])) - TARGET_M
+    after = c["t_s"] >= SET_AT_S
+    u = c["elevator_cmd_rad"][after]
+    bad = int(np.sum(~np.isfinite(u) | (np.abs(u) > cfg.law.elevator_limit_rad + 1e-9)))
+    problems = []
+    if not over <= OVERSHOOT_MAX_M:
+        problems.append(f"reference {over:.2f} m past the target")
+    if bad:
+        problems.append(f"{bad} non-finite or out-of-limit commands")
+    return "; ".join(problems)
+
+
+def test_each_live_parameter_at_its_minimum_and_maximum_is_refused_or_safe() -> None:
+    refused, flown, failures = [], 0, []
+    for p in LIVE:
+        for v in (p.lo, p.hi):
+            assert v is not None
+            try:
+                cfg = _set(BASE, p, v)
+            except ConfigError as exc:
+                assert exc.problems and all(pr.message for pr in exc.problems)
+                refused.append(f"{p.key}={v:g}")
+                continue
+            flown += 1
+            problem = _fly(cfg)
+            if problem:
+                failures.append(f"{p.key}={v:g}: {problem}")
+    print(f"\n{len(LIVE)} live parameters: {flown} flown, {len(refused)} refused: {refused}")
+    assert not failures, failures
+    assert flown > 150  # most extremes are flyable on their own
+
+
+def test_random_combinations_of_live_parameters_are_refused_or_safe() -> None:
+    rng = random.Random(21)
+    cases, flown, refused, failures = 60, 0, 0, []
+    for i in range(cases):
+        cfg, picked = BASE, []
+        try:
+            for p in rng.sample(LIVE, 6):
+                assert p.lo is not None and p.hi is not None
+                lo, hi = p.lo, p.hi
+                if lo > 0 and hi / lo > 100:  # wide positive ranges: log-uniform
+                    v = math.exp(rng.uniform(math.log(lo), math.log(hi)))
+                else:
+                    v = rng.uniform(lo, hi)
+                picked.append(f"{p.key}={v:.4g}")
+                cfg = _set(cfg, p, v)
+        except ConfigError:
+            refused += 1
+            continue
+        flown += 1
+        problem = _fly(cfg)
+        if problem:
+            failures.append(f"case {i} {picked}: {problem}")
+    print(f"\n{cases} combinations of 6: {flown} flown, {refused} refused")
+    assert not failures, failures
+    assert flown >= cases // 3
