@@ -28,6 +28,9 @@ SPEED_SOURCES = ("config", "vfr_hud", "vfr_hud_airspeed")
 # Plausible absolute pressure at the surface (telemetry.surface_pa's bounds and the surface
 # calibration's acceptance range): sea-level weather extremes and lakes up to ~1,800 m.
 SURFACE_PA_RANGE = (80000.0, 120000.0)
+# Plausible water specific gravity (telemetry.spec_grav's bounds and BARO_SPEC_GRAV's): fresh
+# water 1.000, the saltiest open sea 1.03, the Dead Sea 1.24 is not a place for this vehicle.
+SPEC_GRAV_RANGE = (0.9, 1.1)
 
 
 @dataclass(frozen=True)
@@ -108,8 +111,8 @@ class TelemetryConfig:
     )
     spec_grav: float | None = param(
         None,
-        lo=0.9,
-        hi=1.1,
+        lo=SPEC_GRAV_RANGE[0],
+        hi=SPEC_GRAV_RANGE[1],
         unit="1",
         doc="water specific gravity: null = the flight controller's BARO_SPEC_GRAV (1.0, "
         "ArduSub's default, where it has none); a number pins it",
@@ -160,6 +163,39 @@ class TelemetryConfig:
     )
     speed_mps: float = param(
         1.5, lo=0.1, hi=5.0, unit="m/s", doc="configured forward speed (and the fallback)"
+    )
+    speed_accel_max_mps2: float = param(
+        0.5,
+        lo=0.01,
+        hi=20.0,
+        unit="m/s^2",
+        doc="speed gate: the fastest real change of the forward speed (REMUS 100: thrust over "
+        "mass with added mass, about 0.3 m/s^2); a reading further than 0.05 m/s plus this "
+        "times the time since the last accepted one is not used (speed_jump: the configured "
+        "speed is flown) until speed_jump_confirm readings in a row agree",
+    )
+    speed_jump_confirm: int = param(
+        3,
+        lo=1,
+        hi=1000,
+        doc="speed gate: this many readings in a row beyond the gate that agree with each other "
+        "are a real step and accepted (speed_step_accepted)",
+    )
+    depth_ref_step_max_m: float = param(
+        0.5,
+        lo=0.01,
+        hi=10.0,
+        unit="m",
+        doc="a new depth reference from the flight controller (BARO2_GND_PRESS, BARO_SPEC_GRAV) "
+        "that moves the measured depth by more than this is held while the vehicle is below "
+        "depth_ref_surface_m, and applied (WARNING) once it is shallower",
+    )
+    depth_ref_surface_m: float = param(
+        0.5,
+        lo=0.0,
+        hi=10.0,
+        unit="m",
+        doc="at the surface for a held depth-reference change: measured depth shallower than this",
     )
     speed_valid_max_mps: float = param(
         5.0,

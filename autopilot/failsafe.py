@@ -60,9 +60,14 @@ def safe_elevator_rad(cfg: FailsafeConfig) -> float:
 class Failsafe:
     """Telemetry checks and the failsafe state machine."""
 
-    def __init__(self, cfg: FailsafeConfig, tel_cfg: TelemetryConfig) -> None:
+    def __init__(
+        self, cfg: FailsafeConfig, tel_cfg: TelemetryConfig, useful_speed_mps: float = 0.0
+    ) -> None:
         self.cfg = cfg
         self.tel_cfg = tel_cfg
+        # A measured speed below this (control.vehicle.min_speed_mps, the model's floor: the
+        # fin's useful speed) is not flown: the configured speed is.
+        self.useful_speed_mps = useful_speed_mps
         self.active = True  # no data yet: start safe
         self.reason = "waiting for telemetry"
         self.code = "no_data"
@@ -71,10 +76,12 @@ class Failsafe:
         # Whether the last measurement's speed came from the speed source (False: the
         # configured speed_mps, no source or its reading unusable; counted speed_fallback).
         self.speed_measured = False
+        self.speed_problem = "no reading"  # why the speed source's reading is not used
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
         """Live settings changed (PARAM_SET): the thresholds apply from the next tick."""
         self.cfg, self.tel_cfg = cfg.failsafe, cfg.telemetry
+        self.useful_speed_mps = cfg.control.vehicle.min_speed_mps
 
     @property
     def safe_elevator_rad(self) -> float:
@@ -139,12 +146,18 @@ class Failsafe:
             applied = el.value
         speed, self.speed_measured = self.tel_cfg.speed_mps, False
         sp = tel.speed
-        if (
-            sp is not None
-            and sp.valid
-            and tel.age_s(sp, now_s, now_vehicle_ms, vehicle_clock) <= self.cfg.stale_s
-        ):
-            speed, self.speed_measured = sp.value, True
+        if sp is None:
+            self.speed_problem = "no reading"
+        elif not sp.valid:
+            self.speed_problem = f"{sp.value:.2f} m/s {sp.reason}"
+        elif (age := tel.age_s(sp, now_s, now_vehicle_ms, vehicle_clock)) > self.cfg.stale_s:
+            self.speed_problem = f"stale {age:.2f}s"
+        elif sp.value < self.useful_speed_mps:
+            self.speed_problem = (
+                f"{sp.value:.2f} m/s below the fin's useful {self.useful_speed_mps:.2f} m/s"
+            )
+        else:
+            speed, self.speed_measured, self.speed_problem = sp.value, True, ""
         if not self.speed_measured and self.tel_cfg.speed_source != "config":
             self.counts["speed_fallback"] += 1
         meas = Measurement(

@@ -68,8 +68,8 @@ from autopilot.vehicle_params import (
     depth_baro,
     depth_reference,
     is_baro_calibration,
-    param_name,
     read_startup_params,
+    reference_shift_m,
     resolve_reference,
 )
 from auv_common.pressure import PA_PER_M_FRESH_WATER
@@ -193,7 +193,9 @@ class Service:
         # The depth reference (docs/service.md "Depth reference"): pinned by the config,
         # else the flight controller's parameters, else a surface calibration. Until it is
         # known the telemetry has no depth (failsafe), so nothing flies on a guess.
-        self.fc_params = ParamClient(self.link, *self.vehicle)
+        self.fc_params = ParamClient(self.link, *self.vehicle, on_refused=self._fc_param_refused)
+        self._input_events: list[str] = []  # outside values refused or held: the next row's
+        self._ref_held: DepthReference | None = None  # a large change, until the surface
         self._baro = depth_baro(cfg.telemetry.depth_source)
         self._fc_depth: DepthReference | None = None
         self._fc_silent = False  # the flight controller answered no valid GND_PRESS
@@ -201,7 +203,7 @@ class Service:
         self._vehicle_seen = asyncio.Event()
         self._baro_recal = asyncio.Event()
         self.telemetry.depth_ref = self._reference()
-        self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry)
+        self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
         self._speed_measured = False  # as last announced (the speed source's readings used)
         self.output = make_output(
             self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
@@ -396,12 +398,15 @@ class Service:
         if tel.speed_source == "config" or measured == self._speed_measured:
             return
         self._speed_measured = measured
+        problem = self.failsafe.speed_problem
         if measured:
             text = f"Speed from {tel.speed_source}"
         else:
-            text = f"Speed source lost: configured {tel.speed_mps:.2f} m/s"
+            text = f"Speed source lost: {problem}; configured {tel.speed_mps:.2f} m/s"
         self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning("speed source", measured=measured, source=tel.speed_source)
+        self.log.warning("speed source", measured=measured, source=tel.speed_source,
+                         problem=problem)  # fmt: skip
+        self._input_events.append("speed_measured" if measured else f"speed_fallback: {problem}")
 
     # ------------------------------------------------------ depth reference
     def _reference(self) -> DepthReference | None:
@@ -413,15 +418,51 @@ class Service:
         fc, silent = self._fc_depth, self._fc_silent
         return resolve_reference(tel.surface_pa, tel.spec_grav, fc, cal, silent)
 
+    def _fc_param_refused(self, name: str, why: str) -> None:
+        """A flight-controller value outside its declared bounds: the last good one stays."""
+        self.stats["refused_fc_param"] += 1
+        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, why)
+        self.log.warning("flight controller parameter refused", name=name, reason=why)
+        self._input_events.append(f"fc_param_refused: {why}")
+
     def _apply_reference(self) -> None:
+        """Decode depth with the reference in force now; a change that moves the measured
+        depth by more than ``telemetry.depth_ref_step_max_m`` is held until the surface
+        (docs/service.md "Depth reference")."""
         ref = self._reference()
         if ref is None or ref == self.telemetry.depth_ref:
+            self._ref_held = None
             return
         old = self.telemetry.depth_ref
+        tel_cfg, depth = self.cfg.telemetry, self.telemetry.depth
+        shift = 0.0
+        if old is not None:
+            z = depth.value if depth is not None and depth.valid else math.nan
+            shift = reference_shift_m(old, ref, z if math.isfinite(z) else 0.0)
+            if shift > tel_cfg.depth_ref_step_max_m and not z < tel_cfg.depth_ref_surface_m:
+                if ref != self._ref_held:  # said once per held value
+                    self._ref_held = ref
+                    self.stats["depth_reference_held"] += 1
+                    text = (
+                        f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} held until "
+                        f"surface: moves depth {shift:.2f} m > {tel_cfg.depth_ref_step_max_m:g} m"
+                    )
+                    self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+                    self.log.warning("depth reference held", surface_pa=ref.surface_pa,
+                                     spec_grav=ref.spec_grav, shift_m=shift, depth_m=z)  # fmt: skip
+                    self._input_events.append(f"depth_ref_held: {shift:.2f} m at {z:.2f} m")
+                return
+        large = shift > tel_cfg.depth_ref_step_max_m
+        if large or self._ref_held is not None:
+            self._input_events.append(f"depth_ref_applied: {shift:.2f} m")
+        self._ref_held = None
         self.telemetry.depth_ref = ref
         self.stats["depth_reference_changes"] += 1
         text = f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} ({ref.source})"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, text)
+        if large:
+            text += f": depth moved {shift:.2f} m"
+        severity = mavlink.MAV_SEVERITY_WARNING if large else mavlink.MAV_SEVERITY_INFO
+        self.gcs.statustext(severity, text)
         self.log.info(
             "depth reference", surface_pa=ref.surface_pa, spec_grav=ref.spec_grav,
             source=ref.source, previous_pa=old.surface_pa if old else None,
@@ -431,8 +472,7 @@ class Service:
         """Vehicle messages that bear on the depth reference: a calibration reported (read
         it again), a GND_PRESS/SPEC_GRAV broadcast, the surface calibration's readings."""
         if kind == "PARAM_VALUE":
-            self.fc_params.on_message(msg)
-            name = param_name(msg.param_id)
+            name = self.fc_params.on_message(msg)  # None: refused (said) or not ours
             if self._baro is not None and name in baro_param_names(self._baro):
                 fc = depth_reference(self.fc_params.values, self._baro)
                 known = self._fc_depth is not None or self._fc_silent  # first read done
@@ -443,6 +483,8 @@ class Service:
         elif is_baro_calibration(msg):
             self.log.info("flight controller barometer calibration: reading it again")
             self._baro_recal.set()
+        elif kind == "SCALED_PRESSURE2" and self._ref_held is not None:
+            self._apply_reference()  # a held change: applied once at the surface
         elif kind == "SCALED_PRESSURE2" and self._surface_cal is not None:
             cal = self._surface_cal
             if cal.result is None and cal.feed(float(msg.press_abs) * 100.0) is not None:
@@ -473,7 +515,8 @@ class Service:
             )
             fc = depth_reference(values, self._baro)
             if fc is None:
-                self.log.warning("depth reference re-read unanswered: keeping the current one")
+                self.log.warning("depth reference re-read unanswered or refused: keeping the "
+                                 "current one")  # fmt: skip
                 await asyncio.sleep(FC_PARAMS_RETRY_S)
                 continue
             self._fc_depth = fc
@@ -665,6 +708,9 @@ class Service:
             self.work_s.append(t_sent - now)
         row = self._row(tick, a, sent.angle_rad, status, mode)
         row["identifier_change"] = id_change
+        if self._input_events:
+            row["input_event"] = "; ".join(self._input_events)
+            self._input_events.clear()
         if self.record is not None:
             try:
                 self.record.write(row)
@@ -749,6 +795,7 @@ class Service:
             "missed": tick.missed,
             "rejected": self.rejections(),
             "command_fate": self.actuation.fate.fate,
+            "input_event": "",
         }
 
     def _mode_reason(self, mode: str) -> str:

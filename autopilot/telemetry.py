@@ -16,7 +16,7 @@ took from the config or the flight controller; while it is None there is no dept
 ``-VFR_HUD.alt`` or ``-GLOBAL_POSITION_INT.relative_alt``; the applied elevator
 from ``SERVO_OUTPUT_RAW`` through the configured :class:`~auv_common.pwm.PwmMap`.
 
-Two checks catch sensors that lie with plausible values (design §8, issue 6):
+Three checks catch sensors that lie with plausible values (design §8):
 
 - **frozen**: ``frozen_samples`` bit-identical readings in a row of one quantity
   (depth, pitch, pitch rate) make it invalid ("frozen"), so the failsafe takes
@@ -31,6 +31,11 @@ Two checks catch sensors that lie with plausible values (design §8, issue 6):
   real step (a displaced vehicle, a re-zeroed sensor) and are accepted
   (``depth_step_accepted``). Single-sample spikes, as Bar30/Keller sensors
   produce, therefore never reach the controller.
+- **speed gate**: a speed reading further from the last accepted one than
+  ``SPEED_SLACK_MPS`` + ``speed_accel_max_mps2`` * (time since) is faster than the vehicle
+  can accelerate: it is made invalid (``speed_jump``, the failsafe's speed fallback flies
+  the configured speed) until ``speed_jump_confirm`` readings in a row agree
+  (``speed_step_accepted``). Readings alternating between two values never agree.
 
 A vehicle reboot (``time_boot_ms`` going backwards, or a heartbeat returning
 after a loss) is reported to ``on_restart`` so the service asks for its message
@@ -82,6 +87,16 @@ REBOOT_BACKSTEP_MS = 100
 SERVO_SLACK_US = 50
 # A sample stamped further ahead of the last SYSTEM_TIME than this is not believed.
 STAMP_AHEAD_MS = 1000
+# Speed gate: readings within this of the last accepted one (plus what the vehicle can
+# accelerate in between) are accepted: the noise of a speed estimate.
+SPEED_SLACK_MPS = 0.05
+
+
+def _elapsed_s(a: Sample, b: Sample) -> float:
+    """Vehicle time from ``a`` to ``b`` (arrival times without a usable vehicle time)."""
+    if b.vehicle_ms >= a.vehicle_ms and b.vehicle_ms - a.vehicle_ms < 60_000:
+        return (b.vehicle_ms - a.vehicle_ms) / 1000.0
+    return max(0.0, b.t_rx_s - a.t_rx_s)
 
 
 @dataclass(frozen=True)
@@ -156,6 +171,8 @@ class Telemetry:
         self._last_boot_ms: dict[str, int] = {}
         self._repeats: dict[str, tuple[float, int]] = {}  # quantity -> (last value, run)
         self._outliers: list[Sample] = []  # depth readings held back by the spike gate
+        self._speed_ok: Sample | None = None  # the last speed reading the gate accepted
+        self._speed_outliers: list[Sample] = []  # speed readings beyond the gate
 
     # ------------------------------------------------------------ requests
     def requests(self, tick_hz: float, vehicle_clock: bool) -> list[Request]:
@@ -239,7 +256,8 @@ class Telemetry:
         if kind == "VFR_HUD" and self.cfg.speed_source.startswith("vfr_hud"):
             # no frozen check: a speed loop holds the speed, steady readings are genuine
             raw = msg.airspeed if self.cfg.speed_source == "vfr_hud_airspeed" else msg.groundspeed
-            self.speed = self._sample(raw, t_rx_s, stamp, 0.0, self.cfg.speed_valid_max_mps)
+            s = self._sample(raw, t_rx_s, stamp, 0.0, self.cfg.speed_valid_max_mps)
+            self.speed = self._gate_speed(s)
 
     def _ahead(self, boot_ms: int) -> bool:
         """A stamp too far ahead of the vehicle clock (counted ``stamp_ahead``)."""
@@ -307,6 +325,39 @@ class Telemetry:
             return s
         self.rejected["depth_spike"] += 1
         return None
+
+    def _gate_speed(self, s: Sample) -> Sample:
+        """The speed gate (module docstring): ``s``, or ``s`` made invalid (``speed_jump``)
+        when it is further from the last accepted reading than the vehicle can accelerate."""
+        cfg = self.cfg
+        ref = self._speed_ok
+        if not s.valid:
+            return s
+        if ref is None:
+            self._speed_ok = s
+            return s
+        dt = _elapsed_s(ref, s)
+        if abs(s.value - ref.value) <= SPEED_SLACK_MPS + cfg.speed_accel_max_mps2 * dt:
+            self._speed_outliers.clear()
+            self._speed_ok = s
+            return s
+        out = self._speed_outliers
+        if out:
+            gap = SPEED_SLACK_MPS + cfg.speed_accel_max_mps2 * _elapsed_s(out[-1], s)
+            if abs(s.value - out[-1].value) > gap:
+                out.clear()  # readings that disagree with each other: no step
+        out.append(s)
+        if len(out) >= cfg.speed_jump_confirm:
+            out.clear()
+            self.rejected["speed_step_accepted"] += 1
+            self._speed_ok = s
+            return s
+        self.rejected["speed_jump"] += 1
+        why = (
+            f"jump from {ref.value:.2f} m/s in {dt:.2f}s (beyond "
+            f"{cfg.speed_accel_max_mps2:g} m/s^2)"
+        )
+        return Sample(s.value, s.t_rx_s, s.vehicle_ms, False, why, s.frame, s.boot)
 
     def _depth(self, msg: Any, t_rx: float, stamp: int) -> Sample | None:
         cfg = self.cfg

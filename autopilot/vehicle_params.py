@@ -11,6 +11,9 @@ reads them with ``PARAM_REQUEST_READ`` and compares them with the service's conf
   anything with ``send(msg)``), takes ``PARAM_VALUE`` messages from the caller's
   message handler (:meth:`ParamClient.on_message`), retries, and decodes values as
   ArduPilot sends them (the number cast to float, its type in ``param_type``).
+- :func:`check_fc_param`: the plausibility gate every value read from the flight
+  controller passes (:data:`fc_param_bounds`: the same declared bounds as the settings the
+  values stand for); a refused value is never stored, the last good one stays.
 - :func:`servo_params` / :func:`servo_mismatches`: the output's five parameters and
   what disagrees with ``output`` in the config (used by ``autopilot fin-check``).
 - :func:`depth_reference`: surface pressure and specific gravity from the values read.
@@ -40,7 +43,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from autopilot.config import SPEC_GRAV_RANGE, SURFACE_PA_RANGE
+from auv_common.pressure import PA_PER_M_FRESH_WATER
 from auv_common.pwm import PwmMap
+from auv_common.settings import declared_bounds
 
 _INT_TYPES = frozenset(
     {
@@ -60,6 +66,7 @@ SET_SERVO_FUNCTIONS: frozenset[int] = frozenset({0, 1, 22, 23, 28, *range(51, 67
 RCIN_BASE = 50
 
 SERVO_FIELDS = ("FUNCTION", "MIN", "MAX", "TRIM", "REVERSED")
+SERVO_FUNCTION_RANGE = (-1.0, 200.0)  # ArduPilot's SERVOn_FUNCTION values (-1 GPIO)
 BARO_EXTERNAL = 2  # ArduSub: BARO1 the flight controller's own sensor, BARO2 the Bar30
 
 
@@ -106,30 +113,103 @@ def param_name(raw: Any) -> str:
     return str(raw).split("\0", 1)[0]
 
 
+@dataclass(frozen=True)
+class FcBound:
+    """The plausible range of one flight-controller parameter and its kind."""
+
+    lo: float
+    hi: float
+    unit: str
+    integer: bool  # an integer parameter (ArduPilot INT8/INT16); else REAL32
+
+
+def fc_param_bounds(name: str) -> FcBound | None:
+    """The declared bounds a flight-controller parameter the service reads must meet (None:
+    not one the service reads). The same bounds as the settings they stand for: the depth
+    reference's as ``telemetry.surface_pa`` / ``telemetry.spec_grav``, the PWM values' as
+    ``output.pwm``'s (``auv_common.settings.declared_bounds``)."""
+    if name == "BARO_SPEC_GRAV":
+        return FcBound(*SPEC_GRAV_RANGE, "", False)
+    if name.startswith("BARO") and name.endswith("_GND_PRESS"):
+        return FcBound(*SURFACE_PA_RANGE, "Pa", False)
+    if name.startswith("SERVO"):
+        field = name.rpartition("_")[2]
+        if field in ("MIN", "MAX", "TRIM"):
+            return FcBound(*declared_bounds(PwmMap, f"{field.lower()}_us"), "us", True)
+        if field == "REVERSED":
+            return FcBound(0.0, 1.0, "", True)
+        if field == "FUNCTION":
+            return FcBound(*SERVO_FUNCTION_RANGE, "", True)
+    return None
+
+
+def _type_name(ptype: int) -> str:
+    entry = mavlink.enums["MAV_PARAM_TYPE"].get(ptype)
+    return entry.name.removeprefix("MAV_PARAM_TYPE_") if entry else str(ptype)
+
+
+def check_fc_param(name: str, value: float, ptype: int) -> str | None:
+    """Why a flight controller's value of ``name`` is refused (None: plausible), naming the
+    value and the bound: not finite, a wrong type, not an integer, outside the bounds."""
+    b = fc_param_bounds(name)
+    if b is None:
+        return None
+    unit = f" {b.unit}" if b.unit else ""
+    if not math.isfinite(value):
+        return f"{name} {value} refused: not finite"
+    if b.integer and ptype not in _INT_TYPES and ptype != mavlink.MAV_PARAM_TYPE_REAL32:
+        return f"{name} refused: param_type {_type_name(ptype)} (an integer type expected)"
+    if not b.integer and ptype != mavlink.MAV_PARAM_TYPE_REAL32:
+        return f"{name} {value:g} refused: param_type {_type_name(ptype)} (REAL32 expected)"
+    if b.integer and value != round(value):
+        return f"{name} {value:g} refused: not an integer"
+    if not b.lo <= value <= b.hi:
+        return f"{name} {value:g} refused: outside [{b.lo:g}, {b.hi:g}]{unit}"
+    return None
+
+
 class ParamClient:
     """Reads named parameters of one flight controller with PARAM_REQUEST_READ."""
 
-    def __init__(self, link: Sender, target_system: int, target_component: int) -> None:
+    def __init__(
+        self,
+        link: Sender,
+        target_system: int,
+        target_component: int,
+        on_refused: Any = None,
+    ) -> None:
         self.link = link
         self.target_system = target_system
         self.target_component = target_component
-        self.values: dict[str, ParamValue] = {}
+        self.values: dict[str, ParamValue] = {}  # the last plausible value of each name
+        self.refused: dict[str, str] = {}  # why the last value of a name was refused
+        self.on_refused = on_refused  # called (name, reason) for each refused value
         self._changed = asyncio.Event()
 
-    def on_message(self, msg: Any) -> None:
-        """Feed every received message; PARAM_VALUE from the target is remembered."""
+    def on_message(self, msg: Any) -> str | None:
+        """Feed every received message; a PARAM_VALUE from the target is remembered when
+        :func:`check_fc_param` finds it plausible, else refused (the last good value stays).
+        Returns the name of a PARAM_VALUE taken in, None otherwise."""
         if msg.get_type() != "PARAM_VALUE":
-            return
+            return None
         if (msg.get_srcSystem(), msg.get_srcComponent()) != (
             self.target_system,
             self.target_component,
         ):
-            return
+            return None
         name = param_name(msg.param_id)
-        self.values[name] = ParamValue(
-            name, decode_value(msg.param_value, msg.param_type), msg.param_type
-        )
+        raw, ptype = float(msg.param_value), int(msg.param_type)
+        value = decode_value(raw, ptype)
+        why = check_fc_param(name, value, ptype)
         self._changed.set()
+        if why is not None:
+            self.refused[name] = why
+            if self.on_refused is not None:
+                self.on_refused(name, why)
+            return None
+        self.refused.pop(name, None)
+        self.values[name] = ParamValue(name, value, ptype)
+        return name
 
     def request(self, name: str) -> None:
         """Send one PARAM_REQUEST_READ by name."""
@@ -146,15 +226,20 @@ class ParamClient:
         wanted = list(dict.fromkeys(names))
         for name in wanted:
             self.values.pop(name, None)
+            self.refused.pop(name, None)
+
+        def answered(n: str) -> bool:  # a refused value is an answer too (not asked again)
+            return n in self.values or n in self.refused
+
         for _ in range(attempts):
-            missing = [n for n in wanted if n not in self.values]
+            missing = [n for n in wanted if not answered(n)]
             if not missing:
                 break
             for name in missing:
                 self.request(name)
             loop = asyncio.get_running_loop()
             deadline = loop.time() + timeout_s
-            while any(n not in self.values for n in wanted):
+            while not all(answered(n) for n in wanted):
                 left = deadline - loop.time()
                 if left <= 0:
                     break
@@ -176,18 +261,27 @@ class ServoParams:
     max_us: int | None
     trim_us: int | None
     reversed: bool | None
+    refused: tuple[str, ...] = ()  # values the flight controller sent that were refused
 
 
 def servo_param_names(servo: int) -> list[str]:
     return [f"SERVO{servo}_{f}" for f in SERVO_FIELDS]
 
 
-def servo_params(values: dict[str, ParamValue], servo: int) -> ServoParams:
-    """Pick output ``servo``'s five parameters out of ``values``."""
+def servo_params(
+    values: dict[str, ParamValue], servo: int, refused: dict[str, str] | None = None
+) -> ServoParams:
+    """Pick output ``servo``'s five parameters out of ``values`` (plausible ones, see
+    :meth:`ParamClient.on_message`; ``refused`` says why others were not taken)."""
 
     def get(field: str) -> int | None:
         v = values.get(f"SERVO{servo}_{field}")
-        return None if v is None else int(v.value)
+        if v is None or check_fc_param(v.name, v.value, v.ptype) is not None:
+            return None
+        return int(v.value)
+
+    names = servo_param_names(servo)
+    bad = tuple(why for n, why in (refused or {}).items() if n in names)
 
     rev = get("REVERSED")
     return ServoParams(
@@ -197,6 +291,7 @@ def servo_params(values: dict[str, ParamValue], servo: int) -> ServoParams:
         get("MAX"),
         get("TRIM"),
         None if rev is None else bool(rev),
+        bad,
     )
 
 
@@ -208,9 +303,14 @@ def servo_mismatches(sp: ServoParams, pwm: PwmMap, form: str, rc_channel: int = 
     flight controller did not report is named too.
     """
     n = sp.servo
-    out: list[str] = []
+    out: list[str] = list(sp.refused)
+
+    def unreported(field: str) -> bool:  # not reported (a refused value is named above)
+        return not any(r.startswith(f"SERVO{n}_{field} ") for r in sp.refused)
+
     if sp.function is None:
-        out.append(f"SERVO{n}_FUNCTION not reported")
+        if unreported("FUNCTION"):
+            out.append(f"SERVO{n}_FUNCTION not reported")
     elif form == "servo" and sp.function not in SET_SERVO_FUNCTIONS:
         out.append(
             f"SERVO{n}_FUNCTION = {sp.function}: assigned to a function, DO_SET_SERVO is refused "
@@ -227,11 +327,13 @@ def servo_mismatches(sp: ServoParams, pwm: PwmMap, form: str, rc_channel: int = 
         ("TRIM", sp.trim_us, pwm.trim_us, "trim_us"),
     ):
         if fc_value is None:
-            out.append(f"SERVO{n}_{field} not reported")
+            if unreported(field):
+                out.append(f"SERVO{n}_{field} not reported")
         elif fc_value != cfg_value:
             out.append(f"SERVO{n}_{field} = {fc_value}, output.pwm.{key} = {cfg_value}")
     if sp.reversed is None:
-        out.append(f"SERVO{n}_REVERSED not reported")
+        if unreported("REVERSED"):
+            out.append(f"SERVO{n}_REVERSED not reported")
     elif sp.reversed != pwm.reversed:
         out.append(
             f"SERVO{n}_REVERSED = {int(sp.reversed)}, output.pwm.reversed = "
@@ -261,10 +363,18 @@ def depth_reference(
     grav = values.get("BARO_SPEC_GRAV")
     if press is None or grav is None:
         return None
-    p, g = float(press.value), float(grav.value)
-    if not (math.isfinite(p) and p > 0.0 and math.isfinite(g) and g > 0.0):
-        return None  # ArduSub reports 0 before its first calibration
-    return DepthReference(p, g, f"BARO{baro}_GND_PRESS")
+    for v in (press, grav):  # ArduSub reports 0 before its first calibration
+        if check_fc_param(v.name, float(v.value), v.ptype) is not None:
+            return None
+    return DepthReference(float(press.value), float(grav.value), f"BARO{baro}_GND_PRESS")
+
+
+def reference_shift_m(old: DepthReference, new: DepthReference, depth_m: float) -> float:
+    """How far the measured depth moves at ``depth_m`` (decoded with ``old``) when the
+    reference becomes ``new``: the same pressure, decoded again."""
+    press_pa = old.surface_pa + PA_PER_M_FRESH_WATER * old.spec_grav * depth_m
+    depth_new = (press_pa - new.surface_pa) / (PA_PER_M_FRESH_WATER * new.spec_grav)
+    return abs(depth_new - depth_m)
 
 
 @dataclass(frozen=True)
@@ -295,7 +405,7 @@ async def read_startup_params(
     """
     names = [*servo_param_names(servo), *baro_param_names(baro)]
     values = await client.read(names, timeout_s=timeout_s, attempts=attempts)
-    sp = servo_params(values, servo)
+    sp = servo_params(values, servo, client.refused)
     return StartupParams(
         sp, servo_mismatches(sp, pwm, form, rc_channel), depth_reference(values, baro), values
     )

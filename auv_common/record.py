@@ -51,10 +51,13 @@ FIELDS = (
     "missed",
     "rejected",
     "command_fate",
+    "input_event",
 )
 
 
-_TEXT_FIELDS = ("controller", "mode", "failsafe_reason", "identifier_change", "command_fate")
+_TEXT_FIELDS = (
+    "controller", "mode", "failsafe_reason", "identifier_change", "command_fate", "input_event",
+)  # fmt: skip
 
 
 def _clean(value: Any) -> Any:

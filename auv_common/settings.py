@@ -267,6 +267,17 @@ def iter_params(cls: type, prefix: str = "", live: bool = False) -> Iterator[Par
         )
 
 
+def declared_bounds(cls: type, name: str) -> tuple[float, float]:
+    """The declared ``(lo, hi)`` of field ``name`` of settings class ``cls``: where a value
+    from outside (a flight controller's parameter) must meet the same bounds as the
+    setting it stands for, the bound is read from the one declaration."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
+    if lo is None or hi is None:
+        raise ValueError(f"{cls.__name__}.{name} declares no bounds")
+    return float(lo), float(hi)
+
+
 def get_path(obj: Any, key: str) -> Any:
     """Value at a dotted key of a settings object."""
     for part in key.split("."):

@@ -48,6 +48,7 @@ def test_contract_fields_are_all_there() -> None:
         "missed",
         "rejected",
         "command_fate",
+        "input_event",
     ]  # docs/contracts.md section 5, in order
     assert list(FIELDS) == contract
 

@@ -260,16 +260,17 @@ def test_the_size_budget_defaults_hold_a_day_at_50_hz(tmp_path) -> None:
     full = {k: -0.123456789012345678 * (i + 1) for i, k in enumerate(FIELDS)}
     full.update(controller="asmc", mode="failsafe", failsafe_reason="depth stale 0.52s>0.50s")
     full.update(fallback=False, missed=0, rejected=123, authority_health=2)
-    full.update(authority_effectiveness=-0.1234, identifier_change="reengaged")
+    full.update(authority_effectiveness=-0.1234, identifier_change="reengaged", input_event="")
     full.update(command_fate="contradicted")
     path = tmp_path / "one.jsonl"
     rec = FlightRecord(str(path))
     rec.write(full)
     rec.close()
     row_bytes = path.stat().st_size
-    assert 450 < row_bytes < 880  # ~575 B a tick in issue 14; ~720 B with speed, identifier
+    assert 450 < row_bytes < 890  # ~575 B a tick in issue 14; ~720 B with speed, identifier
     # change and the two authority fields, ~790 B with law_scale and drift_mps, 824 B with
-    # vehicle_time_s, 853 B with command_fate (every float at full precision: the worst case)
+    # vehicle_time_s, 853 B with command_fate, 870 B with an empty input_event (every float
+    # at full precision: the worst case)
     cfg = RecordConfig()
     day_mb = row_bytes * 50 * 86400 / 1e6
     assert cfg.max_mb * cfg.keep >= day_mb, (cfg.max_mb, cfg.keep, day_mb)
