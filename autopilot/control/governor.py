@@ -214,6 +214,12 @@ class ReferenceGovernor:
         z_next = self.z_m + dt_s * (depth_bias_mps - speed_mps * climb)
         theta_next = self.theta_rad + dt_s * self.q_radps
         q_next = _clamp(self.q_radps + dt_s * qdot, c.pitch_rate_max_radps)
+        # no faster toward theta_cmd than acc can stop within the angle left: a follower
+        # whose acceleration limit binds would otherwise overshoot theta_cmd and ring
+        gap = theta_cmd - theta_next
+        q_stop = math.sqrt(2.0 * acc * abs(gap)) if acc > 0.0 else 0.0
+        if q_next * gap > 0.0 and abs(q_next) > q_stop:
+            q_next = math.copysign(q_stop, q_next)
         # theta_r may not leave the pitch limit (q is then cut to stay consistent); seeded
         # outside it (a start mid-manoeuvre), it may only come back.
         bound = max(lim, abs(self.theta_rad))

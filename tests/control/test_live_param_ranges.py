@@ -1,9 +1,9 @@
 """Every live control parameter is safe anywhere in its declared range, alone and with the
 others: set mid-dive (a PARAM_SET at 3 s of the paper dive, ``reconfigure()``), it is either
 refused with a reason (a cross-parameter constraint of the config) or flown with the
-reference never more than 0.5 m past the target, every command finite and within the fin
-limit, and no exception. In-process closed loop (the SITL's simulation, no MAVLink); the
-MAVLink side is tests/e2e/test_inputs_mavlink.py."""
+reference never more than 0.5 m past the target over the whole 50 s dive, every command
+finite and within the fin limit, and no exception. In-process closed loop (the SITL's
+simulation, no MAVLink); the MAVLink side is tests/e2e/test_inputs_mavlink.py."""
 
 from __future__ import annotations
 
@@ -25,8 +25,9 @@ BASE = ControlConfig()
 SET_AT_S = 3.0  # mid-dive: the reference is pitched over and descending
 TARGET_M = 10.0
 OVERSHOOT_MAX_M = 0.5
-# before the paper's disturbances at 25 s (a 0.5 m push moves the reference by the leash)
-JUDGED_UNTIL_S = 24.9
+# the paper's disturbances at 25 s push the vehicle 0.5 m down (the leash takes the
+# reference along): from then on the target plus the push is what it may not pass by 0.5 m
+PUSH_S, PUSH_M = 25.0, 0.5
 SCENARIO = paper_scenario(50.0)
 LIVE = [
     p for p in iter_params(ControlConfig, live=True) if p.kind in (int, float) and p.lo is not None
@@ -58,8 +59,9 @@ def _fly(cfg: ControlConfig) -> str:
     except Exception as exc:  # a crash is a finding, reported with its case
         return f"raised {exc!r}"
     c = res.columns
-    judged = c["t_s"] < JUDGED_UNTIL_S
-    over = float(np.nanmax(c["ref_depth_m"][judged])) - TARGET_M
+    pushed = c["t_s"] >= PUSH_S - 1e-9
+    past = c["ref_depth_m"] - TARGET_M - np.where(pushed, PUSH_M, 0.0)
+    over = float(np.nanmax(past))
     after = c["t_s"] >= SET_AT_S
     u = c["elevator_cmd_rad"][after]
     bad = int(np.sum(~np.isfinite(u) | (np.abs(u) > cfg.law.elevator_limit_rad + 1e-9)))
