@@ -100,6 +100,8 @@ ABBREVIATIONS = {
     "REFERENCE": "REF",
 }  # fmt: skip
 
+F32_EPS = 1.2e-7  # relative rounding of a float32 (2^-23): what a REAL32 keeps of a value
+
 # Special (non-config) parameter keys.
 KEY_CONTROLLER = "controller"
 KEY_TARGET = "target_depth_m"
@@ -119,6 +121,7 @@ class ParamDef:
     choices: tuple[str, ...] | None = None
     index: int | None = None  # element of a tuple setting
     doc: str = ""
+    bounds: tuple[float | None, float | None] = (None, None)  # declared, stored unit
 
     def to_wire(self, stored: Any) -> float:
         """The REAL32 value a GCS sees for a stored value."""
@@ -170,10 +173,18 @@ class ParamDef:
             if value not in (0.0, 1.0):
                 raise ValueError(f"{self.name}: {value:g} is not 0 or 1")
             return value == 1.0
-        if self.lo is not None and value < self.lo - 1e-9 * max(1.0, abs(self.lo)):
-            raise ValueError(f"{self.name}: {value:g} is below the minimum {self.lo:g}")
-        if self.hi is not None and value > self.hi + 1e-9 * max(1.0, abs(self.hi)):
-            raise ValueError(f"{self.name}: {value:g} is above the maximum {self.hi:g}")
+        # A REAL32 carries a bound only to its float32 rounding (0.01 arrives as 0.0099999998):
+        # within it, the value is the declared bound itself, so a GCS can set a minimum.
+        if self.lo is not None and value <= self.lo + F32_EPS * max(1.0, abs(self.lo)):
+            if value < self.lo - F32_EPS * max(1.0, abs(self.lo)):
+                raise ValueError(f"{self.name}: {value:g} is below the minimum {self.lo:g}")
+            if self.bounds[0] is not None:
+                return self.bounds[0]
+        if self.hi is not None and value >= self.hi - F32_EPS * max(1.0, abs(self.hi)):
+            if value > self.hi + F32_EPS * max(1.0, abs(self.hi)):
+                raise ValueError(f"{self.name}: {value:g} is above the maximum {self.hi:g}")
+            if self.bounds[1] is not None:
+                return self.bounds[1]
         if self.kind is int:
             i = round(value)
             if abs(value - i) > 1e-6:
@@ -216,7 +227,9 @@ def _def_from_info(info: ParamInfo, name: str, key: str, index: int | None = Non
     kind = info.kind
     if typing_origin_is_tuple(kind):
         kind = float
-    return ParamDef(name, key, kind, unit, lo, hi, scale, info.choices, index, info.doc)
+    return ParamDef(
+        name, key, kind, unit, lo, hi, scale, info.choices, index, info.doc, (info.lo, info.hi)
+    )
 
 
 def typing_origin_is_tuple(tp: Any) -> bool:
