@@ -36,6 +36,10 @@ of the set (:func:`auv_common.record.segment_path`), deleting the oldest files s
 at most ``keep`` remain. Rotation happens in the writer thread between two rows, so
 every tick lands in exactly one file and the set read in order is gapless
 (:func:`auv_common.record.iter_rows` reads a set).
+
+A restart on the same path goes on in the last file of the set; a last row cut short
+there (the process killed mid-write, a power cut, a full disk) is truncated away first
+(:attr:`FlightRecord.cut_bytes`), so no new row is ever appended to a cut one.
 """
 
 from __future__ import annotations
@@ -94,6 +98,7 @@ class FlightRecord:
         self._offset = 0  # bytes of _todo[0:] already written to the current file
         self._dirty = False  # written since the last fsync
         self._syncable = True  # False for a pipe or device (fsync: EINVAL)
+        self.cut_bytes = 0  # bytes of a cut last row removed when the file was opened
         # Opened here, before the tick starts: an unwritable path is an error now.
         existing = record_files(path)  # a restart with the same path goes on in its last file
         self._index = (segment_index(path, existing[-1]) or 0) if existing else 0
@@ -238,6 +243,23 @@ class FlightRecord:
             with self._lock:
                 self._queued_bytes -= done
 
+    def _cut_tail(self) -> int:
+        """Truncate the open file after its last complete row (a row cut by a crash, a
+        power cut or a full disk); the bytes removed."""
+        size, end = self._size, self._size
+        while end > 0:
+            start = max(0, end - 4096)
+            block = os.pread(self._fd, end - start, start)
+            i = block.rfind(b"\n")
+            if i >= 0:
+                end = start + i + 1
+                break
+            end = start
+        if end < size:
+            os.ftruncate(self._fd, end)
+            self._size = end
+        return size - end
+
     def _sync(self) -> None:
         if self._syncable and self._fd >= 0:
             try:
@@ -264,9 +286,11 @@ class FlightRecord:
 
     def _open(self, path: Path) -> None:
         created = not path.exists()
-        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        self._fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o666)
         self._size = os.fstat(self._fd).st_size
         self._offset = 0
+        if self._size:  # a restart on the same path: never append to a row cut short
+            self.cut_bytes += self._cut_tail()
         if created:  # the new name must survive a power cut too
             try:
                 dir_fd = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY)

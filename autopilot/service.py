@@ -284,6 +284,9 @@ class Service:
                 "no depth reference yet: failsafe until the flight controller's "
                 f"BARO{self._baro}_GND_PRESS is read (or a surface calibration)"
             )
+        if self.record is not None and self.record.cut_bytes:  # a crash cut its last row
+            self.log.warning("flight record: the cut last row of the previous run removed",
+                             path=self.record.path, bytes=self.record.cut_bytes)  # fmt: skip
         if self._record_problem:
             self.log.error("flight record cannot be opened", error=self._record_problem)
             self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record")

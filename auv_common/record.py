@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -115,20 +116,34 @@ def record_files(path: str | Path) -> list[Path]:
     return [p for _, p in sorted(indexed)]
 
 
-def iter_rows(path: str | Path) -> Iterator[dict[str, Any]]:
+class CutLineWarning(UserWarning):
+    """A record line that is not a whole JSON object (a row cut short) was skipped."""
+
+
+class Rows(list):  # type: ignore[type-arg]
+    """The rows :func:`read` returns; ``cut_lines`` names every line skipped as cut
+    (``file:line``), empty for a whole record."""
+
+    cut_lines: list[str]
+
+
+def iter_rows(path: str | Path, cut: list[str] | None = None) -> Iterator[dict[str, Any]]:
     """The sample rows of a JSON Lines record (every file of a rotated set, in order),
     ``null`` as NaN for numeric fields.
 
-    Blank lines, summary lines without ``t_s`` (the SITL's final ``{"stats": ...}``) and a
-    file's last line cut short by a crash are skipped.
+    Blank lines and summary lines without ``t_s`` (the SITL's final ``{"stats": ...}``)
+    are skipped. A line that is not a whole JSON object, a row cut short by a crash, a
+    power cut or a full disk (at the end of a file, or, written by an older writer, with
+    rows appended after it) is skipped too, every complete row kept: each is named in
+    ``cut`` (when given) and in a :class:`CutLineWarning`.
     """
     files = record_files(path) or [Path(path)]  # none: open() names the missing file
     for file in files:
-        yield from _iter_file(file)
+        yield from _iter_file(file, cut)
 
 
-def _iter_file(path: Path) -> Iterator[dict[str, Any]]:
-    with open(path, encoding="utf-8") as f:
+def _iter_file(path: Path, cut: list[str] | None) -> Iterator[dict[str, Any]]:
+    with open(path, encoding="utf-8", errors="replace") as f:
         lines = f.read().splitlines()
     for i, line in enumerate(lines):
         if not line.strip():
@@ -136,9 +151,14 @@ def _iter_file(path: Path) -> Iterator[dict[str, Any]]:
         try:
             obj = json.loads(line)
         except json.JSONDecodeError:
-            if i == len(lines) - 1:
-                return  # the line being written when the process died
-            raise
+            obj = None
+        if not isinstance(obj, dict):
+            where = f"{path}:{i + 1}"
+            if cut is not None:
+                cut.append(where)
+            warnings.warn(f"{where}: cut line skipped ({len(line)} bytes)", CutLineWarning,
+                          stacklevel=3)  # fmt: skip
+            continue
         if "t_s" not in obj:
             continue
         for k, v in obj.items():
@@ -147,9 +167,13 @@ def _iter_file(path: Path) -> Iterator[dict[str, Any]]:
         yield obj
 
 
-def read(path: str | Path) -> list[dict[str, Any]]:
-    """All rows of a flight record (``null`` becomes NaN for numeric fields)."""
-    return list(iter_rows(path))
+def read(path: str | Path) -> Rows:
+    """All complete rows of a flight record (``null`` becomes NaN for numeric fields); a
+    cut line is skipped, warned about and named in the result's ``cut_lines``."""
+    cut: list[str] = []
+    rows = Rows(iter_rows(path, cut))
+    rows.cut_lines = cut
+    return rows
 
 
 def read_columns(path: str | Path) -> dict[str, np.ndarray]:
