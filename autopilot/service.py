@@ -424,7 +424,8 @@ class Service:
     def _fc_param_refused(self, name: str, why: str) -> None:
         """A flight-controller value outside its declared bounds: the last good one stays."""
         self.stats["refused_fc_param"] += 1
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, why)
+        if not name.startswith("SERVO"):  # the output's are in the one "Mapping:" text
+            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, why)
         self.log.warning("flight controller parameter refused", name=name, reason=why)
         self._input_events.append(f"fc_param_refused: {why}")
 
@@ -530,7 +531,8 @@ class Service:
         out = self.cfg.output
         if out.form == "actuator":  # PX4: no SERVOn_* parameters to compare
             return
-        if not any(k.startswith(f"SERVO{out.servo}_") for k in values):
+        refused = any(m.startswith(f"SERVO{out.servo}_") and " refused" in m for m in mismatches)
+        if not refused and not any(k.startswith(f"SERVO{out.servo}_") for k in values):
             self.log.warning("flight controller did not report the output's parameters",
                              servo=out.servo)  # fmt: skip
             self.gcs.statustext(
@@ -540,7 +542,8 @@ class Service:
         for m in mismatches:
             self.stats["servo_mismatch"] += 1
             self.log.warning("servo mapping mismatch", detail=m)
-            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mapping: {m}")
+        if mismatches:  # one text (chunked): the event budget stays for what follows
+            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mapping: {'; '.join(mismatches)}")
         if not mismatches:
             self.log.info("servo mapping agrees with the flight controller", servo=out.servo)
 
