@@ -16,17 +16,24 @@ the first dive, with the vehicle disarmed (or declared on the bench with
 
    - ``mapping consistent``: both commands accepted and seen on the configured
      output, and the flight controller's parameters equal the config's;
+   - ``bad parameter``: a SERVOn_* value the flight controller reports is not finite,
+     not an integer or outside its declared bounds (named; no fin motion is commanded:
+     the output's mapping is unknown);
+   - ``no answer``: the flight controller never acknowledged DO_SET_SERVO (no
+     COMMAND_ACK to two tries): nothing can be said of the mapping;
    - ``servo function in use``: DO_SET_SERVO refused (ArduPilot refuses an output
      whose SERVOn_FUNCTION is assigned, e.g. a motor);
+   - ``reversed``: SERVOn_REVERSED differs from ``output.pwm.reversed``, or the output
+     moved the other way (mirrored about its trim: 1600 us commanded, 1400 us out);
    - ``wrong channel``: the configured output did not follow the command (another
      output did, or none);
-   - ``reversed``: SERVOn_REVERSED differs from ``output.pwm.reversed``;
    - ``mapping mismatch``: SERVOn_MIN/MAX/TRIM differ from ``output.pwm``.
 
-Exit status 0 only for ``mapping consistent``; 1 for any other verdict; 2 when the
-check could not run (bad config, no vehicle, vehicle armed without ``--bench``, an
-output form other than ``servo``). The fin moves by ``--angle-deg`` (default 5 deg)
-for about a second each way. Unsigned MAVLink only.
+Exit status 0 only for ``mapping consistent``; 1 for a verdict on the mapping (bad
+parameter, servo function in use, reversed, wrong channel, mapping mismatch); 2 when the
+check could not run or conclude (bad config, no vehicle, vehicle armed without
+``--bench``, an output form other than ``servo``, ``no answer``). The fin moves by
+``--angle-deg`` (default 5 deg) for about a second each way. Unsigned MAVLink only.
 """
 
 from __future__ import annotations
@@ -184,7 +191,12 @@ class _Session:
     async def fresh_outputs(self, timeout_s: float = 2.0) -> list[int]:
         """SERVO_OUTPUT_RAW servo1..16 sent after now (requested; else the next streamed)."""
         seq = self.servo_raw_seq
-        await self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW)
+        self.link.send(  # the message is the answer: its COMMAND_ACK is not waited for
+            mavlink.MAVLink_command_long_message(
+                *self.target, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                float(mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW), 0, 0, 0, 0, 0, 0,
+            )
+        )  # fmt: skip
         if not await self.wait(lambda: self.servo_raw_seq > seq, timeout_s):
             raise CannotRun("no SERVO_OUTPUT_RAW from the flight controller")
         m = self.servo_raw
@@ -225,21 +237,36 @@ async def check(
             )
         n = out.servo
         values = await s.params.read(servo_param_names(n))
-        fc = servo_params(values, n)
+        fc = servo_params(values, n, s.params.refused)
         mismatches = servo_mismatches(fc, out.pwm, "servo")
+        if fc.refused:  # the output's mapping is unknown: no motion
+            report = Report(n, fc, mismatches, [], list(s.texts))
+            _judge(report, [], armed)
+            return report
         baseline = await s.fresh_outputs()
         steps = [
             Step("nose-down", out.pwm.angle_to_pwm(angle_rad)),
             Step("nose-up", out.pwm.angle_to_pwm(-angle_rad)),
         ]
+        done: list[Step] = []
         for step in steps:
             step.result = await s.command(mavlink.MAV_CMD_DO_SET_SERVO, n, step.pwm_us)
+            done.append(step)
+            if step.result is None:  # no answer at all: nothing more to learn
+                break
             if step.result == mavlink.MAV_RESULT_ACCEPTED:
                 await s.wait(lambda st=step: _seen(s, n, st.pwm_us), 1.0)  # type: ignore[misc]
             step.outputs = await s.fresh_outputs()
         trim = Step("back to trim", out.pwm.trim_us)
-        trim.result = await s.command(mavlink.MAV_CMD_DO_SET_SERVO, n, trim.pwm_us)
-        report = Report(n, fc, mismatches, [*steps, trim], list(s.texts))
+        if done[-1].result is None:  # sent, not waited for: it would not be acked either
+            s.link.send(
+                mavlink.MAVLink_command_long_message(
+                    *s.target, mavlink.MAV_CMD_DO_SET_SERVO, 0, n, trim.pwm_us, 0, 0, 0, 0, 0
+                )
+            )
+        else:
+            trim.result = await s.command(mavlink.MAV_CMD_DO_SET_SERVO, n, trim.pwm_us)
+        report = Report(n, fc, mismatches, [*done, trim], list(s.texts))
         _judge(report, baseline, armed)
         return report
     finally:
@@ -253,7 +280,19 @@ def _seen(s: _Session, servo: int, pwm_us: int) -> bool:
 
 def _judge(r: Report, baseline: list[int], armed: bool) -> None:
     n = r.servo
-    moves = r.steps[:2]
+    if r.fc.refused:
+        r.verdict = "bad parameter"
+        r.detail = [*r.fc.refused, "no fin motion commanded: the output's mapping is unknown"]
+        return
+    moves = [st for st in r.steps if st.label != "back to trim"]
+    silent = [st for st in moves if st.result is None]
+    if silent:
+        r.verdict = "no answer"
+        r.detail.append(
+            f"DO_SET_SERVO {n} {silent[0].pwm_us}: no COMMAND_ACK to two tries; the flight "
+            "controller answers nothing about its outputs"
+        )
+        return
     refused = [st for st in moves if st.result != mavlink.MAV_RESULT_ACCEPTED]
     if refused:
         st = refused[0]
@@ -265,6 +304,21 @@ def _judge(r: Report, baseline: list[int], armed: bool) -> None:
         r.detail += [f"flight controller says: {t}" for t in dict.fromkeys(r.texts)]
         return
     missed = [st for st in moves if abs(st.outputs[n - 1] - st.pwm_us) > PWM_TOLERANCE_US]
+    trim_us = r.fc.trim_us if r.fc.trim_us is not None else 1500
+
+    def mirrored(st: Step) -> bool:
+        return abs(st.outputs[n - 1] - (2 * trim_us - st.pwm_us)) <= PWM_TOLERANCE_US
+
+    if missed and all(mirrored(st) for st in moves):
+        r.verdict = "reversed"
+        r.detail = [
+            f"{st.label}: DO_SET_SERVO {n} {st.pwm_us} us, servo {n} output "
+            f"{st.outputs[n - 1]} us: mirrored about trim {trim_us} us"
+            for st in moves
+        ]
+        r.detail += [m for m in r.mismatches if "_REVERSED" in m]
+        r.detail.append("the fin would move the opposite way: a climb command dives")
+        return
     if missed:
         r.verdict = "wrong channel"
         for st in missed:
@@ -356,4 +410,6 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_CANNOT_RUN
     text = format_report(report, cfg)
     print(text + f"\n({time.monotonic() - t0:.1f} s)")
+    if report.verdict == "no answer":
+        return EXIT_CANNOT_RUN
     return EXIT_CONSISTENT if report.verdict == "mapping consistent" else EXIT_INCONSISTENT

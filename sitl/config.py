@@ -106,6 +106,16 @@ class EndpointConfig:
         doc="test knob for a wiring mistake: DO_SET_SERVO n drives output n + offset "
         "(0 = as numbered); fin-check reports it as a wrong channel",
     )
+    output_mirrored: bool = param(
+        False,
+        doc="test knob for a lying output: DO_SET_SERVO drives the output mirrored about its "
+        "trim (1600 -> 1400 us) while SERVOn_REVERSED says 0; fin-check reports it reversed",
+    )
+    command_acks: bool = param(
+        True,
+        doc="test knob for a silent flight controller: false = COMMAND_LONG is obeyed but "
+        "never acknowledged (no COMMAND_ACK); fin-check reports no answer",
+    )
     armed: bool = param(
         True, doc="HEARTBEAT armed flag (false: a disarmed vehicle on the bench, for fin-check)"
     )

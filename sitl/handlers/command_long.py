@@ -53,4 +53,5 @@ def handle(fc: FlightController, msg: Any, link: Link) -> None:
             cmd,
         )
         result = mavlink.MAV_RESULT_UNSUPPORTED
-    fc.emit(command_ack.build(fc, msg, result), only=link)
+    if fc.mcfg.command_acks:  # the command_acks test knob: a flight controller that never acks
+        fc.emit(command_ack.build(fc, msg, result), only=link)

@@ -6,7 +6,8 @@ something (a motor, ...) refuses it with MAV_RESULT_FAILED and a STATUSTEXT
 RCINn and a few payload functions may be driven (:data:`SET_SERVO_FUNCTIONS`).
 The elevator output's SERVOn_MIN/MAX/TRIM/REVERSED map the PWM to a fin angle
 (REVERSED gives the fin the opposite sign). The ``output_channel_offset`` test
-knob applies command ``n`` to output ``n + offset`` (a wiring mistake).
+knob applies command ``n`` to output ``n + offset`` (a wiring mistake); ``output_mirrored``
+drives the elevator mirrored about its trim (a reversal the parameters do not show).
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def handle(fc: FlightController, msg: Any, link: Link) -> int:
         fc.servo_pwm[output - 1] = clamp_int(pwm_us, 0, UINT16_MAX)
         return mavlink.MAV_RESULT_ACCEPTED
     fc.stats["cmd_set_servo"] += 1
+    if fc.mcfg.output_mirrored:  # the output_mirrored test knob: a lying output
+        pwm_us = 2 * fc.pwm.trim_us - pwm_us
     pwm_us = fc.clamp_pwm(pwm_us, "DO_SET_SERVO")
     fc.apply_fin(fc.pwm.pwm_to_angle(pwm_us), "servo")
     fc.got_command = True
