@@ -69,6 +69,7 @@ from autopilot.vehicle_params import (
     depth_reference,
     is_baro_calibration,
     read_startup_params,
+    reference_disagrees,
     reference_shift_m,
     resolve_reference,
 )
@@ -199,6 +200,7 @@ class Service:
         self._baro = depth_baro(cfg.telemetry.depth_source)
         self._fc_depth: DepthReference | None = None
         self._fc_silent = False  # the flight controller answered no valid GND_PRESS
+        self._fc_depth_used: DepthReference | None = None  # the one depth_ref came from
         self._surface_cal: SurfaceCalibration | None = None
         self._vehicle_seen = asyncio.Event()
         self._baro_recal = asyncio.Event()
@@ -438,8 +440,17 @@ class Service:
             self._ref_held = None
             return
         old = self.telemetry.depth_ref
-        tel_cfg, depth = self.cfg.telemetry, self.telemetry.depth
+        tel, tel_cfg, depth = self.telemetry, self.cfg.telemetry, self.telemetry.depth
         shift = 0.0
+        if old is not None and tel.press_hpa and tel.fc_depth_m:  # two sources: cross-check
+            (press, f1), (fc_depth, f2) = tel.press_hpa, tel.fc_depth_m
+            why = None
+            if tel.frames - min(f1, f2) <= 2:  # both of the last frames
+                why = reference_disagrees(old, ref, press, fc_depth, tel_cfg.depth_ref_step_max_m)
+            if why is not None:
+                self._fc_depth = self._fc_depth_used  # the last good one stays
+                self._fc_param_refused("depth reference", why)
+                return
         if old is not None:
             z = depth.value if depth is not None and depth.valid else math.nan
             shift = reference_shift_m(old, ref, z if math.isfinite(z) else 0.0)
@@ -460,6 +471,7 @@ class Service:
         if large or self._ref_held is not None:
             self._input_events.append(f"depth_ref_applied: {shift:.2f} m")
         self._ref_held = None
+        self._fc_depth_used = self._fc_depth
         self.telemetry.depth_ref = ref
         self.stats["depth_reference_changes"] += 1
         text = f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} ({ref.source})"

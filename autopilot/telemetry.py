@@ -160,6 +160,11 @@ class Telemetry:
         self.pitch_rate: Sample | None = None
         self.elevator: Sample | None = None
         self.speed: Sample | None = None
+        # The latest raw SCALED_PRESSURE2 (hPa) and VFR_HUD depth (m, the flight controller's
+        # own), each with the frames received before it: a new depth reference is checked
+        # against the second (autopilot.service, docs/inputs.md).
+        self.press_hpa: tuple[float, int] | None = None
+        self.fc_depth_m: tuple[float, int] | None = None
         self.vehicle_ms: int | None = None  # latest vehicle time_boot_ms seen
         self.last_rx_s: dict[str, float] = {}
         self.step_ms: dict[str, int] = {}  # last vehicle-time step between two of each kind
@@ -248,6 +253,10 @@ class Telemetry:
             self.pitch_rate = self._sample(msg.pitchspeed, t_rx_s, stamp, -lim, lim, "pitch_rate")
         elif kind == "SERVO_OUTPUT_RAW":
             self._servo(msg, t_rx_s, stamp)
+        elif kind == "SCALED_PRESSURE2":
+            self.press_hpa = (float(msg.press_abs), self.frames)
+        if kind == "VFR_HUD":  # the flight controller's own depth: the reference's cross-check
+            self.fc_depth_m = (-float(msg.alt), self.frames)
         if kind == self._depth_type:
             raw = self._depth(msg, t_rx_s, stamp)
             depth = self._gate_depth(raw) if raw is not None else None

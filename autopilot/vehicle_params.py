@@ -369,6 +369,30 @@ def depth_reference(
     return DepthReference(float(press.value), float(grav.value), f"BARO{baro}_GND_PRESS")
 
 
+def reference_disagrees(
+    old: DepthReference | None,
+    new: DepthReference,
+    press_hpa: float,
+    fc_depth_m: float,
+    tolerance_m: float,
+) -> str | None:
+    """Why ``new`` is refused by the cross-check with the flight controller's own depth
+    (VFR_HUD, from the same sensor with the reference it really uses), None when it agrees:
+    the pressure decoded with ``new`` is more than ``tolerance_m`` off ``fc_depth_m`` while
+    with ``old`` it was not (two sources: the one that changed is the suspect)."""
+    d_new = (press_hpa * 100.0 - new.surface_pa) / (PA_PER_M_FRESH_WATER * new.spec_grav)
+    if not math.isfinite(d_new) or abs(d_new - fc_depth_m) <= tolerance_m:
+        return None
+    if old is not None:
+        d_old = (press_hpa * 100.0 - old.surface_pa) / (PA_PER_M_FRESH_WATER * old.spec_grav)
+        if abs(d_old - fc_depth_m) > tolerance_m:
+            return None  # the old one disagreed too: no source to prefer
+    return (
+        f"Depth ref {new.surface_pa:.0f} Pa SG {new.spec_grav:.3f} refused: depth {d_new:.2f} m, "
+        f"the flight controller's own {fc_depth_m:.2f} m"
+    )
+
+
 def reference_shift_m(old: DepthReference, new: DepthReference, depth_m: float) -> float:
     """How far the measured depth moves at ``depth_m`` (decoded with ``old``) when the
     reference becomes ``new``: the same pressure, decoded again."""

@@ -122,8 +122,9 @@ def test_an_implausible_depth_reference_in_flight_is_refused_and_the_dive_goes_o
 def test_a_plausible_but_large_reference_change_in_flight_is_held_until_the_surface(
     loop: Any, tools: Any
 ) -> None:
+    """Without VFR_HUD (no speed source) there is nothing to cross-check it with."""
     ev = {"time_s": LIE_S, "kind": "fc_param", "name": "BARO2_GND_PRESS", "value": "90000"}
-    run = _fly(loop, tools, "ref-held", [ev])
+    run = _fly(loop, tools, "ref-held", [ev], config={"telemetry": {"speed_source": "config"}})
     held = [t for t in run["texts"] if "held until surface" in t]
     assert held == ["Depth ref 90000 Pa SG 1.000 held until surface: moves depth 1.22 m > 0.5 m"]
     rows = [r for r in run["rows"] if r["t_s"] >= LIE_S]
@@ -131,6 +132,21 @@ def test_a_plausible_but_large_reference_change_in_flight_is_held_until_the_surf
     assert all(r["mode"] == "control" for r in rows)
     z = _true_depth(run, LIE_S)
     # before: applied silently, the vehicle held 8.78 m for a 10 m target
+    assert abs(z[-1] - TARGET_M) < 0.2 and z.min() > TARGET_M - 0.5, _summary(run)
+
+
+def test_a_reference_change_the_flight_controllers_own_depth_disagrees_with_is_refused(
+    loop: Any, tools: Any
+) -> None:
+    """With VFR_HUD (the speed source) the flight controller's own depth is a second
+    source: a new reference that moves the decoded depth away from it is refused."""
+    ev = {"time_s": LIE_S, "kind": "fc_param", "name": "BARO2_GND_PRESS", "value": "90000"}
+    run = _fly(loop, tools, "ref-cross", [ev])
+    said = [t for t in run["texts"] if t.startswith("Depth ref 90000 Pa SG 1.000 refused")]
+    assert len(said) == 1 and "m, the flight controller's own " in said[0], run["texts"]
+    rows = [r for r in run["rows"] if r["t_s"] >= LIE_S]
+    assert all(r["mode"] == "control" for r in rows)
+    z = _true_depth(run, LIE_S)
     assert abs(z[-1] - TARGET_M) < 0.2 and z.min() > TARGET_M - 0.5, _summary(run)
 
 

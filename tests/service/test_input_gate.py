@@ -165,3 +165,21 @@ def test_a_real32_set_at_a_bound_is_the_declared_bound() -> None:
     assert wire < 0.01 and d.from_wire(wire) == 0.01
     with pytest.raises(ValueError, match="below the minimum"):
         d.from_wire(0.0099)
+
+
+def test_a_new_reference_is_cross_checked_with_the_flight_controllers_own_depth() -> None:
+    from autopilot.vehicle_params import reference_disagrees
+
+    old = DepthReference(102000.0, 1.0, "a")
+    press_hpa = (102000.0 + 9800.0 * 10.0) / 100.0  # 10 m with the old reference
+    lie = DepthReference(90000.0, 1.0, "b")
+    why = reference_disagrees(old, lie, press_hpa, 10.0, 0.5)
+    assert (
+        why
+        == "Depth ref 90000 Pa SG 1.000 refused: depth 11.22 m, the flight controller's own 10.00 m"
+    )
+    assert (
+        reference_disagrees(old, DepthReference(102300.0, 1.0, "c"), press_hpa, 10.0, 0.5) is None
+    )
+    # the old one disagreed as much: no source to prefer, not refused
+    assert reference_disagrees(old, lie, press_hpa, 12.0, 0.5) is None
