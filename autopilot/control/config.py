@@ -317,7 +317,12 @@ class GovernorConfig:
     )
     pitch_rate_max_radps: float = param(0.3, lo=0.01, hi=2.0, unit="rad/s", doc="limit on q_r")
     pitch_accel_max_radps2: float = param(
-        0.35, lo=0.01, hi=10.0, unit="rad/s^2", doc="limit on q_r_dot (fin authority)"
+        0.35,
+        lo=0.05,
+        hi=10.0,
+        unit="rad/s^2",
+        doc="limit on q_r_dot (fin authority); at least 0.05: below it the pitch follower "
+        "overshoots its command and rings (0.02: the reference 5.4 m past the target)",
     )
     pitch_bandwidth_radps: float = param(
         2.0, lo=0.1, hi=20.0, unit="rad/s", doc="natural frequency of the theta_r follower"

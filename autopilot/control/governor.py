@@ -187,11 +187,10 @@ class ReferenceGovernor:
             q_b = min(q_b, c.pitch_rate_max_radps)
             # and it takes q_b/acc to reach that rate: what that takes beyond the
             # follower's own rise time 1/w, the vehicle covers at half its rate more
-            if acc > 0.0:
-                ramp_s = max(0.0, q_b / acc - 1.0 / c.pitch_bandwidth_radps)
-                left = max(0.0, left - 0.5 * v_r * ramp_s)
-            else:  # no fin authority for a pitch-out at all: brake now
-                left = 0.0
+            # (the configured limit: the model's fin authority tightens acc further, and
+            # the braking rate's speed scaling already allows for that)
+            ramp_s = max(0.0, q_b / c.pitch_accel_max_radps2 - 1.0 / c.pitch_bandwidth_radps)
+            left = max(0.0, left - 0.5 * v_r * ramp_s)
             brake = math.sqrt(2.0 * speed_mps * q_b * left)
             v_des = _clamp(v_des, brake)
         wanted = v_des
@@ -214,12 +213,6 @@ class ReferenceGovernor:
         z_next = self.z_m + dt_s * (depth_bias_mps - speed_mps * climb)
         theta_next = self.theta_rad + dt_s * self.q_radps
         q_next = _clamp(self.q_radps + dt_s * qdot, c.pitch_rate_max_radps)
-        # no faster toward theta_cmd than acc can stop within the angle left: a follower
-        # whose acceleration limit binds would otherwise overshoot theta_cmd and ring
-        gap = theta_cmd - theta_next
-        q_stop = math.sqrt(2.0 * acc * abs(gap)) if acc > 0.0 else 0.0
-        if q_next * gap > 0.0 and abs(q_next) > q_stop:
-            q_next = math.copysign(q_stop, q_next)
         # theta_r may not leave the pitch limit (q is then cut to stay consistent); seeded
         # outside it (a start mid-manoeuvre), it may only come back.
         bound = max(lim, abs(self.theta_rad))

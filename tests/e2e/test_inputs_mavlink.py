@@ -176,7 +176,8 @@ def test_a_live_parameter_that_would_overshoot_is_refused_over_mavlink(
     loop: Any, tools: Any, hub_factory: Any
 ) -> None:
     """GOV_PIT_RATE_MAX 0.01 (its declared minimum) from a GCS on a router: refused with
-    the reason; GOV_PIT_ACC_MAX 0.01 is accepted and flown without overshoot."""
+    the reason (the braking rate); GOV_PIT_ACC_MAX 0.01 is refused below its minimum, 0.05
+    (the minimum) is accepted and flown without overshoot."""
     from autopilot.link import mavlink
 
     hub = hub_factory(loop.sitl_port)
@@ -204,7 +205,8 @@ def test_a_live_parameter_that_would_overshoot_is_refused_over_mavlink(
             if m is not None and m.get_srcComponent() == 191:
                 break
         assert value(b"GOV_PIT_RATE_MAX", 0.01) == pytest.approx(0.3)  # refused: unchanged
-        assert value(b"GOV_PIT_ACC_MAX", 0.01) == pytest.approx(0.01)  # accepted
+        assert value(b"GOV_PIT_ACC_MAX", 0.01) == pytest.approx(0.35)  # refused: unchanged
+        assert value(b"GOV_PIT_ACC_MAX", 0.05) == pytest.approx(0.05)  # accepted
         sitl = loop.sitl(_scenario(loop.tmp, "params", [], 90.0), truth=truth)
         assert tools.finish(sitl, svc, 200) == 0
     finally:
@@ -214,8 +216,10 @@ def test_a_live_parameter_that_would_overshoot_is_refused_over_mavlink(
         t.startswith("GOV_PIT_RATE_MAX: ") and "below the braking pitch rate 0.1" in t
         for t in texts
     ), texts
+    assert "GOV_PIT_ACC_MAX: 0.01 is below the minimum 0.05" in texts, texts
     z = np.array([r["depth_m"] for r in read(truth)])
     rows = loop.rows()
     assert all(r["mode"] == "control" for r in rows[40:])
-    # before: GOV_PIT_ACC_MAX 0.01 gave a growing oscillation (12.6 -> 7.5 -> 15.0 m)
+    # before: GOV_PIT_ACC_MAX 0.01 gave a growing oscillation (12.6 -> 7.5 -> 15.0 m), 0.05
+    # (then accepted without a braking curve that knew of it) 10.58 m
     assert z.max() < TARGET_M + 0.5 and abs(z[-1] - TARGET_M) < 0.2, (z.max(), z[-1])
