@@ -158,7 +158,7 @@ def test_a_speed_below_the_fins_useful_speed_is_not_flown(make_decoded) -> None:
 
 
 def test_a_real32_set_at_a_bound_is_the_declared_bound() -> None:
-    (d,) = [p for p in build_params(config_mod.load(None)) if p.name == "GOV_PIT_ACC_MAX"]
+    (d,) = [p for p in build_params(config_mod.load(None)) if p.name == "GOV_PIT_RATE_MAX"]
     import struct
 
     wire = struct.unpack("<f", struct.pack("<f", 0.01))[0]  # 0.0099999998
