@@ -128,3 +128,45 @@ def test_silent_flight_controller_gets_a_surface_calibration_and_no_depth_before
     # once calibrated, 0.4 m down reads 0.4 m
     svc.tick(_frame(svc, make_decoded, 450, depth_to_press_hpa(0.4, ref.surface_pa, 1.0)))
     assert svc.telemetry.depth.value == pytest.approx(0.4, abs=0.01)
+
+
+def test_a_large_reference_change_at_depth_is_held_and_applied_at_the_surface(
+    make_config, tiny, make_decoded
+) -> None:
+    from autopilot.service import Service
+
+    cfg = make_config(9, clock="vehicle", target_depth_m=5.0,
+                      telemetry={"surface_pa": None, "spec_grav": None})  # fmt: skip
+    svc = Service(cfg, controller_factory=lambda c, n: tiny(cfg=c, name=n))
+    svc.output = _Wire()
+    texts: list[str] = []
+    svc.gcs.statustext = lambda sev, text: texts.append(text)  # type: ignore[method-assign]
+
+    def broadcast(name: str, value: float) -> None:
+        msg = mavlink.MAVLink_param_value_message(
+            name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32, 40, 1
+        )
+        svc.dispatch(make_decoded(msg), 0.0)
+
+    svc._fc_depth, svc._fc_silent = DepthReference(102000.0, 1.0, "BARO2_GND_PRESS"), False
+    svc.fc_params.on_message(make_decoded(mavlink.MAVLink_param_value_message(
+        b"BARO_SPEC_GRAV", 1.0, mavlink.MAV_PARAM_TYPE_REAL32, 40, 0)))  # fmt: skip
+    svc._apply_reference()
+    at_10m = depth_to_press_hpa(10.0, 102000.0, 1.0)
+    svc.tick(_frame(svc, make_decoded, 0, at_10m))
+    broadcast("BARO2_GND_PRESS", 90000.0)  # plausible, but 1.22 m at any depth
+    assert svc.telemetry.depth_ref.surface_pa == 102000.0  # held
+    assert texts[-1] == "Depth ref 90000 Pa SG 1.000 held until surface: moves depth 1.22 m > 0.5 m"
+    svc.tick(_frame(svc, make_decoded, 50, at_10m))
+    assert svc.telemetry.depth.value == pytest.approx(10.0, abs=0.01)
+    # at the surface (0.2 m, with the reference in force) it is applied, with a WARNING
+    for k in range(2, 6):  # the spike gate takes the step on its third reading
+        svc.tick(_frame(svc, make_decoded, 50 * k, depth_to_press_hpa(0.2, 102000.0, 1.0)))
+    assert svc.telemetry.depth_ref.surface_pa == 90000.0
+    assert texts[-1].startswith("Depth ref 90000 Pa SG 1.000 (BARO2_GND_PRESS") and (
+        "depth moved 1.22 m" in texts[-1]
+    ), texts
+    # an implausible one is refused outright, the last good kept
+    broadcast("BARO_SPEC_GRAV", 2.0)
+    assert svc.telemetry.depth_ref.spec_grav == 1.0
+    assert texts[-1] == "BARO_SPEC_GRAV 2 refused: outside [0.9, 1.1]"
