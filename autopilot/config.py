@@ -409,7 +409,7 @@ class RecordConfig:
         lo=1,
         hi=100_000,
         doc="files of the set kept, the one being written included; the oldest beyond are "
-        "deleted (30 x 128 MB = 3.8 GB: a day at 50 Hz, at most ~860 B a row, is 3.7 GB)",
+        "deleted (30 x 128 MB = 3.8 GB: a day at 50 Hz, at most ~870 B a row, is 3.76 GB)",
     )
     backlog_mb: float = param(
         32.0,
