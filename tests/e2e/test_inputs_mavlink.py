@@ -21,6 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 from auv_common.record import read
+from tests.support.sitl_harness import write_config
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -66,13 +67,14 @@ def _texts(tlog: Path) -> list[str]:
 
 def _fly(
     loop: Any, tools: Any, name: str, events: list[dict[str, Any]], duration_s: float = 40.0,
-    config: dict[str, Any] | None = None,
+    config: dict[str, Any] | None = None, sitl_args: tuple[str, ...] = (),
 ) -> dict[str, Any]:  # fmt: skip
     truth = loop.tmp / f"{name}-truth.jsonl"
     tlog = loop.tmp / f"{name}.tlog"
     loop.record = loop.tmp / f"{name}.jsonl"
     cfg = {**SERVICE, **(config or {}), "record": {"tlog": str(tlog)}}
-    sitl = loop.sitl(_scenario(loop.tmp, name, events, duration_s), truth=truth, name=name)
+    scen = _scenario(loop.tmp, name, events, duration_s)
+    sitl = loop.sitl(scen, *sitl_args, truth=truth, name=name)
     svc = loop.service(config=cfg, name=f"svc-{name}")
     sitl.wait(180)
     time.sleep(0.2)
@@ -122,9 +124,11 @@ def test_an_implausible_depth_reference_in_flight_is_refused_and_the_dive_goes_o
 def test_a_plausible_but_large_reference_change_in_flight_is_held_until_the_surface(
     loop: Any, tools: Any
 ) -> None:
-    """Without VFR_HUD (no speed source) there is nothing to cross-check it with."""
+    """Without VFR_HUD (no speed source, not sent) there is nothing to cross-check it with."""
     ev = {"time_s": LIE_S, "kind": "fc_param", "name": "BARO2_GND_PRESS", "value": "90000"}
-    run = _fly(loop, tools, "ref-held", [ev], config={"telemetry": {"speed_source": "config"}})
+    vehicle = write_config(loop.tmp / "no-vfr-hud.yaml", {"rates": {"vfr_hud_hz": 0.0}})
+    run = _fly(loop, tools, "ref-held", [ev], config={"telemetry": {"speed_source": "config"}},
+               sitl_args=("--config", str(vehicle)))  # fmt: skip
     held = [t for t in run["texts"] if "held until surface" in t]
     assert held == ["Depth ref 90000 Pa SG 1.000 held until surface: moves depth 1.22 m > 0.5 m"]
     rows = [r for r in run["rows"] if r["t_s"] >= LIE_S]
