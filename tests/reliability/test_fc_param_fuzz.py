@@ -30,13 +30,15 @@ KINDS = [
 ]
 # Still at the surface, propeller off, as the surface calibration needs it (at speed with
 # the fin at trim the vehicle pitches down and dives, and a buoyant one rises out of the
-# simulated water: never still, never calibrated); then the dive. No noise: the
+# simulated water: never still, never calibrated); the propeller starts at 3 s, just after
+# the 2.5 s calibration (a fin held at its stop without speed for a second is a lost plane
+# to the authority monitor), then the dive. No noise: the
 # calibration's 0.1 m spread is 5 sigma of the 2 cm noise, often broken in 50 readings.
 DIVE = """\
 initial: {{depth_m: 0.0, pitch_deg: 0.0, speed_mps: 0.0}}
 events:
   - {{time_s: 0.0, kind: depth_target, depth_m: 10.0}}
-  - {{time_s: 5.0, kind: set_speed, speed_mps: 1.5}}
+  - {{time_s: 3.0, kind: set_speed, speed_mps: 1.5}}
 {lies}"""
 
 
