@@ -77,6 +77,7 @@ class Failsafe:
         # configured speed_mps, no source or its reading unusable; counted speed_fallback).
         self.speed_measured = False
         self.speed_problem = "no reading"  # why the speed source's reading is not used
+        self._speed_was_useful = False  # a reading at the fin's useful speed was flown
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
         """Live settings changed (PARAM_SET): the thresholds apply from the next tick."""
@@ -152,12 +153,16 @@ class Failsafe:
             self.speed_problem = f"{sp.value:.2f} m/s {sp.reason}"
         elif (age := tel.age_s(sp, now_s, now_vehicle_ms, vehicle_clock)) > self.cfg.stale_s:
             self.speed_problem = f"stale {age:.2f}s"
-        elif sp.value < self.useful_speed_mps:
+        elif sp.value < self.useful_speed_mps and self._speed_was_useful:
+            # at speed before, now below the fin's useful speed: not flown. A vehicle slow
+            # from its first reading on (propeller off) is flown slow: the authority
+            # monitor's no_authority verdict holds the elevator at trim then.
             self.speed_problem = (
                 f"{sp.value:.2f} m/s below the fin's useful {self.useful_speed_mps:.2f} m/s"
             )
         else:
             speed, self.speed_measured, self.speed_problem = sp.value, True, ""
+            self._speed_was_useful |= sp.value >= self.useful_speed_mps
         if not self.speed_measured and self.tel_cfg.speed_source != "config":
             self.counts["speed_fallback"] += 1
         meas = Measurement(

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from types import SimpleNamespace
+from typing import Any
 
 import pytest
 
@@ -146,13 +147,24 @@ def test_a_speed_below_the_fins_useful_speed_is_not_flown(make_decoded) -> None:
     cfg = config_mod.from_mapping({"telemetry": {"speed_source": "vfr_hud"}})
     fs = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
     t = Telemetry(cfg.telemetry, PwmMap(), 1, 1)
-    for msg in (
-        mavlink.MAVLink_attitude_message(0, 0.0, 0.01, 0.0, 0.0, 0.002, 0.0),
-        mavlink.MAVLink_scaled_pressure2_message(0, 1113.25, 0.0, 1500),
-        mavlink.MAVLink_vfr_hud_message(0.2, 0.2, 0, 0, -1.0, 0),
-    ):
-        t.handle(make_decoded(msg), 0.0)
-    a = fs.assess(t, 0.0, None, False, 0.0)
+
+    def feed(speed: float) -> Any:
+        for msg in (
+            mavlink.MAVLink_attitude_message(0, 0.0, 0.01, 0.0, 0.0, 0.002, 0.0),
+            mavlink.MAVLink_scaled_pressure2_message(0, 1113.25, 0.0, 1500),
+            mavlink.MAVLink_vfr_hud_message(speed, speed, 0, 0, -1.0, 0),
+        ):
+            t.handle(make_decoded(msg), 0.0)
+        return fs.assess(t, 0.0, None, False, 0.0)
+
+    # slow from the first reading on (propeller off): flown (the authority monitor's turn)
+    assert feed(0.2).meas.speed_mps == pytest.approx(0.2) and fs.speed_measured
+    fs2 = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
+    fs = fs2
+    t = Telemetry(cfg.telemetry, PwmMap(), 1, 1)
+    assert feed(1.5).meas.speed_mps == 1.5
+    for _ in range(3):  # at speed, then a steady 0.2 (the step confirmed by the gate)
+        a = feed(0.2)
     assert a.meas is not None and a.meas.speed_mps == 1.5 and not fs.speed_measured
     assert fs.speed_problem == "0.20 m/s below the fin's useful 0.30 m/s"
 
