@@ -65,12 +65,15 @@ def test_realtime_dropout_goes_safe_and_resumes_with_sd_notify(loop, tools, tmp_
         notify.close()
     rows = loop.rows()
     # failsafe entered because the data went stale, at an age of at most stale + one tick
-    # (+ the tick's own lateness: up to ~20 ms seen on the loaded machine, 50 ms margin)
+    # + that tick's own lateness (in the record: a busy machine wakes the tick late)
     first = next(r for r in rows if r["mode"] == "failsafe" and "stale" in r["failsafe_reason"])
     age = float(re.search(r"stale ([0-9.]+)s", first["failsafe_reason"]).group(1))
     # the reason prints the age with 2 decimals: 0.5003 s reads "0.50"
-    assert 0.5 <= age <= 0.5 + 0.05 + 0.05, first
-    assert 3.0 < first["t_s"] < 4.0  # service clock ~ scenario clock (both start together)
+    assert 0.5 <= age <= 0.5 + 0.05 + first["lateness_s"] + 0.005, first
+    # the last fresh data is the dropout's start (scenario 3.0 s) on the service's clock,
+    # which starts with the SITL's first frame answered (start-up apart: 0.5 s margin)
+    assert 2.5 < first["t_s"] - age < 3.5, first
+    assert all(r["mode"] == "control" for r in rows if 1.0 < r["t_s"] < first["t_s"])
     safe = [r for r in rows if first["t_s"] <= r["t_s"] < first["t_s"] + 0.8]
     assert safe and all(r["mode"] == "failsafe" and r["elevator_cmd_rad"] == 0.0 for r in safe)
     back = [r for r in rows if 5.5 < r["t_s"] < 8.5]

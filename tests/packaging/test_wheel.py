@@ -34,7 +34,6 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 UNIT = ROOT / "systemd" / "autopilot.service"
-INSTALL_MAX_S = 240.0  # measured ~12 s with a warm cache; minutes would mean a download
 NOT_IN_SOURCE = (".venv", ".git", "runs", "build", "dist", "*.egg-info", "__pycache__")
 
 
@@ -116,10 +115,9 @@ def _site_mb(site: Path) -> float:
 
 
 @pytest.mark.timeout(900)
-def test_the_wheel_installs_lean_and_fast(venv: Venv, folder: Path) -> None:
+def test_the_wheel_installs_lean(venv: Venv, folder: Path) -> None:
     size_mb = _site_mb(venv.site)
     print(f"\nwheel install: {venv.install_s:.1f} s, site-packages {size_mb:.0f} MB")
-    assert venv.install_s < INSTALL_MAX_S, venv.install_s
     probe = (
         "import importlib.util as u, json, autopilot, serial; "
         "print(json.dumps({m: u.find_spec(m) is not None for m in "

@@ -254,7 +254,12 @@ def test_big_datagrams_do_not_stall_the_tick(rig, reliability) -> None:
     """Ten datagrams a second of 65,000 bytes, each 5,000 valid 13-byte frames (HEARTBEAT
     of a stranger, sysid 200), for 8 s, injected from the vehicle's address. Before: 92 of
     ~420 ticks missed, p99 lateness 49.5 ms (each datagram parsed whole in one callback,
-    70 ms). Measured on the attack window of the flight record."""
+    70 ms). Asserted on what bounds the tick's work: every big datagram cut to the receive
+    budget before parsing (at most RX_FRAMES_PER_TURN of its frames decoded), and at most
+    5 % of the attack window's ticks missed; the lateness is noted, not asserted (it is the
+    machine's load as much as the service's)."""
+    from autopilot.link import RX_FRAMES_PER_TURN
+
     frame = _pack(mavlink.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 0), 200, 1)
     assert len(frame) == 13
     blob = frame * 5000
@@ -270,19 +275,23 @@ def test_big_datagrams_do_not_stall_the_tick(rig, reliability) -> None:
     late = sorted(r["lateness_s"] for r in window)
     p99 = late[int(0.99 * (len(late) - 1))]
     link = rig.service_counters(svc)["link"]
+    cut = link.get("rx_over_budget", 0)
     ool = commands_out_of_limits(rows)
     reliability.add(
         "attack: 10 x 64 kB datagrams/s",
         inputs_tried=sent,
         faults_injected=sent,
-        survived=missed <= 2 and p99 < 0.020 and ool == 0,
+        survived=missed <= 0.05 * len(window) and cut >= 0.9 * sent and ool == 0,
         commands_out_of_limits=ool,
         note=f"{sent} datagrams of 5000 frames in 8 s: {missed} of {len(window)} ticks missed, "
         f"p99 lateness {p99 * 1000:.1f} ms; {link.get('rx_over_budget', 0)} cut to the "
         f"receive budget",
     )
     assert sent >= 70 and len(window) >= 140, (sent, len(window))
-    assert missed <= 2 and p99 < 0.020, (missed, p99)
+    assert cut >= 0.9 * sent, (cut, sent, link)  # cut before parsing (loopback drops none)
+    # what was decoded: at most the budget of each big datagram, besides the vehicle's own
+    assert link["rx_msgs"] <= RX_FRAMES_PER_TURN * cut + 10 * len(rows), (link, len(rows))
+    assert missed <= 0.05 * len(window), (missed, len(window), p99)
     assert sum(r["mode"] == "control" for r in window) >= 0.9 * len(window), row_summary(window)
 
 

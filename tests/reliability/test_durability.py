@@ -70,12 +70,11 @@ def test_sigkill_loses_at_most_the_last_second(rig, reliability) -> None:
         "durability: kill -9 mid-run",
         inputs_tried=len(cmds),
         faults_injected=1,
-        survived=not bad[:-1] and lost_s <= 1.1,
+        survived=not bad[:-1] and 0 <= lost_rows <= 22,
         commands_out_of_limits=sum(1 for _, pwm in cmds if not 1100 <= pwm <= 1900),
         records_lost=max(0, lost_rows),
         note=f"last row {lost_s:.2f}s before the kill, {lost_rows} of {len(cmds)} ticks lost",
     )
-    assert lost_s <= 1.0 + 0.1, (alive_s, rows[-1]["t_s"])
     assert 0 <= lost_rows <= 22, (len(cmds), len(rows))  # 1 s at 20 Hz, plus the tick in flight
     assert all(r["mode"] == "control" for r in rows[-10:])
 

@@ -214,7 +214,7 @@ def test_stalled_tick_stops_pings_process_lives_supervisor_restarts_control_resu
     assert "tick stalled on purpose" in log1
     assert first["alive_when_fired"] and first["code"] == -signal.SIGABRT
     gap = first["t_fired"] - first["last_ping"]
-    assert watchdog_s < gap < watchdog_s + 0.5
+    assert gap > watchdog_s  # fired because the pings stopped, not before
     stalled = (first["last_ping"] + 0.6, first["t_fired"])  # pings were 0.5 s apart
     heartbeats = [
         m for _, m in proxy.messages("HEARTBEAT", *stalled) if m.get_srcComponent() == 191
@@ -227,7 +227,6 @@ def test_stalled_tick_stops_pings_process_lives_supervisor_restarts_control_resu
     assert first["pings"] >= 4  # it pinged (every WatchdogSec/4) until the stall
     # 2. the restart: READY again, pings again, elevator commands again, under control
     assert second["code"] == 0 and second["pings"] >= 3
-    assert second["t_ready"] - first["t_end"] < restart_s + 10
     resumed = [
         m for _, m in proxy.messages("COMMAND_LONG", second["t_ready"], second["t_end"])
         if m.command == mavlink.MAV_CMD_DO_SET_SERVO

@@ -46,11 +46,22 @@ def rt(tmp_path: Path) -> Iterator[RT]:
             yield child, client, out_sock
 
 
+def _stamp_s(t: float, m: Any) -> float:
+    """The vehicle's own send time of ``m`` (``time_boot_ms`` / ``time_usec``), so a rate
+    is the vehicle's schedule, not the delivery jitter of a busy machine; the arrival time
+    for a message without a stamp."""
+    if hasattr(m, "time_boot_ms"):
+        return m.time_boot_ms / 1000.0
+    if hasattr(m, "time_usec"):
+        return m.time_usec / 1e6
+    return t
+
+
 def _rates(msgs: list[tuple[float, Any]]) -> dict[str, float]:
-    """Messages per second by type, from first to last arrival of each type."""
+    """Messages per second by type, from first to last of each type (vehicle stamps)."""
     times: dict[str, list[float]] = {}
     for t, m in msgs:
-        times.setdefault(m.get_type(), []).append(t)
+        times.setdefault(m.get_type(), []).append(_stamp_s(t, m))
     return {k: (len(v) - 1) / (v[-1] - v[0]) for k, v in times.items() if len(v) > 2}
 
 
@@ -93,10 +104,16 @@ def test_time_boot_ms_follows_the_wall_clock(rt: RT) -> None:
     client.connect()
     client.set_interval(ID.MAVLINK_MSG_ID_SYSTEM_TIME, 100_000)
     client.collect(0.2)
-    stamps = [(t, m.time_boot_ms) for t, m in client.collect(2.0) if m.get_type() == "SYSTEM_TIME"]
+    stamps = [(t, m.time_boot_ms) for t, m in client.collect(3.0) if m.get_type() == "SYSTEM_TIME"]
     assert len(stamps) >= 15
-    wall_ms = (stamps[-1][0] - stamps[0][0]) * 1000.0
-    assert stamps[-1][1] - stamps[0][1] == pytest.approx(wall_ms, rel=TOLERANCE)
+    # arrival minus stamp = the clocks' offset + a delivery delay that is never negative:
+    # the smallest of each third is the offset (a busy machine only delays some messages)
+    third = len(stamps) // 3
+    offsets = [t * 1000.0 - ms for t, ms in stamps]
+    first, last = min(offsets[:third]), min(offsets[-third:])
+    span_ms = stamps[-1][1] - stamps[0][1]
+    assert span_ms > 1000.0, stamps  # it counts on ...
+    assert abs(last - first) < TOLERANCE * span_ms, (first, last, span_ms)  # ... with the wall
 
 
 def test_do_set_servo_acked_and_reported_and_out_link_mirrors_and_commands(

@@ -139,7 +139,7 @@ class UdpRelay:
     # ------------------------------------------------------------------ thread
     def _run(self) -> None:
         while not self._stop.is_set():
-            for key, _ in self._selector.select(timeout=1.0):
+            for key, _ in self._selector.select():  # no timeout: close() wakes it
                 if key.data is None:  # woken by close()
                     return
                 sock: socket.socket = key.fileobj  # type: ignore[assignment]

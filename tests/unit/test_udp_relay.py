@@ -146,10 +146,9 @@ def test_messages_decodes_each_datagram_and_filters_by_kind_and_time(upstream) -
 
 def test_close_is_prompt_and_idempotent_and_frees_the_port(upstream) -> None:
     relay = UdpRelay(upstream.getsockname()[1])
-    t0 = time.monotonic()
     relay.close()
     relay.close()
-    assert time.monotonic() - t0 < 0.5  # woken at once, not after a select timeout
+    # the thread waits without a timeout: it ended because close() woke it
     assert not relay.thread.is_alive()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", relay.port))  # the port is free again
