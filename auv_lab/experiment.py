@@ -42,7 +42,7 @@ from auv_common.processes import (
 )
 from auv_common.record import iter_rows, read_columns
 from auv_common.settings import ConfigError
-from auv_common.shipped import shipped
+from auv_common.shipped import resolve, shipped
 from auv_lab import ardusub, judge, report
 from auv_lab.spec import Spec
 from sitl.scenario import Scenario, disturbance_times_s, load_scenario
@@ -271,7 +271,7 @@ def judgement_for(scenario: Scenario, plant: PlantConfig, service: ServiceConfig
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="auv-experiment", description=__doc__.split("\n")[0])
     parser.add_argument(
-        "scenario", type=Path, help="scenario YAML (e.g. config/scenarios/paper.yaml)"
+        "scenario", type=Path, help="scenario YAML, or a shipped scenario's name (e.g. paper)"
     )
     parser.add_argument("--controller", choices=(*CONTROLLERS, "all"), default="asmc")
     parser.add_argument("--out", type=Path, default=None, help="output directory")
@@ -284,6 +284,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     firmware = ardusub.from_arguments(parser, args)
 
     try:
+        args.scenario = resolve(args.scenario, "scenarios")  # a path or a shipped name
+        args.vehicle = resolve(args.vehicle, "vehicles")
         scenario = load_scenario(args.scenario)
         plant = load_vehicle(args.vehicle).plant
         service = load_service_config(args.config)

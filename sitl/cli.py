@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from types import FrameType
 
 from auv_common.settings import ConfigError
+from auv_common.shipped import resolve
 from sitl import ardupilot_json
 from sitl.config import DEFAULT_CONFIG_PATH, EndpointConfig, SitlConfig, load_sitl_config
 from sitl.endpoint import Endpoint, Options
@@ -60,8 +61,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="auv-sitl",
         description="REMUS 100 vertical-plane SITL that speaks MAVLink like ArduSub.",
     )
-    p.add_argument("--config", default=str(DEFAULT_CONFIG_PATH), help="vehicle YAML file")
-    p.add_argument("--scenario", help="scenario YAML file (default: no events, runs until stopped)")
+    p.add_argument(
+        "--config",
+        default=str(DEFAULT_CONFIG_PATH),
+        help="vehicle YAML file, or a shipped vehicle's name (remus100)",
+    )
+    p.add_argument(
+        "--scenario",
+        help="scenario YAML file, or a shipped scenario's name (paper, hold, ...); "
+        "default: no events, runs until stopped",
+    )
     p.add_argument("--listen", default=DEFAULT_LISTEN, help=f"main link (default {DEFAULT_LISTEN})")
     p.add_argument(
         "--out",
@@ -147,9 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     try:
-        cfg = load_sitl_config(args.config)
+        cfg = load_sitl_config(resolve(args.config, "vehicles"))
         if args.scenario:
-            scenario = load_scenario(args.scenario)
+            scenario = load_scenario(resolve(args.scenario, "scenarios"))
         else:
             scenario = Scenario(name="free", duration_s=MAX_TIME_S)
     except ConfigError as exc:

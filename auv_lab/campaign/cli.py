@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from auv_common.settings import ConfigError
+from auv_common.shipped import resolve
 from auv_lab.campaign.case import MODES
 from auv_lab.campaign.config import load_campaign, with_overrides
 from auv_lab.campaign.run import CampaignError, run_campaign
@@ -26,7 +27,9 @@ def _positive(text: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="auv-campaign", description=__doc__.split("\n")[0])
-    parser.add_argument("campaign", type=Path, help="campaign YAML (config/campaigns/*.yaml)")
+    parser.add_argument(
+        "campaign", type=Path, help="campaign YAML, or a shipped campaign's name (monte-carlo)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="output directory")
     parser.add_argument("--cases", type=_positive, default=None, help="number of cases")
     parser.add_argument("--seed", type=int, default=None, help="campaign seed")
@@ -40,7 +43,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="run only the cases not in --out")
     args = parser.parse_args(argv)
     try:
-        campaign = with_overrides(load_campaign(args.campaign), cases=args.cases, seed=args.seed)
+        path = resolve(args.campaign, "campaigns")  # a path or a shipped name
+        campaign = with_overrides(load_campaign(path), cases=args.cases, seed=args.seed)
     except ConfigError as exc:
         for problem in exc.problems:
             print(f"error: {problem}", file=sys.stderr)

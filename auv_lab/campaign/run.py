@@ -157,8 +157,11 @@ def _prepare(campaign: Campaign, out_dir: Path, mode: str, resume: bool) -> set[
     results = out_dir / "results.csv"
     meta_path = out_dir / "campaign.json"
     meta = _meta(campaign, mode)
-    if not results.exists():
+    if not results.exists() or not read_rows(results)[1]:
+        # a fresh folder, or one a failed start left with a header and no case (the cluster
+        # did not come up, the run was stopped at once): nothing to keep, nothing to resume
         out_dir.mkdir(parents=True, exist_ok=True)
+        results.unlink(missing_ok=True)
         write_json(meta_path, meta)
         return set()
     if not resume:
@@ -226,6 +229,7 @@ def run_campaign(
     table = ResultsTable(out_dir / "results.csv", columns(campaign))
     progress = Progress(len(todo), campaign.controllers, quiet)
     t0 = time.monotonic()
+    started = False  # a row reached results.csv
     try:
         if todo:
             from distributed import as_completed
@@ -243,8 +247,17 @@ def run_campaign(
                     except Exception as exc:  # worker died (KilledWorker), task lost, ...
                         rows = _crash_rows(campaign, index, exc)
                     table.append(rows)
+                    started = True
                     progress.add(rows)
                     future.release()
+    except BaseException:
+        table.close()
+        if not started and not done:  # a failed start: leave nothing that blocks the next
+            (out_dir / "results.csv").unlink(missing_ok=True)
+            (out_dir / "campaign.json").unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only if empty
+        raise
     finally:
         table.close()
         progress.finish()

@@ -414,3 +414,35 @@ vary:
         "horizontal_mps": 0.0,
     }
     assert case.plant_spec.current_along_step_mps == draws[0]["current_vertical_mps"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_a_campaign_that_cannot_start_leaves_nothing_that_blocks_the_next_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The scheduler cannot be reached (a loopback port nobody listens on: Dask gives up
+    after its 20 s connect timeout): exit 1 with the reason, and the output folder is left
+    as it was, so the same command runs once the cluster is there, without --resume; so
+    does a folder with a results.csv that holds no case yet."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        nobody = s.getsockname()[1]  # closed again: nothing listens there
+    out = tmp_path / "out"
+    path = campaign_file(tmp_path, MONTE_CARLO)
+    args = [str(path), "--out", str(out), "--cases", "1"]
+    assert cli.main([*args, "--scheduler", f"tcp://127.0.0.1:{nobody}"]) == 1
+    assert "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert not out.exists()  # no results.csv, no campaign.json, no empty folder
+    # a folder that already held something keeps it, and only loses what the start made
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    assert cli.main([*args, "--scheduler", f"tcp://127.0.0.1:{nobody}"]) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    # a start killed before its first case (kill -9: no clean-up) leaves a header alone
+    (out / "results.csv").write_text("case,seed,controller,passed\n")
+    capsys.readouterr()
+    assert cli.main([*args, "--workers", "1"]) == 0, capsys.readouterr().err
+    assert len(rows_of(out)) == 2  # case 0, asmc and pid

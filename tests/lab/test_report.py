@@ -177,7 +177,14 @@ def test_experiment_reports_a_missing_or_bad_scenario_in_one_line_each(
     missing = tmp_path / "nope.yaml"
     assert experiment.main([str(missing), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err == f"error: {missing}: <file>: cannot read: No such file or directory\n"
+    assert (
+        err.startswith(
+            f"error: {missing}: <file>: no such file, and no shipped scenario of that name "
+            "(shipped scenarios: "
+        )
+        and err.count("\n") == 1
+        and "paper" in err
+    ), err
     bad = tmp_path / "bad.yaml"
     bad.write_text(
         "duration_s: 10\nevents:\n  - {time_s: 20, kind: depth_target, depth_m: 5}\n"

@@ -4,7 +4,8 @@ Builds the wheel from a copy of the source tree (``pip wheel --no-deps``), insta
 a new venv with no extras (pip takes the dependencies from its configured index/cache),
 and from an empty temporary folder runs what a vehicle runs: ``autopilot check-config``
 on the shipped default, ``autopilot params | head -3``, ``auv-sitl --help``, a short
-``auv-sitl`` flight and ``autopilot run`` against it; then the systemd unit's own
+``auv-sitl`` flight of a shipped scenario by name and ``autopilot run`` against it; the
+lab commands, which say which extra they need; then the systemd unit's own
 command lines with the unit's PATH pointed at that venv. The venv must have pyserial and
 must not have matplotlib or dask. Prints the install time and the site-packages size.
 """
@@ -163,12 +164,18 @@ def test_the_console_scripts_work_from_any_folder(venv: Venv, folder: Path) -> N
 
     done = _run([venv.bin("auv-sitl"), "--help"], folder)
     assert done.returncode == 0 and "--lockstep" in done.stdout, done.stderr
+    # a shipped scenario by name; an unknown name lists the shipped ones
+    done = _run([venv.bin("auv-sitl"), "--scenario", "nope"], folder)
+    assert done.returncode == 2, done
+    names = sorted(p.stem for p in (ROOT / "config" / "scenarios").glob("*.yaml"))
+    assert f"shipped scenarios: {', '.join(names)})" in done.stderr, done.stderr
 
     port = free_udp_port()
     with children(folder / "logs") as started:
         sitl = start(
             started, "sitl",
-            [venv.bin("auv-sitl"), "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30"],
+            [venv.bin("auv-sitl"), "--listen", f"udpin:127.0.0.1:{port}", "--duration", "30",
+             "--scenario", "paper"],
             folder, extra_env={"PYTHONPATH": ""},
         )  # fmt: skip
         svc = start(
@@ -187,8 +194,28 @@ def test_the_console_scripts_work_from_any_folder(venv: Venv, folder: Path) -> N
         svc.signal(signal.SIGTERM)
         assert svc.wait(20) == 0, svc.output()[-3000:]
         assert sitl.poll() is None, sitl.output()[-2000:]  # the vehicle flew on its default
+    assert "scenario 'paper'" in sitl.output(), sitl.output()[-2000:]
     log = svc.output()
     assert "Traceback" not in log and "ModuleNotFoundError" not in log, log[-3000:]
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize(
+    ("command", "name", "extra"),
+    [("auv-experiment", "paper", "report"), ("auv-campaign", "monte-carlo", "campaign")],
+)
+def test_the_lab_commands_name_the_extra_to_install_and_write_nothing(
+    venv: Venv, folder: Path, command: str, name: str, extra: str
+) -> None:
+    """The lab commands are installed on the vehicle too, but without their extra: one
+    line saying which to install, exit 2, nothing written (no runs/ folder)."""
+    done = _run([venv.bin(command), name, "--out", "out"], folder)
+    assert done.returncode == 2, done
+    assert done.stdout == "" and "Traceback" not in done.stderr, done.stderr
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert f"pip install 'auv-depth-autopilot[{extra}]'" in lines[0], lines
+    assert list(folder.iterdir()) == [], list(folder.iterdir())
 
 
 def _rows(path: Path) -> list[dict[str, object]]:

@@ -85,7 +85,7 @@ def test_bad_url_and_missing_file_exit_2() -> None:
     )
     assert got.returncode == 2 and "udpin:HOST:PORT" in got.stderr
     got = _run("--scenario", "/nonexistent/scenario.yaml")
-    assert got.returncode == 2 and "cannot read" in got.stderr
+    assert got.returncode == 2 and "/nonexistent/scenario.yaml: <file>: no such file" in got.stderr
     got = _run("--record", "/nonexistent/dir/truth.jsonl")
     assert got.returncode == 2 and "--record" in got.stderr
 
