@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import socket
 import struct
 import time
 from collections import Counter
@@ -202,9 +203,24 @@ def parse_url(url: str, baud: int = 115200) -> Endpoint:
     ):
         if text.startswith(prefix):
             host, sep, port_text = text[len(prefix) :].rpartition(":")
-            lowest = 0 if kind in ("udpin", "tcpin") else 1  # 0: the OS picks a port
-            if not sep or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
+            listens = kind in ("udpin", "tcpin")
+            lowest = 0 if listens else 1  # 0: the OS picks a port
+            if not sep:
                 raise ValueError(f"connection {url!r}: expected {prefix}HOST:PORT")
+            if not port_text.isdigit():
+                raise ValueError(
+                    f"connection {url!r}: port {port_text!r} is not a number "
+                    f"(expected {prefix}HOST:PORT)"
+                )
+            if not lowest <= int(port_text) <= 65535:
+                raise ValueError(
+                    f"connection {url!r}: port {int(port_text)} is outside {lowest}..65535"
+                )
+            if not host and not listens:
+                raise ValueError(
+                    f"connection {url!r}: no host to {'connect' if kind == 'tcp' else 'send'} "
+                    f"to (expected {prefix}HOST:PORT)"
+                )
             return Endpoint(kind, host=host or "0.0.0.0", port=int(port_text))
     if text.startswith("serial:"):
         text = text[len("serial:") :]
@@ -350,7 +366,25 @@ class Link:
         self._loop.call_later(TS_SAVE_S, self._save_timestamp_periodically)
 
     async def open(self) -> None:
-        """Open the transport (binds, connects or opens the serial port)."""
+        """Open the transport (binds, connects or opens the serial port). An OSError says
+        which part of the connection string is wrong: the host that does not resolve, the
+        address that cannot be bound."""
+        try:
+            await self._open()
+        except socket.gaierror as exc:
+            raise OSError(
+                f"connection {self.url!r}: unknown host {self.endpoint.host!r} ({exc.strerror})"
+            ) from exc
+        except OSError as exc:
+            if self.endpoint.kind == "serial" or not exc.strerror:
+                raise
+            what = "listen on" if self.endpoint.kind in ("udpin", "tcpin") else "reach"
+            raise OSError(
+                f"connection {self.url!r}: cannot {what} "
+                f"{self.endpoint.host}:{self.endpoint.port} ({exc.strerror})"
+            ) from exc
+
+    async def _open(self) -> None:
         loop = asyncio.get_running_loop()
         self._loop = loop
         if self._state_file:
@@ -403,7 +437,7 @@ class Link:
             on_state=self._on_transport_state,
             stats=self.stats,
         )
-        self._serial.open()
+        self._serial.start()  # a device not there yet is waited for, as after an unplug
 
     def _on_transport_state(self, up: bool) -> None:
         """The serial device went away (False) or came back (True)."""

@@ -12,8 +12,14 @@ module makes that an event, not a failure mode:
   calls ``on_state(False)`` and stops watching the descriptor: no busy loop while
   it is gone;
 - every ``reopen_s`` (1 s) it tries to open the same path again (a symlink that
-  now points to a new device is followed); when that works it logs ``serial
-  device back`` and calls ``on_state(True)``;
+  now points to a new device is followed), with a ``still waiting for the serial
+  device`` line every ``WAIT_LOG_S`` (5 s) meanwhile; when that works it logs
+  ``serial device back`` and calls ``on_state(True)``;
+- a device whose path does not exist when the service starts (a flight controller
+  whose USB comes up after the companion computer's services) is waited for the same
+  way (:meth:`SerialPort.start`: ``serial device missing at start``), instead of
+  exiting and using up the unit's start limit; a path that exists but cannot be
+  opened (permissions, not a tty) is an error at once;
 - writes never block: what the port cannot take now waits in a bounded buffer
   (``TX_MAX``) flushed by ``loop.add_writer``; while the device is gone writes are
   dropped and counted. A buffer that has not emptied within ``stall_s`` (1 s: the
@@ -40,6 +46,7 @@ from autopilot import logs
 
 TX_MAX = 16384  # bytes queued for a slow serial port before frames are dropped
 REOPEN_S = 1.0  # how often a gone device is looked for again
+WAIT_LOG_S = 5.0  # how often "still waiting" is logged while it is gone
 READ_MAX = 4096
 STALL_S = 1.0  # a write buffer not emptied this long: the port is blocked
 
@@ -58,6 +65,7 @@ class SerialPort:
         reopen_s: float = REOPEN_S,
         stall_s: float = STALL_S,
         clock: Callable[[], float] = time.monotonic,
+        wait_log_s: float = WAIT_LOG_S,
     ) -> None:
         self.path = path
         self.baud = baud
@@ -70,6 +78,9 @@ class SerialPort:
         self._clock = clock
         self._tx_since: float | None = None  # when the write buffer last became non-empty
         self._blocked = False
+        self.wait_log_s = wait_log_s
+        self._gone_since = 0.0  # loop time the device went (or was missing at start)
+        self._last_wait_log = 0.0
         self._serial: Any = None
         self._fd: int | None = None
         self._tx = bytearray()
@@ -111,6 +122,26 @@ class SerialPort:
         self._serial = port
         self._fd = port.fileno()
         self._loop.add_reader(self._fd, self._readable)
+
+    def start(self) -> None:
+        """Open the device, or wait for it when its path does not exist yet (as after an
+        unplug: ``on_state(False)``, a retry every ``reopen_s``). A path that exists but
+        cannot be opened raises OSError naming the device and why."""
+        try:
+            self.open()
+        except OSError:
+            if os.path.exists(self.path):  # there, but not usable: the operator must know
+                raise
+            self.stats["serial_missing_at_start"] += 1
+            self._mark_gone()
+            self.log.warning(
+                "serial device missing at start, waiting for it",
+                device=self.path,
+                retry_every_s=self.reopen_s,
+            )
+            if self._on_state is not None:
+                self._on_state(False)
+            self._schedule_reopen()
 
     # ----------------------------------------------------------------- read
     def _readable(self) -> None:
@@ -194,8 +225,12 @@ class SerialPort:
             with contextlib.suppress(Exception):
                 port.close()
 
+    def _mark_gone(self) -> None:
+        self._gone_since = self._last_wait_log = self._loop.time()
+
     def _gone(self, why: str) -> None:
         self._release()
+        self._mark_gone()
         self.stats["serial_gone"] += 1
         self.log.warning(
             "serial device gone", device=self.path, why=why, retry_every_s=self.reopen_s
@@ -214,12 +249,25 @@ class SerialPort:
             return
         try:
             self.open()
-        except OSError:
+        except OSError as exc:
             self.stats["serial_reopen_failed"] += 1
+            now = self._loop.time()
+            if now - self._last_wait_log >= self.wait_log_s:
+                self._last_wait_log = now
+                self.log.warning(
+                    "still waiting for the serial device",
+                    device=self.path,
+                    waited_s=round(now - self._gone_since, 1),
+                    why=str(exc.__cause__ or exc),
+                )
             self._schedule_reopen()
             return
         self.stats["serial_reopened"] += 1
-        self.log.info("serial device back", device=self.path)
+        self.log.info(
+            "serial device back",
+            device=self.path,
+            after_s=round(self._loop.time() - self._gone_since, 1),
+        )
         if self._on_state is not None:
             self._on_state(True)
 

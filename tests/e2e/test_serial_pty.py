@@ -209,3 +209,41 @@ def test_a_flight_controller_that_stops_reading_its_uart_is_no_actuation_within_
     assert texts[0][1] == "No actuation: no COMMAND_ACK for 10 commands"
     print(f"\nread stall {stall_s}-{stall_s + length_s} s over the pty: no_actuation from "
           f"{first:.2f} s (+{detection_s:.2f} s), {len(stalled)} ticks")  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_serial_device_missing_at_start_is_waited_for_and_flown_when_it_appears(
+    tmp_path: Path,
+) -> None:
+    """`autopilot run` on a serial path that does not exist yet (the flight controller's
+    USB comes up after the companion computer's services): it does not exit, it says it is
+    waiting (again every 5 s), it stays in the safe position, and when the device appears
+    under that name it flies."""
+    tty = tmp_path / "ttyACM0"
+    with children(tmp_path / "logs") as kids:
+        svc = _service(kids, tmp_path, f"{tty},921600", "wall", "svc")
+        assert wait_for(lambda: "serial device missing at start" in svc.output(), 30), svc.output()[
+            -2000:
+        ]
+        waiting = "still waiting for the serial device"
+        assert wait_for(lambda: waiting in svc.output(), 30), svc.output()[-2000:]
+        assert svc.poll() is None, svc.output()[-2000:]  # still running, not exit 1
+        argv = [*console_script("auv-sitl"), "--listen", "serial:pty", "--pty-link", str(tty)]
+        sitl = start(kids, "sitl", argv, tmp_path)  # the device appears
+        _pty_device(sitl)
+        assert wait_for(lambda: "serial device back" in svc.output(), 10), svc.output()[-2000:]
+        record = tmp_path / "svc.jsonl"
+
+        def modes() -> list[str]:
+            lines = record.read_text().splitlines() if record.exists() else []
+            return [str(row["mode"]) for row in map(_row, lines) if row and "mode" in row]
+
+        assert wait_for(lambda: modes()[-20:].count("control") == 20, 30), svc.output()[-2000:]
+        svc.signal(signal.SIGTERM)
+        assert svc.wait(10) == 0, svc.output()[-2000:]
+    out = svc.output()
+    assert out.count("serial device missing at start") == 1, out[-3000:]
+    assert "Traceback" not in out and "cannot start" not in out, out[-3000:]
+    before = modes()[: modes().index("control")]
+    assert before and all(m != "control" for m in before)  # safe until the device came

@@ -107,7 +107,9 @@ def test_device_gone_is_one_event_no_busy_loop_and_it_is_reopened_by_its_path(
             link_path.unlink()
             link_path.symlink_to(device2)
             os.close(slave2)
-            await asyncio.sleep(1.5)  # the next reopen attempt (every 1 s)
+            end = asyncio.get_running_loop().time() + 10.0  # the next reopen (every 1 s)
+            while len(states) < 2 and asyncio.get_running_loop().time() < end:
+                await asyncio.sleep(0.05)
             assert states == [False, True] and link.transport_up
             os.write(master, frame)
             await _collect(link, got, 2, 3.0)
