@@ -12,6 +12,8 @@
   each answered with ``PARAM_VALUE`` (a refused set is answered with the unchanged
   value and a STATUSTEXT naming the bound). All values travel as ``REAL32``;
   angles (``*_rad`` keys) are in degrees on the wire, enums as their index.
+- MAVFTP (``FILE_TRANSFER_PROTOCOL``): the same table as ``@PARAM/param.pck``, as
+  ArduPilot serves it, everything else refused at once (:mod:`autopilot.ftp`).
 - ``NAMED_VALUE_FLOAT`` controller internals (names <= 10 characters) and
   ``STATUSTEXT`` events (split into MAVLink 2 chunks when longer than 50 chars).
 - Trust, in this order: with MAVLink 2 signing on, a request without a valid signature
@@ -39,6 +41,7 @@ from typing import Any
 
 from autopilot.config import ServiceConfig
 from autopilot.control.config import CONTROLLERS
+from autopilot.ftp import ParamFtp, pack_params
 from autopilot.link import mavlink
 from autopilot.logs import RateLimit
 from autopilot.signing import signature_state
@@ -331,6 +334,8 @@ class Gcs:
         self._sets: dict[int, RateLimit] = {}
         self._last_list_s = -1e9
         self._refused_log_s = -1e9
+        # MAVFTP: the parameter table as @PARAM/param.pck (autopilot/ftp.py)
+        self.ftp = ParamFtp(link.send, self.param_file, self.stats)
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
         """Live settings changed (PARAM_SET): published values come from ``param_state``;
@@ -477,6 +482,12 @@ class Gcs:
         self.link.send(ack)
 
     # ------------------------------------------------------------------ send
+    def param_file(self) -> bytes:
+        """The table as MAVFTP serves it (``@PARAM/param.pck``): PARAM_VALUE's values."""
+        cfg, engaged, target = self.param_state()
+        values = [d.to_wire(stored_value(d, cfg, engaged, target)) for d in self.params]
+        return pack_params([d.name for d in self.params], values)
+
     def send_param(self, index: int) -> None:
         d = self.params[index]
         cfg, engaged, target = self.param_state()
@@ -603,6 +614,7 @@ _KIND_GROUP = {
     "SET_POSITION_TARGET_LOCAL_NED": "target",
     "SET_POSITION_TARGET_GLOBAL_INT": "target",
     "COMMAND_LONG": "command",
+    "FILE_TRANSFER_PROTOCOL": "param_read",
 }
 _HANDLERS: dict[str, Callable[[Gcs, Any], None]] = {
     "PARAM_REQUEST_LIST": Gcs._param_request_list,
@@ -611,4 +623,5 @@ _HANDLERS: dict[str, Callable[[Gcs, Any], None]] = {
     "SET_POSITION_TARGET_LOCAL_NED": Gcs._set_position_local,
     "SET_POSITION_TARGET_GLOBAL_INT": Gcs._set_position_global,
     "COMMAND_LONG": Gcs._command_long,
+    "FILE_TRANSFER_PROTOCOL": lambda gcs, msg: gcs.ftp.handle(msg),
 }

@@ -88,24 +88,41 @@ def _with_ports(argv: list[str], ports: dict[int, int]) -> list[str]:
     return out
 
 
-def _readme_mav_lines() -> list[str]:
-    """The ``MAV>`` lines of README's hand-run section, in order."""
+def _readme_mav_lines() -> list[tuple[str, str]]:
+    """The ``MAV>`` lines of README's hand-run section, in order: (command, comment)."""
     text = (REPO / "README.md").read_text(encoding="utf-8")
     section = text.split("## Running the pieces by hand", 1)[1].split("\n## ", 1)[0]
-    return [
-        line.split("MAV>", 1)[1].split("#", 1)[0].strip()
-        for line in section.splitlines()
-        if line.startswith("MAV>")
-    ]
+    out = []
+    for line in section.splitlines():
+        if line.startswith("MAV>"):
+            command, _, comment = line.split("MAV>", 1)[1].partition("#")
+            out.append((command.strip(), comment.strip()))
+    return out
+
+
+def _quoted(comment: str) -> re.Pattern[str] | None:
+    """What a README comment quotes as MAVProxy's output ("..."), as a pattern: runs of
+    spaces match any spacing, ``N`` any count."""
+    m = re.search(r'"([^"]+)"', comment)
+    if m is None:
+        return None
+    words = [r"\d+" if w == "N" else re.escape(w) for w in m.group(1).split()]
+    return re.compile(r"\s+".join(words))
+
+
+def _nvf_names(text: str) -> list[str]:
+    return re.findall(r"NAMED_VALUE_FLOAT \{[^}]*name : (\w+)", text)
 
 
 @pytest.mark.timeout(240)
 def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
     tmp_path: Path,
 ) -> None:
-    """README's three commands as written (free ports): MAVProxy on the SITL's --out link
-    sees 1/191, shows and sets its parameters, gets its NAMED_VALUE_FLOAT and STATUSTEXT,
-    and a depth target it sends to 1/191 is flown."""
+    """README's three commands as written (free ports), then its MAV> lines typed once
+    each, as a user does: MAVProxy reads the service's table by MAVFTP without a time-out,
+    shows and sets its parameters, watches its internals (every name README lists) and
+    stops, and a depth target it sends to 1/191 is flown. Each comment's quoted output is
+    in MAVProxy's output."""
     sitl_cmd, service_cmd, mavproxy_cmd = _readme_commands()
     assert sitl_cmd[:1] == ["auv-sitl"] and "udpout:127.0.0.1:14550" in sitl_cmd
     assert mavproxy_cmd == ["mavproxy.py", "--master", "udpin:127.0.0.1:14550"]
@@ -129,33 +146,47 @@ def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
                 lambda: "Detected vehicle 1:191" in out() and "Detected vehicle 1:1 " in out(), 20
             ), out()[-2000:]
             lines = _readme_mav_lines()
-            assert lines[0] == "set target_component 191", lines
-            mp.command(lines[0])
-            for line in lines[1:]:
-                mp.command(line)
-                if line.startswith("param show AP_TARGET_M"):
-                    # MAVProxy fetches the service's table first; ask until it is there
-                    shown = re.compile(r"AP_TARGET_M\s+[-0-9.]+")
-                    deadline = time.monotonic() + 60.0
-                    while not shown.search(out()) and time.monotonic() < deadline:
-                        time.sleep(3.0)
-                        mp.command(line)
-                    assert shown.search(out()), out()[-2000:]
-                elif line.startswith("param set AP_TARGET_M"):
-                    want = f"Depth target {float(line.split()[-1]):.2f} m (param)"
-                    assert wait_for(lambda w=want: w in out(), 10), out()[-2000:]
-                    mp.command("param show AP_TARGET_M")
-                    shown = f"AP_TARGET_M      {float(line.split()[-1]):.1f}"
-                    assert wait_for(lambda s=shown: s in out(), 10), out()[-2000:]
-                elif line.startswith("message SET_POSITION_TARGET_LOCAL_NED"):
-                    depth = float(line.split()[9])
+            commands = [c for c, _ in lines]
+            assert commands[0] == "set target_component 191", commands
+            watched_from = stopped_at = 0
+            for command, comment in lines:
+                before = len(out())
+                mp.command(command)  # once: nothing is typed again
+                since = lambda b=before: out()[b:]  # noqa: E731
+                if command == "set target_component 191":
+                    got = re.compile(r"Received \d+ parameters \(ftp\)")
+                    assert wait_for(lambda g=got: g.search(out()), 20), out()[-2000:]
+                elif command.startswith("param show AP_TARGET_M"):
+                    got = re.compile(r"AP_TARGET_M\s+[-0-9.]+")
+                    assert wait_for(lambda g=got, s=since: g.search(s()), 10), out()[-2000:]
+                elif command.startswith("param set AP_TARGET_M"):
+                    value = float(command.split()[-1])
+                    want = f"Depth target {value:.2f} m (param)"
+                    assert wait_for(lambda w=want, s=since: w in s(), 10), out()[-2000:]
+                elif command == "watch NAMED_VALUE_FLOAT":
+                    watched_from = before
+                    promised = re.findall(r"\b(\w+),", comment.split(":", 1)[1])
+                    assert {"s", "a1", "b", "pred_err", "ref_depth"} <= set(promised), comment
+                    assert wait_for(
+                        lambda p=promised, s=since: set(p) <= set(_nvf_names(s())), 15
+                    ), out()[-2000:]
+                elif command == "watch":
+                    stopped_at = before
+                elif command == "module load message":
+                    assert wait_for(lambda s=since: "Loaded module message" in s(), 10)
+                elif command.startswith("message SET_POSITION_TARGET_LOCAL_NED"):
+                    depth = float(command.split()[9])
                     want = f"Depth target {depth:.2f} m (local_ned)"
-                    assert wait_for(lambda w=want: w in out(), 10), out()[-2000:]
-                elif line.startswith("status NAMED_VALUE_FLOAT"):
-                    assert wait_for(lambda: "NAMED_VALUE_FLOAT {" in out(), 10), out()[-2000:]
+                    assert wait_for(lambda w=want, s=since: w in s(), 10), out()[-2000:]
                 else:
-                    time.sleep(1.0)
-            assert "message SET_POSITION_TARGET_LOCAL_NED" in " ".join(lines)
+                    raise AssertionError(f"README line not checked here: {command!r}")
+                quoted = _quoted(comment)
+                if quoted is not None:
+                    assert wait_for(lambda q=quoted, s=since: q.search(s()), 10), (
+                        comment,
+                        since()[-2000:],
+                    )
+            assert watched_from and stopped_at > watched_from, commands
 
             def settled() -> bool:
                 if not record.exists():
@@ -167,7 +198,12 @@ def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
 
             # the GCS's depth target, reached and held for the last 3 s (60 ticks)
             assert wait_for(settled, 60, interval_s=0.5), record.read_text().splitlines()[-1]
-            assert "AP:" in out()  # the service's STATUSTEXT, shown by MAVProxy
+            text = out()
+            # `watch` stopped the stream: once MAVProxy had read the lines after it, none
+            loaded = text.index("Loaded module message", stopped_at)
+            assert _nvf_names(text[loaded:]) == [], text[loaded:][-2000:]
+            assert "timed out" not in text and "FTP" not in text, text[-3000:]
+            assert "AP:" in text  # the service's STATUSTEXT, shown by MAVProxy
         finally:
             mp.stop()
         _tuning_recipe(tmp_path, ports[14550])
@@ -187,16 +223,15 @@ def _tuning_recipe(tmp_path: Path, gcs_port: int) -> None:
     try:
         lines = [x.split("MAV>", 1)[1].split("#", 1)[0].strip() for x in block[1:]]
         assert any(x.startswith("param set") for x in lines), lines
+        # started with --target-component 191: it reads the table at once, by MAVFTP
+        fetched = re.compile(r"Received \d+ parameters \(ftp\)")
+        assert wait_for(lambda: fetched.search(out()), 20), out()[-2000:]
         for line in lines:
             words = line.split()
             if words[:2] == ["param", "show"]:
-                want = re.compile(r"AP_TARGET_M\s+[-0-9.]+")
-                deadline = time.monotonic() + 60.0
-                mp.command(line)
-                while not want.search(out()) and time.monotonic() < deadline:
-                    time.sleep(3.0)
-                    mp.command(line)
-                assert want.search(out()), out()[-2000:]
+                mp.command(line)  # once
+                want = re.compile(r"AP_CONTROLLER\s+[-0-9.]+\s+AP_TARGET_M\s+[-0-9.]+")
+                assert wait_for(lambda w=want: w.search(out()), 10), out()[-2000:]
             elif words[:2] == ["param", "set"]:
                 name, value = words[2], float(words[3])
                 mp.command(line)
