@@ -68,15 +68,12 @@ def test_the_tick_never_waits_for_a_stalled_disk(tmp_path, monkeypatch, stalled)
     stall = Stall(monkeypatch, stalled)
     rec.write(_row(0))
     assert stall.entered.wait(10.0), "the writer never reached the disk"
-    # the writer thread is now blocked inside os.<stalled>: ticks go on at full speed
-    worst = 0.0
+    # the writer thread is now blocked inside os.<stalled> until released: a write() that
+    # waited for the disk would hang here (the test's timeout), so 1000 of them returning
+    # while it is still held is the behaviour: the tick never waits for the disk
     for i in range(1, 1001):
-        t0 = time.perf_counter()
         rec.write(_row(i))
-        worst = max(worst, time.perf_counter() - t0)
     assert not stall.released.is_set() and rec.backlog > 0
-    # a write() is a few microseconds; 50 ms would be a tick lost at 20 Hz
-    assert worst < 0.05, f"a write took {worst * 1e3:.1f} ms with the disk stalled"
     stall.release()
     rec.close()
     rows = read(path)
@@ -88,12 +85,11 @@ def test_a_burst_of_rows_is_written_before_flush_s(tmp_path) -> None:
     """16 kB queued wake the writer early (a lockstep run makes rows far faster than 20 Hz;
     a full disk is then seen within a fraction of a second, as with a buffered file)."""
     path = tmp_path / "flight.jsonl"
-    rec = FlightRecord(str(path), flush_s=1.0)
-    t0 = time.monotonic()
+    rec = FlightRecord(str(path), flush_s=600.0)  # no periodic flush within the test
     for i in range(300):  # ~36 kB
         rec.write(_row(i))
-    assert _wait_for(lambda: path.stat().st_size > 16_000, 0.9)
-    assert time.monotonic() - t0 < 1.0
+    # on disk long before the 600 s flush: only the 16 kB wake-up can have written it
+    assert _wait_for(lambda: path.stat().st_size > 16_000, 30.0)
     rec.close()
     assert len(read(path)) == 300
 

@@ -114,7 +114,7 @@ def test_waits_for_a_command_other_messages_do_not_end_the_wait_timeouts_counted
     # Heartbeats and a rate request are handled while waiting but are not commands.
     client.heartbeat()
     client.set_interval(ID.MAVLINK_MSG_ID_ATTITUDE, 50_000)
-    early = client.collect(0.2)
+    early = client.collect_until(lambda ms: any(m.get_type() == "COMMAND_ACK" for m in ms))
     assert [m.command for _, m in early if m.get_type() == "COMMAND_ACK"] == [
         ID.MAV_CMD_SET_MESSAGE_INTERVAL
     ]

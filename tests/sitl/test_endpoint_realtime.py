@@ -85,7 +85,8 @@ def test_message_intervals_are_honoured_within_ten_percent(rt: RT) -> None:
         client.set_interval(msg_id, 1e6 / hz)
     client.set_interval(ID.MAVLINK_MSG_ID_VFR_HUD, -1)  # disabled
     client.set_interval(12345, 100_000)  # not a message this vehicle streams
-    acks = [m for _, m in client.collect(0.3) if m.get_type() == "COMMAND_ACK"]
+    got = client.collect_until(lambda ms: sum(m.get_type() == "COMMAND_ACK" for m in ms) >= 4)
+    acks = [m for _, m in got if m.get_type() == "COMMAND_ACK"]
     assert [a.result for a in acks] == [ID.MAV_RESULT_ACCEPTED] * 3 + [ID.MAV_RESULT_DENIED]
     rates = _rates(client.collect(3.0))
     assert rates["ATTITUDE"] == pytest.approx(50.0, rel=TOLERANCE)

@@ -105,7 +105,9 @@ def _ack(client: Client, pwm: int, servo: int = 9) -> Any:
 def test_a_motor_function_on_servo9_refuses_do_set_servo_as_ardusub(tmp_path: Path) -> None:
     for client in _sitl(tmp_path, {"servo_function": 33}):
         client.set_servo(1600)
-        got = [m for _, m in client.collect(1.0)]
+        got = [m for _, m in client.collect_until(
+            lambda ms: {"COMMAND_ACK", "STATUSTEXT"} <= {m.get_type() for m in ms}
+        )]  # fmt: skip
         acks = [m.result for m in got if m.get_type() == "COMMAND_ACK"]
         assert acks == [mavlink.MAV_RESULT_FAILED]
         texts = [m.text for m in got if m.get_type() == "STATUSTEXT"]

@@ -153,6 +153,19 @@ class Client:
                 out.append((time.monotonic(), m))
         return out
 
+    def collect_until(
+        self, done: Callable[[list[Any]], bool], timeout_s: float = 10.0
+    ) -> list[tuple[float, Any]]:
+        """(wall arrival time, message) of everything received until ``done(messages)``
+        holds, or ``timeout_s`` passed (a hang, not a slow machine: a busy one only takes
+        longer to get there)."""
+        out: list[tuple[float, Any]] = []
+        end = time.monotonic() + timeout_s
+        while not done([m for _, m in out]) and (left := end - time.monotonic()) > 0:
+            for m in self.recv(min(left, 0.05)):
+                out.append((time.monotonic(), m))
+        return out
+
     def wait_for(
         self, mtype: str, timeout_s: float, cond: Callable[[Any], bool] | None = None
     ) -> Any | None:
