@@ -95,3 +95,34 @@ def test_a_flood_of_requests_is_answered_within_the_senders_budget_only() -> Non
     n = len(sent)
     server.handle(short)
     assert len(sent) == n and server.stats["ftp_bad_request"] == 1
+
+
+def test_ftp_requests_go_through_the_gcs_trust_checks_first() -> None:
+    """Through :class:`autopilot.gcs.Gcs`: a sender outside ``link.allowed_sysids`` gets
+    nothing back (counted), an allowed one its answer; another component's FTP is not
+    ours to answer."""
+    from autopilot import config as config_mod
+    from autopilot.gcs import Gcs
+
+    sent: list[Any] = []
+
+    class Sink:
+        def send(self, msg: Any) -> bool:
+            sent.append(msg)
+            return True
+
+    cfg = config_mod.from_mapping({"link": {"allowed_sysids": [255]}})
+    gcs = Gcs(Sink(), cfg, on_param_set=None, on_target=None,
+              param_state=lambda: (cfg, True, 5.0))  # type: ignore[arg-type]  # fmt: skip
+    assert gcs.handle(_request(ftp.OP_LIST_DIRECTORY, data=b"/", sysid=77))
+    assert sent == [] and gcs.stats["rejected_sysid"] == 1
+    assert gcs.handle(_request(ftp.OP_OPEN_FILE_RO, data=b"@PARAM/param.pck", sysid=255))
+    (opened,) = map(_reply, sent)
+    assert opened["opcode"] == ftp.OP_ACK
+    assert struct.unpack("<I", opened["data"]) == (len(gcs.param_file()),)
+    decoded = ftp_param_decode(gcs.param_file())
+    assert decoded is not None
+    assert [n.decode() for n, _, _ in decoded.params] == [p.name for p in gcs.params]
+    to_fc = mavlink.MAVLink_file_transfer_protocol_message(0, 1, 1, b"\0" * 251)
+    frame = to_fc.pack(mavlink.MAVLink(None, 255, 190))
+    assert not gcs.handle(mavlink.MAVLink(None, 0, 0).decode(bytearray(frame)))
