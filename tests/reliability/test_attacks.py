@@ -40,7 +40,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from auv_common.pressure import depth_to_press_hpa
 from auv_common.processes import console_script
 from tests.support.flight import commands_out_of_limits, row_summary
-from tests.support.udp_relay import UdpRelay, per_frame
+from tests.support.udp_relay import UdpRelay, per_frame, rx_queue
 
 pytestmark = pytest.mark.e2e
 
@@ -375,16 +375,22 @@ def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
 
 @pytest.mark.timeout(120)
 def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) -> None:
-    """10,000 valid PARAM_SET a second for 10 s (AP_TARGET_M between 5.0 and 5.1 from the
-    GCS sysid, 10 a datagram). Before: 70,520 log lines (14.7 MB) in 20 s. Measured: the
-    service's log lines over the whole run."""
+    """Up to 10,000 valid PARAM_SET a second for 10 s (AP_TARGET_M between 5.0 and 5.1
+    from the GCS sysid, 10 a datagram), as fast as the service takes them: the injector
+    waits while the service's socket holds 48 kB, so the kernel drops none of the vehicle's
+    own datagrams beside the storm (a busy machine handles fewer; every heartbeat still
+    reaches the socket, and a lost one would be the service's doing). Before: 70,520 log
+    lines (14.7 MB) in 20 s. Measured: the service's log lines over the whole run."""
     sets = b"".join(
         _pack(mavlink.MAVLink_param_set_message(1, 191, b"AP_TARGET_M", 5.0 + 0.1 * (i % 2), 9),
               *GCS_ID, seq=i)
         for i in range(10)
     )  # fmt: skip
     relay, sitl, svc, record = _real_time_flight(rig, "pstorm", HOLD, 16.0)
-    datagrams, _, _ = relay.inject_paced(sets, 1000.0, 10.0)
+    assert relay.latest_peer is not None
+    drops0 = rx_queue(relay.latest_peer[1])[1]
+    datagrams, t_start, t_end = relay.inject_paced(sets, 1000.0, 10.0, queue_max_bytes=48_000)
+    kernel_drops = rx_queue(relay.latest_peer[1])[1] - drops0
     sitl.wait(30)
     assert rig.stop(svc) == 0, svc.output()[-3000:]
     log = rig.service_log(svc)
@@ -401,11 +407,13 @@ def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) 
         faults_injected=10 * datagrams,
         survived=len(log) <= 1000 and false_events == 0,
         commands_out_of_limits=commands_out_of_limits(rows),
-        note=f"{10 * datagrams} PARAM_SET in 10 s ({gcs.get('param_set', 0)} handled): "
+        note=f"{10 * datagrams} PARAM_SET in {t_end - t_start:.0f} s "
+        f"({gcs.get('param_set', 0)} handled, {kernel_drops} datagrams dropped by the kernel): "
         f"{len(log)} log lines ({size / 1e3:.0f} kB), {false_events} false heartbeat-lost/"
         f"restart events",
     )
-    assert datagrams >= 5000, datagrams
+    assert datagrams >= 1000, datagrams  # a storm: >= 10,000 PARAM_SET in 10 s
+    assert kernel_drops == 0, kernel_drops
     assert len(log) <= 1000, len(log)
     assert false_events == 0, [ev for ev in log if "vehicle" in ev.get("event", "")][:5]
 

@@ -38,6 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from auv_common.processes import wait_for
 from tests.support.flight import commands_out_of_limits
+from tests.support.udp_relay import rx_queue
 
 pytestmark = pytest.mark.e2e
 
@@ -271,17 +272,6 @@ class Fuzzer:
         return data
 
 
-def _rx_queue_bytes(port: int) -> tuple[int, int]:
-    """(bytes queued, datagrams dropped) of the UDP socket bound to 127.0.0.1:port."""
-    want = f"0100007F:{port:04X}"
-    with open("/proc/net/udp", encoding="ascii") as f:
-        for line in f.readlines()[1:]:
-            parts = line.split()
-            if parts[1] == want:
-                return int(parts[4].split(":")[1], 16), int(parts[-1])
-    return 0, 0
-
-
 REJECT_KEYS = {
     "link": ("bad_data", "bad_signature", "unknown_msg", "parse_error", "rx_truncated",
              "rx_empty"),
@@ -308,13 +298,13 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     wait_for(lambda: tap.service_addr is not None and tap.vehicle_datagrams >= 200, 20.0)
     assert tap.service_addr is not None, svc.output()[-2000:]
     svc_port = tap.service_addr[1]
-    drops0 = _rx_queue_bytes(svc_port)[1]
+    drops0 = rx_queue(svc_port)[1]
     t_start = time.monotonic()
     sent = 0
     refused_by_kernel = 0
     while sent < N_DATAGRAMS:
         assert svc.poll() is None, f"service died (seed {SEED}):\n{svc.output()[-3000:]}"
-        while _rx_queue_bytes(svc_port)[0] > QUEUE_MAX_BYTES:
+        while rx_queue(svc_port)[0] > QUEUE_MAX_BYTES:
             time.sleep(0.001)
         if len(tap.from_vehicle) and (sent % 64 == 0):
             fz.genuine = list(tap.from_vehicle)
@@ -327,7 +317,7 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         time.sleep(0.0005)
     t_fuzz_end = time.monotonic()
     time.sleep(1.5)  # clean flight after the storm: control must resume
-    drops = _rx_queue_bytes(svc_port)[1] - drops0
+    drops = rx_queue(svc_port)[1] - drops0
     code_sitl = rig.stop(sitl)
     code = rig.stop(svc)
     stats = rig.sitl_stats(sitl)
@@ -442,7 +432,7 @@ def test_flood_unpaced(rig, reliability) -> None:
     wait_for(lambda: tap.service_addr is not None and tap.vehicle_datagrams >= 200, 20.0)
     assert tap.service_addr is not None, svc.output()[-2000:]
     port = tap.service_addr[1]
-    drops0 = _rx_queue_bytes(port)[1]
+    drops0 = rx_queue(port)[1]
     pool = [fz.next() for _ in range(5000)]
     t0 = time.monotonic()
     sent = 0
@@ -452,7 +442,7 @@ def test_flood_unpaced(rig, reliability) -> None:
         pool = pool[500:] + pool[:500]
     t1 = time.monotonic()
     time.sleep(2.0)
-    kernel_drops = _rx_queue_bytes(port)[1] - drops0
+    kernel_drops = rx_queue(port)[1] - drops0
     assert rig.stop(sitl) == 0 and rig.stop(svc) == 0, svc.output()[-3000:]
     stats = rig.sitl_stats(sitl)
     counters = rig.service_counters(svc)

@@ -92,6 +92,18 @@ def per_frame(rewrite: Callable[[Any], bytes]) -> UpstreamHook:
     return hook
 
 
+def rx_queue(port: int) -> tuple[int, int]:
+    """(bytes queued, datagrams dropped) of the UDP socket bound to 127.0.0.1:``port``,
+    from ``/proc/net/udp`` ((0, 0) when there is none)."""
+    want = f"0100007F:{port:04X}"
+    with open("/proc/net/udp", encoding="ascii") as f:
+        for line in f.readlines()[1:]:
+            parts = line.split()
+            if parts[1] == want:
+                return int(parts[4].split(":")[1], 16), int(parts[-1])
+    return 0, 0
+
+
 class UdpRelay:
     """A loopback UDP relay/tap between peers (who send to :attr:`port`) and one upstream.
 
@@ -220,15 +232,30 @@ class UdpRelay:
         rate_hz: float,
         seconds: float,
         until: Callable[[], bool] | None = None,
+        queue_max_bytes: int | None = None,
     ) -> Paced:
         """Inject ``data`` ``rate_hz`` times a second for ``seconds`` (or until ``until()``
         is true), to the latest peer; a refused send (no peer yet, buffer full) is not
-        counted and the next one is due at the same pace. Blocks the calling thread."""
-        t_start = time.monotonic()
-        sent = 0
-        while time.monotonic() < t_start + seconds and not (until is not None and until()):
-            sent += self.inject(data)
-            time.sleep(max(0.0, t_start + sent / rate_hz - time.monotonic()))
+        counted and the next one is due at the same pace. With ``queue_max_bytes``, no
+        faster than the peer takes them: injecting waits while the peer's socket holds
+        more (:func:`rx_queue`), so the kernel drops none of the genuine datagrams beside
+        the storm, whatever the machine's load. Blocks the calling thread."""
+        t_start = pace_t0 = time.monotonic()
+        sent = paced = 0
+        end = t_start + seconds
+        while time.monotonic() < end and not (until is not None and until()):
+            peer = self.latest_peer
+            if queue_max_bytes is not None and peer is not None:
+                held = False
+                while rx_queue(peer[1])[0] > queue_max_bytes and time.monotonic() < end:
+                    time.sleep(0.001)
+                    held = True
+                if held:  # the pace restarts from here: no catching up after a hold
+                    pace_t0, paced = time.monotonic(), 0
+            ok = self.inject(data)
+            sent += ok
+            paced += ok
+            time.sleep(max(0.0, pace_t0 + paced / rate_hz - time.monotonic()))
         return Paced(sent, t_start, time.monotonic())
 
     def wait_datagrams(self, count: int, timeout_s: float) -> bool:
