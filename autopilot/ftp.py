@@ -73,6 +73,12 @@ PARAM_FILE = "@PARAM/param.pck"
 HEADER_PCK = struct.Struct("<HHH")  # magic, parameters in the file, parameters in all
 PCK_MAGIC = 0x671B
 PCK_FLOAT = 4  # param.pck type code of a float (1 int8, 2 int16, 3 int32, 4 float)
+PCK_TYPES = {  # MAV_PARAM_TYPE -> (param.pck type code, value format)
+    mavlink.MAV_PARAM_TYPE_INT8: (1, "<b"),
+    mavlink.MAV_PARAM_TYPE_INT16: (2, "<h"),
+    mavlink.MAV_PARAM_TYPE_INT32: (3, "<i"),
+    mavlink.MAV_PARAM_TYPE_REAL32: (PCK_FLOAT, "<f"),
+}
 SESSIONS_MAX = 4  # open sessions per sender
 BURST_PACKETS = 32  # packets of one BurstReadFile answer (7.6 kB)
 REQUEST_RATE_HZ = 50.0  # FTP requests a sender may make, on average...
@@ -94,12 +100,16 @@ _REFUSED = {
 Reply = tuple[int, int, int, int, bytes]  # opcode, size, burst_complete, offset, data
 
 
-def pack_params(names: Sequence[str], values: Sequence[float]) -> bytes:
-    """``@PARAM/param.pck`` of these parameters (REAL32), in this order: each name is
-    stored as the length it shares with the previous one and its new suffix."""
+def pack_params(
+    names: Sequence[str], values: Sequence[float], types: Sequence[int] | None = None
+) -> bytes:
+    """``@PARAM/param.pck`` of these parameters, in this order: each name is stored as the
+    length it shares with the previous one and its new suffix, then its value as its
+    ``MAV_PARAM_TYPE`` (``types``; INT8, INT16, INT32 or REAL32, all REAL32 when None)."""
     out = bytearray(HEADER_PCK.pack(PCK_MAGIC, len(names), len(names)))
     last = b""
-    for name, value in zip(names, values, strict=True):
+    kinds = [mavlink.MAV_PARAM_TYPE_REAL32] * len(names) if types is None else types
+    for name, value, ptype in zip(names, values, kinds, strict=True):
         raw = name.encode("ascii")
         if not 1 <= len(raw) <= 16:
             raise ValueError(f"parameter name {name!r}: 1..16 characters")
@@ -107,8 +117,9 @@ def pack_params(names: Sequence[str], values: Sequence[float]) -> bytes:
         while common < min(len(last), len(raw) - 1, 15) and last[common] == raw[common]:
             common += 1
         suffix = raw[common:]
-        out += bytes((PCK_FLOAT, common | ((len(suffix) - 1) << 4)))
-        out += suffix + struct.pack("<f", value)
+        code, fmt = PCK_TYPES.get(ptype, (PCK_FLOAT, "<f"))
+        out += bytes((code, common | ((len(suffix) - 1) << 4)))
+        out += suffix + struct.pack(fmt, value if code == PCK_FLOAT else round(value))
         last = raw
     return bytes(out)
 
@@ -131,8 +142,10 @@ class ParamFtp:
         self._last: dict[tuple[int, int], tuple[bytes, list[Any]]] = {}  # retry cache
         self._budgets: dict[tuple[int, int], RateLimit] = {}
 
-    def handle(self, msg: Any) -> None:
-        """Answer one FILE_TRANSFER_PROTOCOL request addressed to this component."""
+    def handle(self, msg: Any, send: Callable[[Any], Any] | None = None) -> None:
+        """Answer one FILE_TRANSFER_PROTOCOL request addressed to this component (through
+        ``send`` when given: the link it came on, else :attr:`send`)."""
+        send = send or self.send
         payload = bytes(msg.payload)
         sender = (msg.get_srcSystem(), msg.get_srcComponent())
         self.stats["ftp_requests"] += 1
@@ -145,7 +158,7 @@ class ParamFtp:
         if last is not None and last[0] == request:
             self.stats["ftp_repeated"] += 1  # the client's retry: the same answer again
             for reply in last[1]:
-                self.send(reply)
+                send(reply)
             return
         budget = self._budgets.get(sender)
         if budget is None:
@@ -160,7 +173,7 @@ class ParamFtp:
         ]
         self._last[sender] = (request, replies)
         for reply in replies:
-            self.send(reply)
+            send(reply)
 
     # ------------------------------------------------------------------ opcodes
     def _answer(

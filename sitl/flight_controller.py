@@ -86,6 +86,7 @@ STAT_KINDS: tuple[str, ...] = (
     "cmd_set_servo_refused",
     "param_requests",
     "param_sets",
+    "ftp_requests",
     "cmd_rc_override",
     "cmd_set_actuator",
     "cmd_set_message_interval",
@@ -171,6 +172,7 @@ class FlightController:
         self.temperature_cdeg = round(m.water_temperature_degc * 100.0)
         self.battery_mv = round(m.battery_v * 1000.0)
         self.custom_mode = m.custom_mode  # HEARTBEAT custom_mode; DO_SET_MODE changes it
+        self.ftp: Any = None  # MAVFTP server (sitl/handlers/file_transfer_protocol.py)
 
     # ------------------------------------------------------------------ output
     def emit(self, frame: bytes | None, only: Link | None = None) -> None:

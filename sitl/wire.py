@@ -42,19 +42,38 @@ _V2_OVERHEAD = 12  # 10 header bytes + 2 CRC bytes
 class _Layout:
     """Wire layout of one message type: payload struct, field -> wire order, CRC extra."""
 
-    __slots__ = ("crc_extra", "msg_id", "struct", "wire_order")
+    __slots__ = ("crc_extra", "lengths", "msg_id", "struct", "wire_order")
 
     def __init__(self, cls: Any) -> None:
         self.msg_id: int = cls.id
         self.crc_extra: int = cls.crc_extra
         self.struct: struct.Struct = cls.unpacker
-        if any(n != 1 for n in cls.lengths):
-            raise ValueError(f"{cls.msgname}: array fields are not supported by the fast encoder")
         # decode() does field[i] = wire[orders[i]]; packing needs wire[k] = field[j].
         inverse = [0] * len(cls.orders)
         for field_index, wire_index in enumerate(cls.orders):
             inverse[wire_index] = field_index
         self.wire_order: tuple[int, ...] = tuple(inverse)
+        # numeric array fields (FILE_TRANSFER_PROTOCOL.payload): their element counts by
+        # field, None for a message without any (the fast path)
+        arrays = any(n != 1 for n in cls.lengths)
+        if arrays and any(t == "char" for t in cls.fieldtypes):
+            raise ValueError(f"{cls.msgname}: char arrays are not supported by the fast encoder")
+        self.lengths: tuple[int, ...] | None = tuple(cls.lengths) if arrays else None
+
+    def values(self, fields: tuple[Any, ...]) -> list[Any]:
+        """The struct's values in wire order, an array field's elements in line (zero
+        padded to its length)."""
+        if self.lengths is None:
+            return [fields[j] for j in self.wire_order]
+        out: list[Any] = []
+        for j in self.wire_order:
+            n = self.lengths[j]
+            if n == 1:
+                out.append(fields[j])
+            else:
+                items = list(fields[j])[:n]
+                out.extend(items + [0] * (n - len(items)))
+        return out
 
 
 class Encoder:
@@ -74,7 +93,10 @@ class Encoder:
         missing = len(layout.wire_order) - len(fields)
         if missing > 0:  # trailing MAVLink 2 extension fields left out: zero, as pymavlink
             fields = fields + (0,) * missing
-        payload = layout.struct.pack(*[fields[j] for j in layout.wire_order])
+        if layout.lengths is None:  # the fast path: every message the SITL streams
+            payload = layout.struct.pack(*[fields[j] for j in layout.wire_order])
+        else:
+            payload = layout.struct.pack(*layout.values(fields))
         payload = payload.rstrip(b"\0") or b"\0"  # MAVLink 2 truncation, at least one byte
         msg_id = layout.msg_id
         header = _HEADER.pack(

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from sitl.handlers import (
     command_long,
+    file_transfer_protocol,
     param_request_list,
     param_request_read,
     param_set,
@@ -31,4 +32,5 @@ MESSAGE_HANDLERS: dict[str, Handler] = {
     "PARAM_REQUEST_LIST": param_request_list.handle,
     "PARAM_REQUEST_READ": param_request_read.handle,
     "PARAM_SET": param_set.handle,
+    "FILE_TRANSFER_PROTOCOL": file_transfer_protocol.handle,
 }

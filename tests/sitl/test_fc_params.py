@@ -159,3 +159,52 @@ def test_output_channel_offset_moves_the_next_output_not_the_elevator(tmp_path: 
         assert _ack(client, 1700).result == mavlink.MAV_RESULT_ACCEPTED
         m = client.wait_for("SERVO_OUTPUT_RAW", 3.0, lambda m: m.servo10_raw == 1700)
         assert m is not None and m.servo9_raw == 0  # the elevator was never driven
+
+
+def _ftp(client: Client, seq: int, opcode: int, *, size: int = 0, offset: int = 0,
+         data: bytes = b"", session: int = 1) -> list[Any]:  # fmt: skip
+    """One MAVFTP request to 1/1 from the GCS (255/190); its replies up to burst_complete."""
+    from autopilot import ftp
+
+    head = ftp.HEADER.pack(seq, session, opcode, size or len(data), 0, 0, 0, offset)
+    body = (head + data).ljust(ftp.PAYLOAD_LEN, b"\0")
+    client.send(mavlink.MAVLink_file_transfer_protocol_message(0, 1, 1, body), 255, 190)
+    out: list[Any] = []
+    while True:
+        m = client.wait_for("FILE_TRANSFER_PROTOCOL", 5.0)
+        assert m is not None, out
+        assert (m.target_system, m.target_component) == (255, 190)
+        fields = ftp.HEADER.unpack_from(bytes(m.payload))
+        reply = {"seq": fields[0], "opcode": fields[2], "size": fields[3], "burst": fields[5],
+                 "offset": fields[7], "data": bytes(m.payload)[12 : 12 + fields[3]]}  # fmt: skip
+        assert reply["seq"] == seq + 1
+        out.append(reply)
+        if opcode != ftp.OP_BURST_READ_FILE or reply["burst"] or reply["opcode"] == ftp.OP_NAK:
+            return out
+
+
+def test_the_parameters_are_served_by_mavftp_as_ardusub_serves_them(sitl: Client) -> None:
+    """@PARAM/param.pck with each parameter's own type (MAVProxy's decoder reads it), the
+    same table PARAM_VALUE gives; any other file refused at once."""
+    import struct
+
+    from MAVProxy.modules.lib.param_ftp import ftp_param_decode
+
+    from autopilot import ftp
+
+    (opened,) = _ftp(sitl, 0, ftp.OP_OPEN_FILE_RO, data=b"@PARAM/param.pck?withdefaults=1")
+    assert opened["opcode"] == ftp.OP_ACK
+    (size,) = struct.unpack("<I", opened["data"])
+    content = b"".join(r["data"] for r in _ftp(sitl, 1, ftp.OP_BURST_READ_FILE, size=239)
+                       if r["opcode"] == ftp.OP_ACK)  # fmt: skip
+    assert len(content) == size
+    decoded = ftp_param_decode(content)
+    assert decoded is not None
+    got = {name.decode(): (value, ptype) for name, value, ptype in decoded.params}
+    assert got["SERVO9_MIN"] == (1100, 2) and got["SERVO9_REVERSED"] == (0, 1)  # int16, int8
+    assert got["BARO_SPEC_GRAV"][1] == 4 and got["BARO_SPEC_GRAV"][0] == pytest.approx(1.0)
+    assert got["SYSID_MYGCS"] == (255, 2)
+    assert _read(sitl, "SERVO9_MIN").param_value == 1100.0
+    assert len(got) == _read(sitl, "SERVO9_MIN").param_count
+    (refused,) = _ftp(sitl, 2, ftp.OP_OPEN_FILE_RO, data=b"@SYS/uarts.txt", session=2)
+    assert refused["opcode"] == ftp.OP_NAK and refused["data"] == bytes((ftp.ERR_FILE_NOT_FOUND,))
