@@ -86,6 +86,7 @@ STAT_KINDS: tuple[str, ...] = (
     "cmd_set_servo_refused",
     "param_requests",
     "param_sets",
+    "ftp_requests",
     "cmd_rc_override",
     "cmd_set_actuator",
     "cmd_set_message_interval",
@@ -174,6 +175,7 @@ class FlightController:
         # A speed_reading event: (readings sent in turn, until when); None = the surge speed.
         self.speed_lie: tuple[tuple[float, ...], float] | None = None
         self.speed_lie_index = 0
+        self.ftp: Any = None  # MAVFTP server (sitl/handlers/file_transfer_protocol.py)
 
     # ------------------------------------------------------------------ output
     def emit(self, frame: bytes | None, only: Link | None = None) -> None:
