@@ -45,6 +45,7 @@ pytestmark = pytest.mark.e2e
 N_DATAGRAMS = 100_000
 SEED = int(os.environ.get("FUZZ_SEED", "20261213"))
 QUEUE_MAX_BYTES = 48_000  # pause injecting while the service's socket holds this much
+DRAIN_WAIT_S = 30.0  # a socket not drained below it for this long is a stalled service
 # At least one command on the wire per this many injected datagrams while the storm
 # lasts (measured: one per 6.5, 15,325 commands for 100k datagrams, load average 8).
 MAX_DATAGRAMS_PER_COMMAND = 250
@@ -304,7 +305,12 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     refused_by_kernel = 0
     while sent < N_DATAGRAMS:
         assert svc.poll() is None, f"service died (seed {SEED}):\n{svc.output()[-3000:]}"
-        while rx_queue(svc_port)[0] > QUEUE_MAX_BYTES:
+        waited_from = time.monotonic()
+        while (queued := rx_queue(svc_port)[0]) > QUEUE_MAX_BYTES:
+            assert time.monotonic() - waited_from < DRAIN_WAIT_S, (
+                f"the service left {queued} bytes in its socket for {DRAIN_WAIT_S} s "
+                f"after {sent} datagrams: {rig.service_counters(svc)}"
+            )
             time.sleep(0.001)
         if len(tap.from_vehicle) and (sent % 64 == 0):
             fz.genuine = list(tap.from_vehicle)
