@@ -264,6 +264,7 @@ class FailsafeConfig:
 
     stale_s: float = param(
         0.5,
+        mavlink="STALE",
         lo=0.01,
         hi=10.0,
         unit="s",
@@ -272,6 +273,7 @@ class FailsafeConfig:
     )
     max_depth_m: float = param(
         100.0,
+        mavlink="MAX_DEPTH",
         lo=0.5,
         hi=6000.0,
         unit="m",
@@ -280,6 +282,7 @@ class FailsafeConfig:
     )
     max_pitch_rad: float = param(
         math.radians(45.0),
+        mavlink="MAX_PITCH",
         lo=math.radians(5.0),
         hi=math.radians(89.0),
         unit="rad",
@@ -298,6 +301,7 @@ class FailsafeConfig:
     )
     safe_mode: str = param(
         "trim",
+        mavlink="SAFE_MODE",
         choices=("trim", "nose_up"),
         doc="safe elevator: trim (0) or a small nose-up angle (-nose_up_rad: positive "
         "stern-plane angle is nose-down, design §4)",
@@ -305,6 +309,7 @@ class FailsafeConfig:
     )
     nose_up_rad: float = param(
         math.radians(5.0),
+        mavlink="NOSE_UP",
         lo=0.0,
         hi=math.radians(20.0),
         unit="rad",
@@ -313,6 +318,7 @@ class FailsafeConfig:
     )
     resume_ticks: int = param(
         2,
+        mavlink="RESUME_TICKS",
         lo=1,
         hi=1000,
         doc="consecutive good ticks before control resumes after a failsafe",
@@ -358,6 +364,7 @@ class GcsConfig:
     heartbeat_hz: float = param(1.0, lo=0.2, hi=10.0, unit="Hz", doc="HEARTBEAT rate")
     status_hz: float = param(
         5.0,
+        mavlink="STATUS",
         lo=0.0,
         hi=50.0,
         unit="Hz",
@@ -428,6 +435,7 @@ class AuthorityActionConfig:
 
     action: str = param(
         "alert",
+        mavlink="ACTION",
         choices=("alert", "surface"),
         doc="on lost: alert = STATUSTEXT CRITICAL only; surface = also ask the flight "
         "controller for its SURFACE mode (MAV_CMD_DO_SET_MODE) and confirm it from the "
@@ -439,6 +447,7 @@ class AuthorityActionConfig:
     )
     retry_s: float = param(
         2.0,
+        mavlink="RETRY",
         lo=0.1,
         hi=60.0,
         unit="s",
@@ -448,6 +457,7 @@ class AuthorityActionConfig:
     )
     attempts: int = param(
         3,
+        mavlink="ATTEMPTS",
         lo=1,
         hi=20,
         doc="surface: DO_SET_MODE is sent at most this many times; unconfirmed after the "
@@ -542,16 +552,18 @@ class ServiceConfig:
     )
     link: LinkConfig = section(LinkConfig)
     telemetry: TelemetryConfig = section(TelemetryConfig)
-    failsafe: FailsafeConfig = section(FailsafeConfig)
+    failsafe: FailsafeConfig = section(FailsafeConfig, mavlink="FS")
     output: OutputConfig = section(OutputConfig)
-    gcs: GcsConfig = section(GcsConfig)
+    gcs: GcsConfig = section(GcsConfig, mavlink="GCS")
     record: RecordConfig = section(RecordConfig)
     debug: DebugConfig = section(DebugConfig, doc="test hooks (off)")
     actuation: ActuationConfig = section(
         ActuationConfig, doc="command fate: ACK, servo echo, no_actuation and its escalation"
     )
     authority: AuthorityActionConfig = section(
-        AuthorityActionConfig, doc="the action on the stern-plane authority monitor's verdict"
+        AuthorityActionConfig,
+        doc="the action on the stern-plane authority monitor's verdict",
+        mavlink="AUTH",
     )
     control: ControlConfig = section(
         ControlConfig, doc="the control core (autopilot.control): every setting live", live=True

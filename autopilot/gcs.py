@@ -24,8 +24,10 @@
 
 The parameter table is derived from the declared settings (:func:`build_params`): every
 setting declared ``live`` (with :func:`auv_common.settings.param`, or a whole live section
-such as the control core) is a parameter, without a hand-kept list; each name
-is at most 16 characters and unique, checked when the table is built.
+such as the control core) is a parameter, without a hand-kept list, under the MAVLink name
+declared beside it (``param(..., mavlink=...)`` after its sections' ``mavlink`` prefixes); a
+live setting without one, a name over 16 characters or a duplicate is an error naming it
+when the table is built.
 """
 
 from __future__ import annotations
@@ -76,32 +78,6 @@ PARAM_TYPE_NAMES = {
     for n in dir(mavlink)
     if n.startswith("MAV_PARAM_TYPE_") and n != "MAV_PARAM_TYPE_ENUM_END"
 }
-
-# Name prefix of a parameter by the section that declares it (the innermost one).
-SECTION_PREFIX = {
-    "control": "CTL",
-    "failsafe": "FS",
-    "gcs": "GCS",
-    "vehicle": "VEH",
-    "identifier": "ID",
-    "surface": "SURF",
-    "law": "LAW",
-    "governor": "GOV",
-    "smc_observer": "SMCO",
-    "pid": "PID",
-}
-UNIT_TOKENS = {
-    "m", "s", "s2", "ms", "rad", "radps", "radps2", "mps", "kg", "kgm", "kgm2", "n", "hz",
-    "radpm", "radpms", "radspm", "per", "us", "pa", "radian",
-}  # fmt: skip
-
-# Word abbreviations used only when a name would exceed 16 characters.
-ABBREVIATIONS = {
-    "NOMINAL": "NOM", "SLIDING": "", "SWITCHING": "SW", "BOUNDARY": "BND", "ELEVATOR": "ELEV",
-    "BANDWIDTH": "BW", "INTEGRAL": "INT", "ACCEL": "ACC", "PITCH": "PIT", "DEPTH": "DEP",
-    "CONSTANT": "C", "TIME": "T", "LIMIT": "LIM", "ESTIMATE": "EST", "MAX": "MAX",
-    "REFERENCE": "REF",
-}  # fmt: skip
 
 F32_EPS = 1.2e-7  # relative rounding of a float32 (2^-23): what a REAL32 keeps of a value
 
@@ -196,31 +172,6 @@ class ParamDef:
         return value / self.scale
 
 
-def _short_name(prefix: str, field: str, taken: set[str]) -> str:
-    """``PREFIX_FIELD`` without unit suffix words, abbreviated to at most 16 characters."""
-    words = field.split("_")
-    while len(words) > 1 and words[-1] in UNIT_TOKENS:
-        words.pop()
-    words = [w.upper() for w in words]
-    name = "_".join([prefix, *words]) if prefix else "_".join(words)
-    if len(name) > PARAM_NAME_MAX:
-        words = [ABBREVIATIONS.get(w, w) for w in words]
-        words = [w for w in words if w]
-        name = "_".join([prefix, *words]) if prefix else "_".join(words)
-    while len(name) > PARAM_NAME_MAX:
-        longest = max(range(len(words)), key=lambda i: len(words[i]))
-        if len(words[longest]) <= 2:
-            name = name[:PARAM_NAME_MAX]
-            break
-        words[longest] = words[longest][:-1]
-        name = "_".join([prefix, *words]) if prefix else "_".join(words)
-    base, n = name, 2
-    while name in taken:
-        name = f"{base[: PARAM_NAME_MAX - len(str(n))]}{n}"
-        n += 1
-    return name
-
-
 def _def_from_info(info: ParamInfo, name: str, key: str, index: int | None = None) -> ParamDef:
     scale, unit = 1.0, info.unit
     if key.endswith("_rad"):
@@ -241,19 +192,30 @@ def typing_origin_is_tuple(tp: Any) -> bool:
 
 
 def build_params(cfg: ServiceConfig) -> list[ParamDef]:
-    """The MAVLink parameter table for ``cfg`` (names unique, <= 16 characters)."""
+    """The MAVLink parameter table for ``cfg`` (names unique, <= 16 characters).
+
+    Every live setting of ``cfg``'s class is in it under its declared name; a live setting
+    declared without one is a ValueError listing each such key."""
     taken: set[str] = set()
     out: list[ParamDef] = []
 
     def add(d: ParamDef) -> None:
         if len(d.name) > PARAM_NAME_MAX or d.name in taken:
-            raise ValueError(f"parameter name {d.name!r} too long or duplicated")
+            raise ValueError(f"{d.key}: parameter name {d.name!r} too long or duplicated")
         taken.add(d.name)
         out.append(d)
 
+    infos = [i for i in iter_params(type(cfg)) if i.live]
+    unnamed = [i.key for i in infos if i.mavlink is None]
+    if unnamed:
+        raise ValueError(
+            "live settings without a MAVLink name (declare param(..., mavlink=...)): "
+            + ", ".join(unnamed)
+        )
+    controller = next(i for i in infos if i.key == "control.controller")
     add(
         ParamDef(
-            "AP_CONTROLLER",
+            controller.mavlink_names()[0],
             KEY_CONTROLLER,
             str,
             "",
@@ -275,28 +237,19 @@ def build_params(cfg: ServiceConfig) -> list[ParamDef]:
             doc="depth target (down positive), also set by SET_POSITION_TARGET_*",
         )
     )
-    # Every setting declared live (docs/service.md "Parameters"), in declaration order; the
-    # controller choice is AP_CONTROLLER above.
-    for info in iter_params(ServiceConfig):
-        if not info.live or info.key == "control.controller":
+    # Every setting declared live (docs/service.md "Parameters"), in declaration order, under
+    # the MAVLink name declared beside it; the controller choice is AP_CONTROLLER above.
+    for info in infos:
+        if info.key == "control.controller":
             continue
-        parts = info.key.split(".")
-        section = parts[-2] if len(parts) > 1 else ""
-        prefix = SECTION_PREFIX.get(section, section[:4].upper())
-        field = parts[-1]
         if typing_origin_is_tuple(info.kind):
-            value = get_path(cfg, info.key)
-            stem = field
-            while "_" in stem and stem.rsplit("_", 1)[1] in UNIT_TOKENS:
-                stem = stem.rsplit("_", 1)[0]
-            stem = stem.rstrip("s") if stem.endswith("poles") else stem
-            for i in range(len(value)):
-                name = _short_name(prefix, f"{stem}{i + 1}", taken)
+            names = info.mavlink_names(len(get_path(cfg, info.key)))
+            for i, name in enumerate(names):
                 add(_def_from_info(info, name, info.key, index=i))
             continue
         if info.kind not in (float, int, bool, str):
             continue
-        add(_def_from_info(info, _short_name(prefix, field, taken), info.key))
+        add(_def_from_info(info, info.mavlink_names()[0], info.key))
     return out
 
 

@@ -45,21 +45,31 @@ def param(
     doc: str = "",
     choices: tuple[str, ...] | None = None,
     live: bool = False,
+    mavlink: str | tuple[str, ...] | None = None,
 ) -> Any:
     """Declare a scalar (or tuple) setting with its default, inclusive bounds, unit and doc.
 
     ``live``: it may be changed while running (the service publishes it as a MAVLink
-    parameter and applies a PARAM_SET); otherwise a change needs a restart."""
-    meta = {"lo": lo, "hi": hi, "unit": unit, "doc": doc, "choices": choices, "live": live}
+    parameter and applies a PARAM_SET); otherwise a change needs a restart.
+    ``mavlink``: its MAVLink parameter name within its section (the sections' ``mavlink``
+    prefixes go in front, joined by ``_``, as ArduPilot's var_info groups do): a name for
+    a scalar; for a tuple either one name per element or a pattern with ``{n}`` (the
+    element number from 1). Every live setting needs one: a ground station's saved
+    parameter file refers to these names, so they stay put when a field is renamed."""
+    meta = {
+        "lo": lo, "hi": hi, "unit": unit, "doc": doc, "choices": choices, "live": live,
+        "mavlink": mavlink,
+    }  # fmt: skip
     if isinstance(default, list):
         raise TypeError("use a tuple default for sequence parameters (dataclasses are frozen)")
     return dataclasses.field(default=default, metadata=meta)
 
 
-def section(cls: type[T], doc: str = "", live: bool = False) -> Any:
+def section(cls: type[T], doc: str = "", live: bool = False, mavlink: str = "") -> Any:
     """Declare a nested settings object whose defaults are its own declared defaults
-    (``live``: every setting in it is live, see :func:`param`)."""
-    meta = {"doc": doc, "section": True, "live": live}
+    (``live``: every setting in it is live, see :func:`param`; ``mavlink``: the prefix of
+    its settings' MAVLink names, so one class can serve two sections, e.g. two observers)."""
+    meta = {"doc": doc, "section": True, "live": live, "mavlink": mavlink}
     return dataclasses.field(default_factory=cls, metadata=meta)
 
 
@@ -96,6 +106,26 @@ class ParamInfo:
     choices: tuple[str, ...] | None
     kind: type
     live: bool = False  # changeable while running (declared with live=True, or its section)
+    # MAVLink name with its sections' prefixes: a name, a tuple of names (one per element)
+    # or a pattern with "{n}" (tuple element number from 1); None when not declared.
+    mavlink: str | tuple[str, ...] | None = None
+
+    def mavlink_names(self, count: int = 1) -> tuple[str, ...]:
+        """The MAVLink names of this setting's ``count`` elements (1 for a scalar), or a
+        ValueError naming the key when it declares none or too few."""
+        names = self.mavlink
+        if names is None:
+            raise ValueError(f"{self.key}: no MAVLink name declared (param(..., mavlink=...))")
+        if isinstance(names, tuple):
+            if len(names) < count:
+                msg = f"{self.key}: {count} elements but {len(names)} MAVLink names declared"
+                raise ValueError(msg)
+            return names[:count]
+        if "{n}" in names:
+            return tuple(names.format(n=i + 1) for i in range(count))
+        if count != 1:
+            raise ValueError(f"{self.key}: a tuple needs names or a pattern with {{n}}")
+        return (names,)
 
 
 def _hints(cls: type) -> dict[str, Any]:
@@ -243,16 +273,30 @@ def load_yaml(path: str | Path, cls: type[T]) -> T:
     return build(cls, read_yaml(path), str(path))
 
 
-def iter_params(cls: type, prefix: str = "", live: bool = False) -> Iterator[ParamInfo]:
+def _mavlink_name(prefix: str, name: str | tuple[str, ...] | None) -> Any:
+    """``name`` (or each of a tuple of names) with the sections' MAVLink prefix in front."""
+    if name is None or not prefix:
+        return name
+    if isinstance(name, tuple):
+        return tuple(f"{prefix}_{n}" for n in name)
+    return f"{prefix}_{name}"
+
+
+def iter_params(
+    cls: type, prefix: str = "", live: bool = False, mavlink: str = ""
+) -> Iterator[ParamInfo]:
     """Every declared parameter of ``cls`` (recursing into sections) as flat dotted keys
-    (``live``: the enclosing section is live, so is every parameter in it)."""
+    (``live``: the enclosing section is live, so is every parameter in it; ``mavlink``:
+    the enclosing sections' MAVLink name prefix)."""
     hints = _hints(cls)
     for f in dataclasses.fields(cls):
         tp, _ = _unwrap_optional(hints[f.name])
         meta = f.metadata
         if dataclasses.is_dataclass(tp):
             inner = live or bool(meta.get("live"))
-            yield from iter_params(tp, f"{prefix}{f.name}.", inner)  # type: ignore[arg-type]
+            inner_mav = "_".join(p for p in (mavlink, meta.get("mavlink", "")) if p)
+            sub: type = tp  # type: ignore[assignment]
+            yield from iter_params(sub, f"{prefix}{f.name}.", inner, inner_mav)
             continue
         yield ParamInfo(
             key=f"{prefix}{f.name}",
@@ -264,6 +308,7 @@ def iter_params(cls: type, prefix: str = "", live: bool = False) -> Iterator[Par
             choices=meta.get("choices"),
             kind=tp,
             live=live or bool(meta.get("live")),
+            mavlink=_mavlink_name(mavlink, meta.get("mavlink")),
         )
 
 

@@ -48,9 +48,10 @@ HEALTH_STATES = ("ok", "degraded", "lost", "no_authority")
 class AuthorityConfig:
     """Thresholds of the authority monitor (effectiveness is relative to the nominal fin)."""
 
-    enabled: bool = param(True, doc="run the stern-plane authority monitor")
+    enabled: bool = param(True, mavlink="ENABLED", doc="run the stern-plane authority monitor")
     response_memory_s: float = param(
         1.0,
+        mavlink="RESPO_MEMOR",
         lo=0.1,
         hi=30.0,
         unit="s",
@@ -58,6 +59,7 @@ class AuthorityConfig:
     )
     response_horizon_s: float = param(
         0.3,
+        mavlink="RESPO_HORIZ",
         lo=0.0,
         hi=2.0,
         unit="s",
@@ -68,6 +70,7 @@ class AuthorityConfig:
     )
     model_memory_s: float = param(
         0.0,
+        mavlink="MODEL_MEMOR",
         lo=0.0,
         hi=3600.0,
         unit="s",
@@ -78,6 +81,7 @@ class AuthorityConfig:
     )
     response_noise_radps: float = param(
         0.0074,
+        mavlink="RESPO_NOISE",
         lo=1e-5,
         hi=1.0,
         unit="rad/s",
@@ -85,10 +89,16 @@ class AuthorityConfig:
         "q(k) and q(k-1)); the window's own residual is used when larger",
     )
     confidence_sigmas: float = param(
-        2.0, lo=0.0, hi=10.0, unit="1", doc="the effectiveness bound is estimate + n std"
+        2.0,
+        mavlink="CONFI_SIGMA",
+        lo=0.0,
+        hi=10.0,
+        unit="1",
+        doc="the effectiveness bound is estimate + n std",
     )
     max_std: float = param(
         0.12,
+        mavlink="MAX_STD",
         lo=0.01,
         hi=10.0,
         unit="1",
@@ -99,6 +109,7 @@ class AuthorityConfig:
     )
     lost_effectiveness: float = param(
         0.225,
+        mavlink="LOST_EFFECT",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -106,6 +117,7 @@ class AuthorityConfig:
     )
     lost_s_min_radps: float = param(
         0.8,
+        mavlink="LOST_S_MIN",
         lo=0.0,
         hi=10.0,
         unit="rad/s",
@@ -114,10 +126,16 @@ class AuthorityConfig:
         "fin is needed)",
     )
     lost_hold_s: float = param(
-        0.1, lo=0.0, hi=30.0, unit="s", doc="the bound must stay below lost_effectiveness"
+        0.1,
+        mavlink="LOST_HOLD",
+        lo=0.0,
+        hi=30.0,
+        unit="s",
+        doc="the bound must stay below lost_effectiveness",
     )
     saturation_lost_s: float = param(
         0.0,
+        mavlink="SATURA_LOST",
         lo=0.0,
         hi=60.0,
         unit="s",
@@ -126,6 +144,7 @@ class AuthorityConfig:
     )
     min_pitch_authority_rad: float = param(
         0.1745,
+        mavlink="MIN_PIT_AUT",
         lo=0.0,
         hi=1.5,
         unit="rad",
@@ -135,6 +154,7 @@ class AuthorityConfig:
     )
     stop_response_s: float = param(
         1.0,
+        mavlink="STOP_RESPON",
         lo=0.0,
         hi=60.0,
         unit="s",
@@ -146,6 +166,7 @@ class AuthorityConfig:
     )
     stop_pitch_tolerance_rad: float = param(
         0.01,
+        mavlink="STO_PIT_TOL",
         lo=0.0,
         hi=0.5,
         unit="rad",
@@ -154,6 +175,7 @@ class AuthorityConfig:
     )
     stop_rate_tolerance_radps: float = param(
         0.02,
+        mavlink="STO_RAT_TOL",
         lo=0.0,
         hi=1.0,
         unit="rad/s",
@@ -162,6 +184,7 @@ class AuthorityConfig:
     )
     stop_hold_fraction: float = param(
         0.25,
+        mavlink="STO_HOL_FRA",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -171,6 +194,7 @@ class AuthorityConfig:
     )
     degraded_effectiveness: float = param(
         0.2,
+        mavlink="DEGRA_EFFEC",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -180,6 +204,7 @@ class AuthorityConfig:
     )
     degraded_hold_s: float = param(
         3.0,
+        mavlink="DEGRAD_HOLD",
         lo=0.0,
         hi=600.0,
         unit="s",
@@ -188,6 +213,7 @@ class AuthorityConfig:
     )
     degraded_exit_effectiveness: float = param(
         0.35,
+        mavlink="DEG_EXI_EFF",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -197,16 +223,23 @@ class AuthorityConfig:
     )
     confident_variance_fraction: float = param(
         0.5,
+        mavlink="CON_VAR_FRA",
         lo=0.0,
         hi=1.0,
         unit="1",
         doc="the identifier counts as confident once P_bb <= this share of its prior p0",
     )
     scale_min: float = param(
-        0.2, lo=0.01, hi=1.0, unit="1", doc="floor on the law scale of a degraded fin"
+        0.2,
+        mavlink="SCALE_MIN",
+        lo=0.01,
+        hi=1.0,
+        unit="1",
+        doc="floor on the law scale of a degraded fin",
     )
     rescale_law: bool = param(
         True,
+        mavlink="RESCALE_LAW",
         doc="while degraded, a law flying the nominal model (smc; asmc on an identifier "
         "fallback) multiplies its B1 by law_scale (off: the verdict is only reported)",
     )

@@ -30,25 +30,51 @@ class VehicleNominal:
     throughout; the adaptive SMC starts from them and falls back to them.
     """
 
-    iyy_kgm2: float = param(3.45, lo=0.01, hi=1e6, unit="kg m^2", doc="pitch inertia")
+    iyy_kgm2: float = param(
+        3.45, mavlink="IYY", lo=0.01, hi=1e6, unit="kg m^2", doc="pitch inertia"
+    )
     m_qdot_kgm2: float = param(
-        -4.88, lo=-1e6, hi=0.0, unit="kg m^2/rad", doc="added pitch inertia M_qdot"
+        -4.88,
+        mavlink="M_QDOT",
+        lo=-1e6,
+        hi=0.0,
+        unit="kg m^2/rad",
+        doc="added pitch inertia M_qdot",
     )
     m_uq_kgm: float = param(
-        -2.0, lo=-1e6, hi=1e6, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
+        -2.0, mavlink="M_UQ", lo=-1e6, hi=1e6, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
     )
     m_uu_delta_kg: float = param(
-        -6.15, lo=-1e6, hi=-1e-6, unit="kg/rad", doc="fin moment M_uu_delta (times u0^2); < 0"
+        -6.15,
+        mavlink="M_UU_DELTA",
+        lo=-1e6,
+        hi=-1e-6,
+        unit="kg/rad",
+        doc="fin moment M_uu_delta (times u0^2); < 0",
     )
-    weight_n: float = param(299.0, lo=1.0, hi=1e6, unit="N", doc="weight W")
-    zg_m: float = param(0.0196, lo=0.0, hi=1.0, unit="m", doc="CG below CB (restoring arm)")
+    weight_n: float = param(299.0, mavlink="WEIGHT", lo=1.0, hi=1e6, unit="N", doc="weight W")
+    zg_m: float = param(
+        0.0196, mavlink="ZG", lo=0.0, hi=1.0, unit="m", doc="CG below CB (restoring arm)"
+    )
     nominal_speed_mps: float = param(
-        1.5, lo=0.1, hi=5.0, unit="m/s", doc="speed used when the measured speed is unusable"
+        1.5,
+        mavlink="NOM_SPEED",
+        lo=0.1,
+        hi=5.0,
+        unit="m/s",
+        doc="speed used when the measured speed is unusable",
     )
     min_speed_mps: float = param(
-        0.3, lo=0.05, hi=5.0, unit="m/s", doc="floor on u0 in the model (depth needs speed)"
+        0.3,
+        mavlink="MIN_SPEED",
+        lo=0.05,
+        hi=5.0,
+        unit="m/s",
+        doc="floor on u0 in the model (depth needs speed)",
     )
-    max_speed_mps: float = param(4.0, lo=0.1, hi=10.0, unit="m/s", doc="ceiling on u0 in the model")
+    max_speed_mps: float = param(
+        4.0, mavlink="MAX_SPEED", lo=0.1, hi=10.0, unit="m/s", doc="ceiling on u0 in the model"
+    )
 
 
 @dataclass(frozen=True)
@@ -57,6 +83,7 @@ class IdentifierConfig:
 
     memory_s: float = param(
         5.0,
+        mavlink="MEMORY",
         lo=0.2,
         hi=3600.0,
         unit="s",
@@ -64,17 +91,26 @@ class IdentifierConfig:
     )
     dead_zone_radps: float = param(
         0.006,
+        mavlink="DEAD_ZONE",
         lo=0.0,
         hi=1.0,
         unit="rad/s",
         doc="dead zone g on the pitch-rate prediction error (set above the noise floor)",
     )
-    p0: float = param(0.1, lo=1e-9, hi=1e3, unit="1", doc="initial covariance P = p0*I")
+    p0: float = param(
+        0.1, mavlink="P0", lo=1e-9, hi=1e3, unit="1", doc="initial covariance P = p0*I"
+    )
     trace_max: float = param(
-        10.0, lo=1e-9, hi=1e6, unit="1", doc="bound on trace(P) (no excitation winds P up)"
+        10.0,
+        mavlink="TRACE_MAX",
+        lo=1e-9,
+        hi=1e6,
+        unit="1",
+        doc="bound on trace(P) (no excitation winds P up)",
     )
     beta_min_radps2: float = param(
         0.2,
+        mavlink="BETA_MIN",
         lo=1e-6,
         hi=100.0,
         unit="rad/s^2/rad",
@@ -82,6 +118,7 @@ class IdentifierConfig:
     )
     alpha_abs_max_per_s2: float = param(
         30.0,
+        mavlink="ALPHA_ABS_MAX",
         lo=0.1,
         hi=1e4,
         unit="1/s^2",
@@ -89,6 +126,7 @@ class IdentifierConfig:
     )
     law_b_floor_fraction: float = param(
         0.3,
+        mavlink="LAW_B_FLO_FRA",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -100,6 +138,7 @@ class IdentifierConfig:
     )
     fin_tau_s: float = param(
         0.1,
+        mavlink="FIN_TAU",
         lo=0.0,
         hi=2.0,
         unit="s",
@@ -108,18 +147,27 @@ class IdentifierConfig:
         "measured fin position, or the servo is instantaneous)",
     )
     estimate_bias: bool = param(
-        False, doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)"
+        False,
+        mavlink="ESTIMATE_BIAS",
+        doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)",
     )
     heave_regressor: bool = param(
         False,
+        mavlink="HEAVE_REGRESS",
         doc="also regress on a heave estimate (the depth observer's vertical velocity "
         "w_b + 2 w nu, low-passed at heave_bandwidth_radps); the law adds its term to d",
     )
     heave_bandwidth_radps: float = param(
-        1.0, lo=0.01, hi=100.0, unit="rad/s", doc="low-pass of the heave regressor"
+        1.0,
+        mavlink="HEAVE_BW",
+        lo=0.01,
+        hi=100.0,
+        unit="rad/s",
+        doc="low-pass of the heave regressor",
     )
     health_window_s: float = param(
         1.0,
+        mavlink="HEALTH_WINDOW",
         lo=0.0,
         hi=60.0,
         unit="s",
@@ -128,6 +176,7 @@ class IdentifierConfig:
     )
     fallback_ratio: float = param(
         4.0,
+        mavlink="FALLBAC_RATIO",
         lo=1.0,
         hi=1e3,
         unit="1",
@@ -136,6 +185,7 @@ class IdentifierConfig:
     )
     fallback_after_s: float = param(
         1.0,
+        mavlink="FALLBAC_AFTER",
         lo=0.0,
         hi=60.0,
         unit="s",
@@ -143,6 +193,7 @@ class IdentifierConfig:
     )
     reengage_ratio: float = param(
         1.0,
+        mavlink="REENGAG_RATIO",
         lo=0.1,
         hi=1e3,
         unit="1",
@@ -151,6 +202,7 @@ class IdentifierConfig:
     )
     reengage_after_s: float = param(
         3.0,
+        mavlink="REENGAG_AFTER",
         lo=0.0,
         hi=600.0,
         unit="s",
@@ -158,6 +210,7 @@ class IdentifierConfig:
     )
     restart_correlation: float = param(
         0.0,
+        mavlink="RESTAR_CORREL",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -167,6 +220,7 @@ class IdentifierConfig:
     )
     restart_window_s: float = param(
         2.0,
+        mavlink="RESTAR_WINDOW",
         lo=0.1,
         hi=60.0,
         unit="s",
@@ -174,6 +228,7 @@ class IdentifierConfig:
     )
     restart_after_s: float = param(
         1.0,
+        mavlink="RESTART_AFTER",
         lo=0.0,
         hi=60.0,
         unit="s",
@@ -181,7 +236,12 @@ class IdentifierConfig:
         "for memory_s)",
     )
     restart_p: float = param(
-        3.0, lo=1e-9, hi=1e3, unit="1", doc="covariance restart: P = restart_p*I"
+        3.0,
+        mavlink="RESTART_P",
+        lo=1e-9,
+        hi=1e3,
+        unit="1",
+        doc="covariance restart: P = restart_p*I",
     )
 
     def __post_init__(self) -> None:
@@ -198,12 +258,14 @@ class SurfaceConfig:
 
     design: str = param(
         "poles",
+        mavlink="DESIGN",
         choices=("poles", "paper"),
         doc="'poles': Ackermann from sliding_poles_per_s against the current model; "
         "'paper': the printed G = [1, 0.15, 0.0001] (unstable sliding motion, kept for study)",
     )
     sliding_poles_per_s: tuple[float, ...] = param(
         (-1.5, -1.0, -0.5),
+        mavlink="POLE{n}",
         lo=-20.0,
         hi=-0.01,
         unit="1/s",
@@ -211,19 +273,23 @@ class SurfaceConfig:
         "with integral off only the first two are used",
     )
     integral: bool = param(
-        True, doc="integral of depth error as a 4th surface state (removes steady offsets)"
+        True,
+        mavlink="INTEGRAL",
+        doc="integral of depth error as a 4th surface state (removes steady offsets)",
     )
     integral_limit_ms: float = param(
-        20.0, lo=0.0, hi=1e4, unit="m s", doc="clamp on the depth-error integral"
+        20.0, mavlink="INT_LIM", lo=0.0, hi=1e4, unit="m s", doc="clamp on the depth-error integral"
     )
     pitch_demand_limit: bool = param(
         True,
+        mavlink="PIT_DEM_LIM",
         doc="bound the pitch the surface asks for (theta_r minus its depth-error and integral "
         "terms over g2) to the reference's pitch limit (sin(theta_max) - tracking margin): a "
         "depth error far off the reference is not traded for pitch beyond the limit",
     )
     authority_reference_rad: float = param(
         math.radians(20.0),
+        mavlink="AUTHORI_REF",
         lo=0.0,
         hi=math.radians(45.0),
         unit="rad",
@@ -233,6 +299,7 @@ class SurfaceConfig:
     )
     integral_zone_m: float = param(
         2.0,
+        mavlink="INT_ZONE",
         lo=0.0,
         hi=1e3,
         unit="m",
@@ -240,6 +307,7 @@ class SurfaceConfig:
     )
     integral_max_ref_pitch_rate_radps: float = param(
         0.03,
+        mavlink="IN_MA_RE_PI",
         lo=0.0,
         hi=10.0,
         unit="rad/s",
@@ -258,13 +326,24 @@ class LawConfig:
     """
 
     switching_gain_radps: float = param(
-        0.04, lo=1e-6, hi=10.0, unit="rad/s", doc="K: per-tick reaching decrement of s"
+        0.04,
+        mavlink="SW_GAIN",
+        lo=1e-6,
+        hi=10.0,
+        unit="rad/s",
+        doc="K: per-tick reaching decrement of s",
     )
     boundary_layer_radps: float = param(
-        0.28, lo=1e-6, hi=10.0, unit="rad/s", doc="Delta: boundary-layer half width on s"
+        0.28,
+        mavlink="BND_LAYER",
+        lo=1e-6,
+        hi=10.0,
+        unit="rad/s",
+        doc="Delta: boundary-layer half width on s",
     )
     gain_reference_hz: float = param(
         20.0,
+        mavlink="GAIN_REF",
         lo=0.0,
         hi=1000.0,
         unit="Hz",
@@ -273,6 +352,7 @@ class LawConfig:
     )
     elevator_limit_rad: float = param(
         math.radians(20.0),
+        mavlink="ELEV_LIM",
         lo=math.radians(5.0),
         hi=math.radians(45.0),
         unit="rad",
@@ -282,6 +362,7 @@ class LawConfig:
     )
     safe_elevator_rad: float = param(
         0.0,
+        mavlink="SAFE_ELEV",
         lo=-math.radians(45.0),
         hi=math.radians(45.0),
         unit="rad",
@@ -310,14 +391,18 @@ class GovernorConfig:
 
     theta_max_rad: float = param(
         math.radians(30.0),
+        mavlink="THETA_MAX",
         lo=math.radians(1.0),
         hi=math.radians(60.0),
         unit="rad",
         doc="pitch limit of the reference (sets the pitch-limited settling bound)",
     )
-    pitch_rate_max_radps: float = param(0.3, lo=0.01, hi=2.0, unit="rad/s", doc="limit on q_r")
+    pitch_rate_max_radps: float = param(
+        0.3, mavlink="PIT_RATE_MAX", lo=0.01, hi=2.0, unit="rad/s", doc="limit on q_r"
+    )
     pitch_accel_max_radps2: float = param(
         0.35,
+        mavlink="PIT_ACC_MAX",
         lo=0.05,
         hi=10.0,
         unit="rad/s^2",
@@ -325,10 +410,16 @@ class GovernorConfig:
         "overshoots its command and rings (0.02: the reference 5.4 m past the target)",
     )
     pitch_bandwidth_radps: float = param(
-        2.0, lo=0.1, hi=20.0, unit="rad/s", doc="natural frequency of the theta_r follower"
+        2.0,
+        mavlink="PIT_BW",
+        lo=0.1,
+        hi=20.0,
+        unit="rad/s",
+        doc="natural frequency of the theta_r follower",
     )
     fin_authority_fraction: float = param(
         0.7,
+        mavlink="FIN_AUT_FRAC",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -337,6 +428,7 @@ class GovernorConfig:
     )
     hold_authority_fraction: float = param(
         0.0,
+        mavlink="HOL_AUT_FRAC",
         lo=0.0,
         hi=1.0,
         unit="1",
@@ -345,6 +437,7 @@ class GovernorConfig:
     )
     tracking_feedback_per_s: float = param(
         0.3,
+        mavlink="TRACK_FEEDBA",
         lo=0.0,
         hi=10.0,
         unit="1/s",
@@ -353,6 +446,7 @@ class GovernorConfig:
     )
     tracking_margin_rad: float = param(
         0.0,
+        mavlink="TRACK_MARGIN",
         lo=0.0,
         hi=math.radians(20.0),
         unit="rad",
@@ -360,16 +454,23 @@ class GovernorConfig:
         "inside sin(theta_max): room for the vehicle's own overshoot of the reference pitch",
     )
     depth_time_constant_s: float = param(
-        1.5, lo=0.1, hi=100.0, unit="s", doc="z_r approach time constant near the target"
+        1.5,
+        mavlink="DEP_T_C",
+        lo=0.1,
+        hi=100.0,
+        unit="s",
+        doc="z_r approach time constant near the target",
     )
     sine_kinematics: bool = param(
         True,
+        mavlink="SINE_KINEMAT",
         doc="depth kinematics z_dot = -u0 sin(theta) + w_b in the reference, the depth observer "
         "and the law's depth row, and the pitch limit bounds theta itself (false: the "
         "small-angle -u0 theta, with theta bounded by sin(theta_max))",
     )
     braking_pitch_rate_radps: float = param(
         0.1,
+        mavlink="BRA_PIT_RATE",
         lo=0.01,
         hi=2.0,
         unit="rad/s",
@@ -380,11 +481,13 @@ class GovernorConfig:
     )
     drift_in_rate_limit: bool = param(
         True,
+        mavlink="DR_IN_RA_LIM",
         doc="the depth-rate limit is w_b +- u0 sin(theta_max) (the estimated drift adds to what "
         "the pitch gives) instead of +- u0 sin(theta_max)",
     )
     braking_speed_exponent: float = param(
         0.5,
+        mavlink="BRA_SPE_EXPO",
         lo=0.0,
         hi=3.0,
         unit="1",
@@ -392,10 +495,16 @@ class GovernorConfig:
         "vehicle (less fin authority, more heave lag) starts its pitch-out earlier (0 = off)",
     )
     braking_reference_speed_mps: float = param(
-        1.5, lo=0.1, hi=10.0, unit="m/s", doc="speed at which braking_pitch_rate_radps holds"
+        1.5,
+        mavlink="BRA_REF_SPEE",
+        lo=0.1,
+        hi=10.0,
+        unit="m/s",
+        doc="speed at which braking_pitch_rate_radps holds",
     )
     braking_heave_m_per_radian: float = param(
         0.55,
+        mavlink="BRAKIN_HEAVE",
         lo=0.0,
         hi=5.0,
         unit="m/rad",
@@ -406,6 +515,7 @@ class GovernorConfig:
     )
     leash_m: float = param(
         0.12,
+        mavlink="LEASH",
         lo=0.0,
         hi=100.0,
         unit="m",
@@ -453,24 +563,40 @@ class ObserverConfig:
     no lag for an unbiased gyro). The law then sees ``(q_hat, theta_hat, z_hat)``.
     """
 
-    enabled: bool = param(True, doc="use the observer (else the raw depth, d = 0)")
+    enabled: bool = param(
+        True, mavlink="ENABLED", doc="use the observer (else the raw depth, d = 0)"
+    )
     bandwidth_radps: float = param(
-        1.5, lo=0.01, hi=20.0, unit="rad/s", doc="depth correction rate: gain 2*w on nu"
+        1.5,
+        mavlink="BANDWIDTH",
+        lo=0.01,
+        hi=20.0,
+        unit="rad/s",
+        doc="depth correction rate: gain 2*w on nu",
     )
     bias_bandwidth_radps: float = param(
         0.3,
+        mavlink="BIAS_BW",
         lo=0.0,
         hi=20.0,
         unit="rad/s",
         doc="drift correction: w_b gain wb^2 on nu (w = wb: critically damped; wb < w: "
         "w_b follows only slow drift such as currents and buoyancy, not manoeuvres)",
     )
-    feedforward: bool = param(True, doc="feed w_b forward in the model's depth row")
+    feedforward: bool = param(
+        True, mavlink="FEEDFORWARD", doc="feed w_b forward in the model's depth row"
+    )
     bias_limit_mps: float = param(
-        1.0, lo=0.0, hi=5.0, unit="m/s", doc="clamp on the vertical-velocity bias w_b"
+        1.0,
+        mavlink="BIAS_LIMIT",
+        lo=0.0,
+        hi=5.0,
+        unit="m/s",
+        doc="clamp on the vertical-velocity bias w_b",
     )
     jump_gate_m: float = param(
         0.25,
+        mavlink="JUMP_GATE",
         lo=0.0,
         hi=100.0,
         unit="m",
@@ -479,6 +605,7 @@ class ObserverConfig:
     )
     cruise_drift_time_s: float = param(
         1.0,
+        mavlink="CRUI_DRIF_T",
         lo=0.0,
         hi=100.0,
         unit="s",
@@ -487,10 +614,13 @@ class ObserverConfig:
         "constant (the drift the slow estimate has not caught yet; 0 = off)",
     )
     pitch_enabled: bool = param(
-        True, doc="estimate q and theta (pitch observer) instead of using the raw samples"
+        True,
+        mavlink="PIT_ENABLED",
+        doc="estimate q and theta (pitch observer) instead of using the raw samples",
     )
     pitch_rate_bandwidth_radps: float = param(
         5.0,
+        mavlink="PIT_RATE_BW",
         lo=0.1,
         hi=200.0,
         unit="rad/s",
@@ -499,6 +629,7 @@ class ObserverConfig:
     )
     pitch_rate_bias_bandwidth_radps: float = param(
         3.0,
+        mavlink="PI_RA_BI_BW",
         lo=0.0,
         hi=20.0,
         unit="rad/s",
@@ -506,6 +637,7 @@ class ObserverConfig:
     )
     pitch_bandwidth_radps: float = param(
         0.7,
+        mavlink="PIT_BW",
         lo=0.01,
         hi=200.0,
         unit="rad/s",
@@ -534,6 +666,7 @@ class FixedModelObserverConfig(ObserverConfig):
 
     bias_bandwidth_radps: float = param(
         0.2,
+        mavlink="BIAS_BW",
         lo=0.0,
         hi=20.0,
         unit="rad/s",
@@ -542,6 +675,7 @@ class FixedModelObserverConfig(ObserverConfig):
     )
     cruise_drift_time_s: float = param(
         0.0,
+        mavlink="CRUI_DRIF_T",
         lo=0.0,
         hi=100.0,
         unit="s",
@@ -551,6 +685,7 @@ class FixedModelObserverConfig(ObserverConfig):
     )
     pitch_rate_bandwidth_radps: float = param(
         10.0,
+        mavlink="PIT_RATE_BW",
         lo=0.1,
         hi=200.0,
         unit="rad/s",
@@ -567,54 +702,93 @@ class PidConfig:
     both loops, derivative on measurement (pitch rate, depth rate from pitch and speed).
     """
 
-    depth_kp_radpm: float = param(0.12, lo=0.0, hi=10.0, unit="rad/m", doc="depth P")
-    depth_ki_radpms: float = param(0.01, lo=0.0, hi=10.0, unit="rad/(m s)", doc="depth I")
+    depth_kp_radpm: float = param(
+        0.12, mavlink="DEPTH_KP", lo=0.0, hi=10.0, unit="rad/m", doc="depth P"
+    )
+    depth_ki_radpms: float = param(
+        0.01, mavlink="DEPTH_KI", lo=0.0, hi=10.0, unit="rad/(m s)", doc="depth I"
+    )
     depth_kd_radspm: float = param(
-        0.1, lo=0.0, hi=10.0, unit="rad s/m", doc="depth D (on measured depth rate)"
+        0.1,
+        mavlink="DEPTH_KD",
+        lo=0.0,
+        hi=10.0,
+        unit="rad s/m",
+        doc="depth D (on measured depth rate)",
     )
     depth_integral_limit_rad: float = param(
-        math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the depth I contribution"
+        math.radians(10.0),
+        mavlink="DEP_INT_LIM",
+        lo=0.0,
+        hi=1.0,
+        unit="rad",
+        doc="clamp on the depth I contribution",
     )
     depth_integral_zone_m: float = param(
-        1.0, lo=0.0, hi=1e3, unit="m", doc="integrate depth error only within this band"
+        1.0,
+        mavlink="DEP_INT_ZONE",
+        lo=0.0,
+        hi=1e3,
+        unit="m",
+        doc="integrate depth error only within this band",
     )
     pitch_max_rad: float = param(
         math.radians(30.0),
+        mavlink="PITCH_MAX",
         lo=math.radians(1.0),
         hi=math.radians(60.0),
         unit="rad",
         doc="clamp on the pitch reference",
     )
-    pitch_kp: float = param(3.0, lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
-    pitch_ki_per_s: float = param(0.1, lo=0.0, hi=50.0, unit="1/s", doc="pitch I")
-    pitch_kd_s: float = param(0.6, lo=0.0, hi=50.0, unit="s", doc="pitch D (on pitch rate)")
+    pitch_kp: float = param(3.0, mavlink="PITCH_KP", lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
+    pitch_ki_per_s: float = param(
+        0.1, mavlink="PITCH_KI", lo=0.0, hi=50.0, unit="1/s", doc="pitch I"
+    )
+    pitch_kd_s: float = param(
+        0.6, mavlink="PITCH_KD", lo=0.0, hi=50.0, unit="s", doc="pitch D (on pitch rate)"
+    )
     pitch_integral_limit_rad: float = param(
-        math.radians(10.0), lo=0.0, hi=1.0, unit="rad", doc="clamp on the pitch I contribution"
+        math.radians(10.0),
+        mavlink="PIT_INT_LIM",
+        lo=0.0,
+        hi=1.0,
+        unit="rad",
+        doc="clamp on the pitch I contribution",
     )
     reference: str = param(
         "governor",
+        mavlink="REFERENCE",
         choices=("governor", "step"),
         doc="governor: track the reference governor's (q_r, theta_r, z_r), as the sliding "
         "controllers do, with the model's fin feed-forward; step: the raw target",
     )
     gains: str = param(
         "model",
+        mavlink="GAINS",
         choices=("model", "fixed"),
         doc="model: pitch and depth gains placed from the nominal model at the measured speed "
         "(pitch_bandwidth_radps, depth_bandwidth_radps); fixed: the declared kp/ki/kd",
     )
     pitch_bandwidth_radps: float = param(
-        3.0, lo=0.05, hi=20.0, unit="rad/s", doc="gains model: double pole of the pitch loop"
+        3.0,
+        mavlink="PIT_BW",
+        lo=0.05,
+        hi=20.0,
+        unit="rad/s",
+        doc="gains model: double pole of the pitch loop",
     )
     depth_bandwidth_radps: float = param(
         0.8,
+        mavlink="DEP_BW",
         lo=0.01,
         hi=10.0,
         unit="rad/s",
         doc="gains model: depth loop rate (P w_z/u0, I w_z^2/(4 u0): double pole at -w_z/2)",
     )
     feedforward: bool = param(
-        True, doc="reference governor: add the model's fin for the reference's pitch motion"
+        True,
+        mavlink="FEEDFORWARD",
+        doc="reference governor: add the model's fin for the reference's pitch motion",
     )
 
 
@@ -624,20 +798,29 @@ class ControlConfig:
 
     controller: str = param(
         "asmc",
+        mavlink="AP_CONTROLLER",
         choices=CONTROLLERS,
         doc="asmc: adaptive SMC; smc: same law, fixed nominal model; pid: cascaded PID",
     )
-    vehicle: VehicleNominal = section(VehicleNominal, doc="nominal model coefficients")
-    identifier: IdentifierConfig = section(IdentifierConfig, doc="online identifier")
-    surface: SurfaceConfig = section(SurfaceConfig, doc="sliding surface")
-    law: LawConfig = section(LawConfig, doc="sliding-mode law and output limits")
-    governor: GovernorConfig = section(GovernorConfig, doc="reference governor")
-    observer: ObserverConfig = section(ObserverConfig, doc="depth and pitch observer (asmc)")
-    smc_observer: FixedModelObserverConfig = section(
-        FixedModelObserverConfig, doc="depth and pitch observer of the fixed-model SMC (smc)"
+    vehicle: VehicleNominal = section(
+        VehicleNominal, doc="nominal model coefficients", mavlink="VEH"
     )
-    pid: PidConfig = section(PidConfig, doc="cascaded PID baseline")
-    authority: AuthorityConfig = section(AuthorityConfig, doc="stern-plane authority monitor")
+    identifier: IdentifierConfig = section(IdentifierConfig, doc="online identifier", mavlink="ID")
+    surface: SurfaceConfig = section(SurfaceConfig, doc="sliding surface", mavlink="SURF")
+    law: LawConfig = section(LawConfig, doc="sliding-mode law and output limits", mavlink="LAW")
+    governor: GovernorConfig = section(GovernorConfig, doc="reference governor", mavlink="GOV")
+    observer: ObserverConfig = section(
+        ObserverConfig, doc="depth and pitch observer (asmc)", mavlink="OBSE"
+    )
+    smc_observer: FixedModelObserverConfig = section(
+        FixedModelObserverConfig,
+        doc="depth and pitch observer of the fixed-model SMC (smc)",
+        mavlink="SMCO",
+    )
+    pid: PidConfig = section(PidConfig, doc="cascaded PID baseline", mavlink="PID")
+    authority: AuthorityConfig = section(
+        AuthorityConfig, doc="stern-plane authority monitor", mavlink="AUTH"
+    )
 
     def __post_init__(self) -> None:
         if self.surface.design == "poles":

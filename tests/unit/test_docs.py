@@ -169,9 +169,9 @@ def test_relative_markdown_links_reach_existing_files_and_headings() -> None:
 
 
 def test_no_reference_to_the_design_document_outside_the_repository() -> None:
-    """The old reference was "DESIGN" (a file beside the repository); ``SURF_DESIGN`` and
-    the like are parameter names, not references."""
-    external = re.compile(r"(?<![A-Z_])DESIGN(?![A-Z_])")
+    """A reference to a design document outside the repository reads "DESIGN" (a file
+    beside it); ``SURF_DESIGN`` and a quoted ``mavlink="DESIGN"`` are parameter names."""
+    external = re.compile(r'(?<![A-Z_"])DESIGN(?![A-Z_"])')
     problems = [
         f"{path.relative_to(ROOT)}:{lineno}: {line.strip()}"
         for path in citing_files()
@@ -180,6 +180,7 @@ def test_no_reference_to_the_design_document_outside_the_repository() -> None:
     ]
     assert not problems, "\n".join(problems)
     assert external.search("see DESIGN section 4") and not external.search("SURF_DESIGN")
+    assert not external.search('mavlink="DESIGN",')
 
 
 def test_the_link_checker_flags_a_missing_file_and_a_missing_heading(tmp_path: Path) -> None:

@@ -87,3 +87,35 @@ def test_iter_params_flattens_sections_with_units() -> None:
     keys = {p.key: p for p in iter_params(Outer)}
     assert keys["inner.limit_rad"].unit == "rad"
     assert keys["tick_hz"].hi == 400.0
+
+
+@dataclass(frozen=True)
+class Named:
+    gain: float = param(1.0, mavlink="GAIN", live=True)
+    poles: tuple[float, ...] = param((0.9, 0.95), mavlink="POLE{n}", live=True)
+    pair: tuple[float, float] = param((1.0, 2.0), mavlink=("FWD", "AFT"), live=True)
+    unnamed: float = param(0.5, live=True)
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    left: Named = section(Named, mavlink="L")
+    right: Named = section(Named, mavlink="R")
+
+
+def test_mavlink_names_take_their_sections_prefixes() -> None:
+    infos = {p.key: p for p in iter_params(Vehicle, mavlink="VEH")}
+    assert infos["left.gain"].mavlink_names() == ("VEH_L_GAIN",)
+    assert infos["right.gain"].mavlink_names() == ("VEH_R_GAIN",)
+    assert infos["left.poles"].mavlink_names(3) == ("VEH_L_POLE1", "VEH_L_POLE2", "VEH_L_POLE3")
+    assert infos["right.pair"].mavlink_names(2) == ("VEH_R_FWD", "VEH_R_AFT")
+
+
+def test_a_setting_without_enough_mavlink_names_is_an_error_naming_it() -> None:
+    infos = {p.key: p for p in iter_params(Vehicle)}
+    with pytest.raises(ValueError, match=r"left\.unnamed: no MAVLink name declared"):
+        infos["left.unnamed"].mavlink_names()
+    with pytest.raises(ValueError, match=r"right\.pair: 3 elements but 2 MAVLink names"):
+        infos["right.pair"].mavlink_names(3)
+    with pytest.raises(ValueError, match=r"left\.gain: a tuple needs names or a pattern"):
+        infos["left.gain"].mavlink_names(2)
