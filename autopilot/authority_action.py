@@ -1,4 +1,4 @@
-"""The service's action on the stern-plane authority monitor's verdict (issue 12).
+"""The service's action on the stern-plane authority monitor's verdict.
 
 The monitor (:mod:`autopilot.control.authority`) is pure and lives in the depth
 controller as ``controller.authority``; this part reads its status every tick and does

@@ -598,7 +598,7 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
                 "(align_margin_s: telemetry must be read before the blocking part of the wait)",
             )
         )
-    # One fin limit (issue 10): control.law.elevator_limit_rad. The controller saturates at
+    # One fin limit: control.law.elevator_limit_rad. The controller saturates at
     # it and every output form clamps to it; the PWM map's limit_rad is the servo's
     # calibration (the angle at full PWM travel), so the fin limit must lie within it.
     limit = cfg.control.law.elevator_limit_rad
@@ -656,7 +656,7 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
     if scheme in ("udpin", "udp") and link.signing_key_file and link.accept_unsigned_telemetry:
         # udpin replies go to the last sender we trust, and with signing on that is a
         # validly signed frame: a flight controller that does not sign never becomes the
-        # peer, so not one elevator command would leave (issue 9). Trusting its unsigned
+        # peer, so not one elevator command would leave. Trusting its unsigned
         # frames for the reply address would let any host redirect the commands.
         problems.append(
             Problem(

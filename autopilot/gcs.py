@@ -60,7 +60,7 @@ ANSWER_BURST = 10
 # Parameter changes applied per sender system: beyond this a valid PARAM_SET is refused
 # (answered with the unchanged value, counted param_rejected and set_over_budget) before
 # the config is rebuilt and checked, the costly part, so a flood of valid sets (10k/s
-# once filled the receive queue: false "heartbeat lost") costs little. A ground station
+# would fill the receive queue: a false "heartbeat lost") costs little. A ground station
 # loading a parameter file sends far fewer.
 SET_RATE_HZ = 50.0
 SET_BURST = 100
@@ -327,7 +327,7 @@ class Gcs:
 
         A request without a valid signature (signing on) or from a system outside
         ``link.allowed_sysids`` is counted and gets no answer at all: nothing it sends
-        can make the service send anything (issue 9)."""
+        can make the service send anything."""
         kind = msg.get_type()
         if kind not in _HANDLERS or not self._for_us(msg):
             return False

@@ -51,10 +51,10 @@ from autopilot.signing import (
 from autopilot.tlog import TlogWriter
 
 MessageHandler = Callable[[Any, float], None]
-# Receive work per event-loop turn (issue 9): at most this many frames and bytes are
+# Receive work per event-loop turn: at most this many frames and bytes are
 # parsed; the rest of the data is dropped before parsing and counted. A genuine vehicle
 # datagram holds a handful of frames (ArduPilot and auv-sitl batch under ~1.4 kB); a
-# 64 kB datagram of 5,000 tiny frames used to take 70 ms of one callback.
+# 64 kB datagram of 5,000 tiny frames would take 70 ms of one callback unbounded.
 RX_FRAMES_PER_TURN = 64
 RX_BYTES_PER_TURN = 16384
 # A byte stream (serial, TCP) is not cut: what is over this turn's budget waits for the next

@@ -55,7 +55,7 @@ def get(name: str = "autopilot") -> LimitedLogger:
 class RateLimit:
     """A token bucket: at most ``rate_hz`` events a second on average, bursts of ``burst``.
 
-    The one rate limiter of the service (issue 9: storms must not be amplified): log lines
+    The one rate limiter of the service (storms must not be amplified): log lines
     per kind (:class:`LimitedLogger`), STATUSTEXT per sender (:mod:`autopilot.gcs`) and
     ``SET_MESSAGE_INTERVAL`` batches (:mod:`autopilot.service`) all use it. ``now`` is
     injectable for tests. :attr:`suppressed` counts the events refused since the last
@@ -106,7 +106,7 @@ class LimitedLogger:
     are dropped and counted, and the next line of that kind that passes carries
     ``suppressed=N`` (or :meth:`flush` writes one ``log lines suppressed`` line per kind
     with its count). So a flood of one request can never turn into a flood of log lines
-    (issue 9: 10k PARAM_SET/s once wrote 70,520 lines in 20 s), and nothing is lost
+    (unlimited, 10k PARAM_SET/s would write 70,520 lines in 20 s), and nothing is lost
     silently. Errors use the same limit: an error repeated a thousand times a second is
     one line a second with its count.
     """

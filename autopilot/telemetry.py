@@ -41,7 +41,7 @@ A vehicle reboot (``time_boot_ms`` going backwards, or a heartbeat returning
 after a loss) is reported to ``on_restart`` so the service asks for its message
 rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot).
 
-**Freshness** (:meth:`Telemetry.age_s`, issue 9) never goes negative, whatever the
+**Freshness** (:meth:`Telemetry.age_s`) never goes negative, whatever the
 stamps say. In wall-clock mode a sample's age is the time since it *arrived*. In
 vehicle-clock mode it is the larger of two ages: the frames (``SYSTEM_TIME``) received
 since it arrived, times the frame period, and its stamp's age in vehicle time, counted

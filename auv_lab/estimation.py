@@ -1,4 +1,4 @@
-"""What the online identifier's estimates mean (issue 13, item 4), offline.
+"""What the online identifier's estimates mean, offline.
 
 The identifier (``autopilot.control.identifier``) regresses the pitch-rate row
 ``q(k+1) = A11 q(k) + A12 theta(k) + B1 u_eff(k)`` on closed-loop data from a plant with
@@ -30,7 +30,7 @@ from autopilot.control.model import paper_from_row
 from autopilot.identify.fit import mean_fin
 
 PARAMS = ("a1", "a2", "b")
-TOLERANCE = 0.05  # the issue's "within 5 %"
+TOLERANCE = 0.05  # converged: within 5 % of the effective parameter
 
 
 @dataclass(frozen=True)

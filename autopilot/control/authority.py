@@ -1,4 +1,4 @@
-"""Control-authority monitor: does the stern plane still move the vehicle? (issue 12)
+"""Control-authority monitor: does the stern plane still move the vehicle?
 
 Pure: ``step(sample, dt_s) -> AuthorityStatus``, no I/O, no clock; :meth:`reset`,
 :meth:`status`. Three pieces of evidence, all on data the depth controller already has:

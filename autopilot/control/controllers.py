@@ -824,7 +824,7 @@ class SlidingModeController:
         )
 
     def _scaled(self, model: DiscreteModel, fallback: bool) -> DiscreteModel:
-        """The law's model with a ``degraded`` fin's ``B1`` rescaled (issue 12).
+        """The law's model with a ``degraded`` fin's ``B1`` rescaled.
 
         A law flying the nominal model (smc; asmc on an identifier fallback) multiplies its
         ``B1`` by the monitor's ``law_scale`` while the monitor says ``degraded``: the

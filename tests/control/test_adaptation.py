@@ -185,10 +185,9 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     """The 3-parameter regression's effective fin over the 5 s after the change is still
     within the 2.2 /s^2 bound (batch fit 6.5-12 s: alpha_q -2.0, beta -1.6 /s^2), so no
     estimate of it can leave the bound within 5 s (docs/control.md section 10); the
-    restart removes the old information's drag: fallback 9.05 s after the change (9.65 s
-    before the braking curve's heave lead, 10.1 s before the cruise drift learning) instead
-    of 26.45 s without it (27.2 s at first; in-process, seed 1), the restart itself 2.0-2.5 s
-    after the change."""
+    restart removes the old information's drag: fallback 9.05 s after the change instead
+    of 26.45 s without it (in-process, seed 1), the restart itself 2.0-2.5 s after the
+    change."""
     on = replace_path(CFG, "identifier.restart_correlation", 0.5)
     changes, restarts = fin_x4(on)
     print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")

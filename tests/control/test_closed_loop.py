@@ -128,7 +128,7 @@ def test_adaptive_smc_elevator_chatter_is_bounded(tick_hz: float, bound: float) 
 def test_chatter_is_sensor_noise_through_the_law_and_the_observers_remove_most_of_it() -> None:
     """Noise-free, the manoeuvre itself needs ~0.07 rad/s; the rest is noise through the law.
 
-    Law fed raw pitch and pitch rate (pitch observer off) and the old gains: about 1.1
+    Law fed raw pitch and pitch rate (pitch observer off) and untuned gains: about 1.1
     rad/s at 20 Hz and 2.8 at 50 Hz (per-sample noise, so it grows with the rate).
     """
     _, clean = run("asmc", scenario=paper_scenario(noise=False))
@@ -143,7 +143,7 @@ def test_chatter_is_sensor_noise_through_the_law_and_the_observers_remove_most_o
     tv = {hz: run("asmc", cfg=raw, tick_hz=hz)[1].elevator_tv_radps for hz in (20.0, 50.0)}
     _, now = run("asmc")
     print(
-        f"\nelevator TV: noise-free {clean.elevator_tv_radps:.3f}; raw samples and old gains "
+        f"\nelevator TV: noise-free {clean.elevator_tv_radps:.3f}; raw samples and untuned gains "
         f"{tv[20.0]:.2f} (20 Hz) {tv[50.0]:.2f} (50 Hz); now {now.elevator_tv_radps:.3f} rad/s"
     )
     assert clean.elevator_tv_radps < 0.1
@@ -217,7 +217,7 @@ def test_monte_carlo_share_of_plants_meeting_the_spec() -> None:
     summary = summarize(as_cells(rows), list(out))
     share = {k: v["share"] for k, v in summary.items()}
     assert all(r["error"] == "" for r in rows)
-    assert share["asmc"] >= 0.5  # 27/50 with the controllers of issue 11
+    assert share["asmc"] >= 0.5
     assert share["asmc"] >= share["smc"]
     assert share["asmc"] > share["pid"]
 

@@ -115,9 +115,9 @@ def test_reset_reseeds_the_reference_at_the_measured_depth_pitch_and_rate() -> N
 def test_resume_with_reset_mid_dive_keeps_pitch_within_the_limit_and_settles(name: str) -> None:
     """The paper dive; a 3 s failsafe from 10 s (fin at trim), reset and resume at 13 s.
 
-    The vehicle pitches up under trim and is 2.25 m short of the target on resume. A
-    regression check (it passed before the fix too: under trim the REMUS levels off, so
-    this resume is benign); the starts off target below are the reproductions.
+    The vehicle pitches up under trim and is 2.25 m short of the target on resume: a benign
+    resume (under trim the REMUS levels off) that must stay benign; the starts off target
+    below are the hard cases.
     """
     theta_max = CFG.governor.theta_max_rad / DEG
     ctl = FailsafeWindow(make_controller(CFG, name), 10.0, 13.0, 0.05)

@@ -74,11 +74,10 @@ def test_no_integration_in_the_pull_out_leaves_no_undershoot_after_the_arrival()
 
 @pytest.mark.timeout(120)
 def test_speed_scaled_braking_cuts_a_slow_plants_overshoot() -> None:
-    # case 88: 1.03 m/s, +3.2 N (buoyant): it went through the target with the fixed rate
-    # (measured before the cruise drift learning, off in both arms). Before the heave lead
-    # of the braking distance (section 10, fifth round) the fixed rate overshot the 0.2 m
-    # limit; with the lead both stay inside it, and the scaled rate still takes a third
-    # of the overshoot off (0.136 -> 0.092 m) and recovers sooner (7.0 -> 4.5 s)
+    # case 88: 1.03 m/s, +3.2 N (buoyant), cruise drift learning off in both arms: with the
+    # heave lead of the braking distance both rates stay inside the 0.2 m limit, and the
+    # speed-scaled rate takes a third of the overshoot off (0.136 -> 0.092 m) and recovers
+    # sooner (7.0 -> 4.5 s)
     scaled, spec = fly(88, observer__cruise_drift_time_s=0.0)
     fixed, _ = fly(88, observer__cruise_drift_time_s=0.0, governor__braking_speed_exponent=0.0)
     print(f"\novershoot: scaled {scaled.overshoot_m:.3f} m, fixed {fixed.overshoot_m:.3f} m")
@@ -125,19 +124,19 @@ def test_the_drift_learnt_in_the_cruise_is_the_status_drift() -> None:
 
 @pytest.mark.timeout(120)
 def test_the_pull_outs_heave_in_the_braking_distance_keeps_a_slow_plant_from_overshooting() -> None:
-    # case 416: 1.23 m/s, +1.65 N; in the pull-out the heave carried it 0.16 m past its
-    # reference: it overshot 0.245 m with the old braking (0.08 rad/s, no lead) and 0.369 m
+    # case 416: 1.23 m/s, +1.65 N; in the pull-out the heave carries it 0.16 m past its
+    # reference: it overshoots 0.245 m with slow braking (0.08 rad/s, no lead) and 0.369 m
     # at the faster 0.1 rad/s without the lead; with both 0.182 m
     with_lead, spec = fly(416)
     without, _ = fly(416, governor__braking_heave_m_per_radian=0.0)
-    old, _ = fly(
+    slow, _ = fly(
         416, governor__braking_heave_m_per_radian=0.0, governor__braking_pitch_rate_radps=0.08
     )
     print(
         f"\novershoot: lead {with_lead.overshoot_m:.3f} m, none {without.overshoot_m:.3f} m, "
-        f"old braking {old.overshoot_m:.3f} m"
+        f"slow braking {slow.overshoot_m:.3f} m"
     )
-    assert without.overshoot_m > old.overshoot_m > spec.overshoot_max_m >= with_lead.overshoot_m
+    assert without.overshoot_m > slow.overshoot_m > spec.overshoot_max_m >= with_lead.overshoot_m
 
 
 @pytest.mark.timeout(120)

@@ -1,5 +1,5 @@
 """The stern-plane authority monitor and its action over MAVLink: ``autopilot run`` against
-``auv-sitl --lockstep``, two processes on loopback UDP (issue 12).
+``auv-sitl --lockstep``, two processes on loopback UDP.
 
 What is on the wire is read from the service's tlog (both directions: its STATUSTEXT,
 NAMED_VALUE_FLOAT and DO_SET_MODE, the vehicle's HEARTBEAT and COMMAND_ACK); what the

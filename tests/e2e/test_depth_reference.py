@@ -1,4 +1,4 @@
-"""The service takes its depth reference from the flight controller (issue 14.5).
+"""The service takes its depth reference from the flight controller.
 
 auv-sitl reports its surface pressure and water density as ArduSub does
 (``BARO2_GND_PRESS``, ``BARO_SPEC_GRAV``); here they are far from the standard

@@ -146,7 +146,7 @@ def test_unplugged_serial_device_failsafe_no_busy_loop_and_replugged_by_its_name
     out = svc.output()
     assert out.count("serial device gone") == 1, out[-3000:]  # one line, not one per read
     print(f"service CPU while the device was gone: {share * 100:.1f} % of a core")
-    assert share < 0.05, share  # a few % of a core at most (the old loop spun at ~97 %)
+    assert share < 0.05, share  # a few % of a core (a loop retrying without waiting: ~97 %)
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""Speed changes in flight (issue 13.2): the controller takes its forward speed from
+"""Speed changes in flight: the controller takes its forward speed from
 telemetry (VFR_HUD.groundspeed, ``telemetry.speed_source: vfr_hud``) and the adaptive
 SMC stays in spec through config/scenarios/speed-change.yaml over MAVLink in lockstep.
 

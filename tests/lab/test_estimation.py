@@ -1,4 +1,4 @@
-"""What the identifier's estimates mean (issue 13, item 4; auv_lab.estimation): the batch
+"""What the identifier's estimates mean (auv_lab.estimation): the batch
 least-squares fit of the identifier's own regression per segment (the effective
 parameters), the convergence time into 5 % of it, and the paper scenario's figures
 (docs/control.md section 2)."""

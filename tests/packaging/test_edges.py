@@ -1,4 +1,4 @@
-"""Small edges of the install and the command line (issue 14 item 7)."""
+"""Small edges of the install and the command line."""
 
 from __future__ import annotations
 

@@ -1,12 +1,12 @@
-"""Attacks on the running service (issue 9): the six safety defects an independent test
-found, each replayed over real UDP against the real ``autopilot run`` process and auv-sitl.
+"""Attacks on the running service: six ways to defeat its safety, each replayed over real
+UDP against the real ``autopilot run`` process and auv-sitl.
 
 The rig's relay (``tests.support.udp_relay.UdpRelay``: it forwards both ways, rewrites or
 drops the vehicle's frames through a :func:`per_frame` hook, injects its own from the
 vehicle's address, paced or not, and keeps every datagram the service sent) sits between
 the service (``udpout``) and the SITL. Each test measures what came out (record rows,
 frames on the wire, log lines), reports it through the ``reliability`` fixture and
-asserts the bound of the issue:
+asserts its bound:
 
 1. stale data across a vehicle-time reset or a forged stamp: failsafe within 1 s of the
    data stopping, in both clock modes;

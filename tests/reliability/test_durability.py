@@ -1,4 +1,4 @@
-"""Durability of the flight record (issue 6, item 6): a ``kill -9`` loses at most the last
+"""Durability of the flight record: a ``kill -9`` loses at most the last
 second, and a full disk or an unwritable record path is reported and never stops control."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The envelope and the estimator (issue 6, item 3), in lockstep against auv-sitl.
+"""The envelope and the estimator, in lockstep against auv-sitl.
 
 - max depth: beyond ``failsafe.max_depth_m`` the safe position (nose-up) until back inside;
 - max pitch: beyond ``failsafe.max_pitch_rad`` the safe position until back inside;

@@ -1,4 +1,4 @@
-"""Faults injected through auv-sitl scenario events (issue 6, item 2), with figures.
+"""Faults injected through auv-sitl scenario events, with figures.
 
 Telemetry dropout of each source and of all, a frozen (stale but repeating) sensor, single-
 sample depth spikes, link loss and return, a SITL (vehicle) restart and a service restart

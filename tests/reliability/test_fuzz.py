@@ -1,4 +1,4 @@
-"""Fuzzing the service's MAVLink input during a lockstep run (issue 6, item 1).
+"""Fuzzing the service's MAVLink input during a lockstep run.
 
 A UDP tap sits between the service and auv-sitl: it forwards the genuine traffic both
 ways and injects >= 100,000 seeded random and mutated datagrams into the service's

@@ -1,4 +1,4 @@
-"""A stalled disk never stalls the tick, in a real ``autopilot run`` (issue 14 item 6).
+"""A stalled disk never stalls the tick, in a real ``autopilot run``.
 
 The flight record is a named pipe whose reader does not read: once the pipe's buffer
 (64 kB, about 110 rows) is full, the writer thread's ``write()`` blocks in the kernel, as

@@ -1,4 +1,4 @@
-"""Security (issue 6 item 4): MAVLink 2 signing, the allow-list and range checks, tested
+"""Security: MAVLink 2 signing, the allow-list and range checks, tested
 against the real ``autopilot run`` process over loopback UDP with pymavlink ground stations
 that sign with the right key, with a wrong key, and not at all.
 

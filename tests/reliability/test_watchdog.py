@@ -1,4 +1,4 @@
-"""Watchdog (issue 6 item 5): a stalled tick stops the WATCHDOG=1 pings while the process
+"""Watchdog: a stalled tick stops the WATCHDOG=1 pings while the process
 lives on, and the unit's settings get it killed and restarted, after which the pings and
 the elevator commands resume.
 

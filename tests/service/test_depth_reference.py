@@ -1,4 +1,4 @@
-"""The depth reference at start (issue 14.5): pinned by the config, else the flight
+"""The depth reference at start: pinned by the config, else the flight
 controller's BARO2_GND_PRESS / BARO_SPEC_GRAV, else a surface calibration (N readings
 at the surface averaged, as ArduSub does at boot) once the flight controller has not
 answered. Until one is known there is no depth, so the tick stays in failsafe."""

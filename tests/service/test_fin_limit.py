@@ -1,4 +1,4 @@
-"""One fin limit (issue 10): ``control.law.elevator_limit_rad`` is the clamp of every
+"""One fin limit: ``control.law.elevator_limit_rad`` is the clamp of every
 output form; the PWM map's ``limit_rad`` is the servo's calibration, and a fin limit
 beyond it is a configuration error, not silently reduced."""
 

@@ -1,4 +1,4 @@
-"""Identifier health in the flight record (issue 13.3): the tick the controller's status
+"""Identifier health in the flight record: the tick the controller's status
 says fallback is a row with ``identifier_change: fallback``, the tick it says the
 estimates are back is ``reengaged``; every other row is empty, so the rows' ``t_s`` are
 the times of the changes. The speed handed to the controller is the row's ``speed_mps``."""

@@ -1,5 +1,5 @@
 """The flight-record writer: the tick never waits for the disk, rotation keeps every tick,
-the size budget and the fsync interval hold (autopilot.record, issue 14 item 6).
+the size budget and the fsync interval hold (autopilot.record).
 
 The disk is stalled in-process by patching ``os.fsync`` / ``os.write`` for the writer
 thread only (a real stalled pipe in a real process is in tests/reliability).
@@ -263,10 +263,8 @@ def test_the_size_budget_defaults_hold_a_day_at_50_hz(tmp_path) -> None:
     rec.write(full)
     rec.close()
     row_bytes = path.stat().st_size
-    assert 450 < row_bytes < 890  # ~575 B a tick in issue 14; ~720 B with speed, identifier
-    # change and the two authority fields, ~790 B with law_scale and drift_mps, 824 B with
-    # vehicle_time_s, 853 B with command_fate, 870 B with an empty input_event (every float
-    # at full precision: the worst case)
+    assert 450 < row_bytes < 890  # 870 B with every field (every float at full precision:
+    # the worst case)
     cfg = RecordConfig()
     day_mb = row_bytes * 50 * 86400 / 1e6
     assert cfg.max_mb * cfg.keep >= day_mb, (cfg.max_mb, cfg.keep, day_mb)

@@ -24,7 +24,7 @@ HOLD = {
     "initial": {"depth_m": 5.0, "pitch_deg": 0.0, "speed_mps": 1.5},
     "events": [],
 }
-TOLERANCE = 0.10  # the issue: rates within 10 % of what was asked
+TOLERANCE = 0.10  # a stream's rate is within 10 % of what was asked
 
 
 RT = tuple[Child, Client, socket.socket]

@@ -1,4 +1,4 @@
-"""The rules behind the issue 9 fixes, each in the part that owns it (no network): freshness
+"""The defences against the attacks, each in the part that owns it (no network): freshness
 in telemetry, send-ability in output/link, the receive budget in link, PARAM_SET types in
 gcs, the one rate limiter in logs and its users. The attacks themselves run over UDP in
 ``tests/reliability/test_attacks.py``."""
