@@ -3,7 +3,9 @@
 Layers, bottom to top: ``auv_common`` (shared pieces) -> ``autopilot`` (onboard runtime)
 -> ``sitl`` (vehicle simulator) -> ``auv_lab`` (offline lab). A module may import its own
 package and any package below it. The control core (``autopilot.control``) is pure: it
-imports neither I/O nor asyncio nor pymavlink.
+imports neither I/O nor asyncio nor pymavlink. No source file is over 600 lines and no
+modules import each other in a circle (lazy imports inside functions count); the files and
+circles that exist are listed below, each can only shrink, and the lists too.
 """
 
 from __future__ import annotations
@@ -26,6 +28,27 @@ LAYERS = ("auv_common", "autopilot", "sitl", "auv_lab")
 # What a vehicle computer never needs: the simulator, the lab, plotting and campaigns.
 NOT_ONBOARD = ("sitl", "auv_lab", "matplotlib", "dask", "distributed", "tests", "bench")
 CONTROL_CORE_FORBIDDEN = ("asyncio", "socket", "pymavlink", "select", "selectors", "serial")
+SOURCE_DIRS = (*LAYERS, "bench", "tests")  # every Python file of the repository
+MAX_LINES = 600
+# Files over MAX_LINES and the line count each may not exceed: split one and its line goes.
+OVERSIZE_CEILINGS = {
+    "autopilot/service.py": 1087,
+    "autopilot/control/controllers.py": 933,
+    "autopilot/control/config.py": 853,
+    "autopilot/link.py": 782,
+    "tests/reliability/test_security.py": 780,
+    "autopilot/config.py": 703,
+    "autopilot/control/authority.py": 666,
+}
+# Import circles (strongly connected modules) that exist; each may lose modules, none gain.
+ALLOWED_CIRCLES = (
+    frozenset({  # make_controller imports the controllers lazily
+        "autopilot.control.config", "autopilot.control.controllers",
+        "autopilot.control.governor", "autopilot.control.model", "autopilot.control.pid",
+    }),
+    frozenset({"autopilot.cli", "autopilot.identify.command"}),  # _print_problems, lazily
+    frozenset({"auv_lab.ardusub", "auv_lab.experiment"}),  # RunPaths, Progress, lazily
+)  # fmt: skip
 
 
 def imported_packages(path: Path) -> list[tuple[int, str]]:
@@ -110,3 +133,149 @@ def test_autopilot_run_loads_no_simulator_lab_plot_or_campaign_module(tmp_path: 
     assert "autopilot.service" in modules and "autopilot.control.controllers" in modules
     loaded = sorted(m for m in modules if m.split(".")[0] in NOT_ONBOARD)
     assert loaded == []
+
+
+def source_files(root: Path) -> list[Path]:
+    return sorted(p for d in SOURCE_DIRS for p in (root / d).rglob("*.py"))
+
+
+def oversize_files(root: Path) -> dict[str, int]:
+    """Every source file over MAX_LINES, with its line count."""
+    sizes = {
+        str(p.relative_to(root)): len(p.read_text(encoding="utf-8").splitlines())
+        for p in source_files(root)
+    }
+    return {path: n for path, n in sizes.items() if n > MAX_LINES}
+
+
+def test_no_source_file_grows_past_600_lines_and_the_list_of_larger_ones_only_shrinks() -> None:
+    found = oversize_files(ROOT)
+    grown = {p: n for p, n in found.items() if n > OVERSIZE_CEILINGS.get(p, MAX_LINES)}
+    assert grown == {}, f"over {MAX_LINES} lines or past its ceiling: {grown}"
+    gone = sorted(set(OVERSIZE_CEILINGS) - set(found))
+    assert gone == [], f"now within {MAX_LINES} lines: remove from OVERSIZE_CEILINGS: {gone}"
+
+
+def _module_name(root: Path, path: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _runtime_imports(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
+    """The imports a module runs, at the top or inside functions (not under TYPE_CHECKING)."""
+    found: list[ast.Import | ast.ImportFrom] = []
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            found.append(node)
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return found
+
+
+def import_graph(root: Path) -> dict[str, set[str]]:
+    """Module -> the repository's modules it imports (a name imported from a package that
+    is one of its submodules counts as that submodule)."""
+    paths = {_module_name(root, p): p for p in source_files(root)}
+    graph: dict[str, set[str]] = {}
+    for name, path in paths.items():
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        targets: list[str] = []
+        for node in _runtime_imports(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                targets += [alias.name for alias in node.names]
+                continue
+            base = node.module or ""
+            if node.level:
+                up = package[: len(package) - (node.level - 1)]
+                base = ".".join([*up, *([node.module] if node.module else [])])
+            for alias in node.names:
+                sub = f"{base}.{alias.name}"
+                targets.append(sub if sub in paths else base)
+        edges = set()
+        for target in targets:
+            while target and target not in paths:
+                target = target.rpartition(".")[0]
+            if target and target != name:
+                edges.add(target)
+        graph[name] = edges
+    return graph
+
+
+def import_circles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """The strongly connected groups of two or more modules (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    circles: list[frozenset[str]] = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            node, edges = work[-1]
+            nxt = next(edges, None)
+            if nxt is not None:
+                if nxt not in index:
+                    index[nxt] = low[nxt] = len(index)
+                    stack.append(nxt)
+                    on_stack.add(nxt)
+                    work.append((nxt, iter(sorted(graph.get(nxt, ())))))
+                elif nxt in on_stack:
+                    low[node] = min(low[node], index[nxt])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                group = set()
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    group.add(member)
+                    if member == node:
+                        break
+                if len(group) > 1:
+                    circles.append(frozenset(group))
+    return circles
+
+
+def test_no_new_import_circle_and_the_allowed_ones_only_shrink() -> None:
+    circles = import_circles(import_graph(ROOT))
+    new = [sorted(c) for c in circles if not any(c <= allowed for allowed in ALLOWED_CIRCLES)]
+    assert new == [], f"modules importing each other in a circle: {new}"
+    gone = [sorted(a) for a in ALLOWED_CIRCLES if not any(c <= a for c in circles)]
+    assert gone == [], f"no longer a circle: remove from ALLOWED_CIRCLES: {gone}"
+    shrunk = [sorted(a - c) for a in ALLOWED_CIRCLES for c in circles if c <= a and c != a]
+    assert shrunk == [], f"no longer in a circle: remove from ALLOWED_CIRCLES: {shrunk}"
+
+
+def test_the_circle_check_sees_a_lazy_import_circle_and_the_size_check_a_long_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The scanners are not vacuous: a circle closed by an import inside a function, through
+    a package's relative import, is found; a planted 601-line file is reported."""
+    pkg = tmp_path / "auv_common"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("from .b import g\n")
+    (pkg / "a.py").write_text("def f():\n    from auv_common.sub import b\n")
+    (pkg / "sub" / "b.py").write_text("from .. import a\n\ndef g():\n    pass\n")
+    (pkg / "typed.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from auv_common import a\n"
+    )
+    (pkg / "long.py").write_text("x = 1\n" * (MAX_LINES + 1))
+    monkeypatch.setattr(sys.modules[__name__], "SOURCE_DIRS", ("auv_common",))
+    circles = import_circles(import_graph(tmp_path))
+    assert circles == [frozenset({"auv_common.a", "auv_common.sub.b"})]
+    assert oversize_files(tmp_path) == {"auv_common/long.py": MAX_LINES + 1}
