@@ -32,7 +32,7 @@ def test_nominal_remus_coefficients_at_cruise_speed() -> None:
 
 
 @pytest.mark.parametrize("dt", [0.02, 0.05, 0.1])
-def test_conversions_round_trip(dt: float) -> None:
+def test_model_parameter_conversions_round_trip(dt: float) -> None:
     p = ContinuousParams(-0.36, -0.70, -1.66)
     row = row_from_continuous(p, dt)
     abc = paper_from_row(row, dt)

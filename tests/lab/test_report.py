@@ -47,7 +47,7 @@ def runs() -> list[report.RunData]:
     return out
 
 
-def test_scenario_in_words() -> None:
+def test_the_scenario_is_described_in_words() -> None:
     assert report.describe_scenario(SCENARIO) == (
         "50 s, sensor noise on; starts at 0 m, pitch 0 deg, 1.5 m/s. "
         "At 0 s: depth target 10 m; net buoyancy +2 N; current 0.1 m/s down and 0 m/s ahead. "

@@ -25,7 +25,7 @@ NOSE_UP_RAD = -math.radians(5.0)
 
 @pytest.mark.e2e
 @pytest.mark.timeout(60)
-def test_max_depth_envelope(rig, reliability) -> None:
+def test_beyond_the_depth_envelope_the_fin_is_nose_up_until_back_inside(rig, reliability) -> None:
     """Holding 7.5 m under an 8 m envelope, the vehicle is pushed to 8.6 m: the safe
     position (nose-up) until it is back inside, then control again."""
     body = """\
@@ -71,7 +71,7 @@ events:
 
 @pytest.mark.e2e
 @pytest.mark.timeout(60)
-def test_max_pitch_envelope(rig, reliability) -> None:
+def test_beyond_the_pitch_envelope_the_fin_is_at_trim_until_back_inside(rig, reliability) -> None:
     """Starting pitched 35 deg nose-up under a 25 deg envelope: the safe position (trim)
     until the pitch is inside, then control; never a control output while beyond (every
     episode), and settled inside by the end."""
@@ -242,7 +242,9 @@ class _Fixed:
         (2.0, 0.10, -0.2, -0.2),  # below the floor: anything
     ],
 )
-def test_surface_envelope_tick(depth_m, pitch_rad, asked, sent) -> None:
+def test_near_the_surface_the_target_is_raised_and_a_nose_up_climb_is_trim(
+    depth_m, pitch_rad, asked, sent
+) -> None:
     """The tick in-process: the target handed to the controller is raised to the floor, and
     a climb command above the floor while nose-up becomes trim (counted)."""
     from autopilot import config as config_mod

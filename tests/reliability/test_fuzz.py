@@ -416,7 +416,7 @@ def test_a_truncated_datagram_cannot_swallow_the_next_one(cut: int) -> None:
 
 @pytest.mark.e2e
 @pytest.mark.timeout(90)
-def test_flood_unpaced(rig, reliability) -> None:
+def test_an_unpaced_flood_is_dropped_and_counted_and_control_resumes(rig, reliability) -> None:
     """A flood: 2 s of datagrams as fast as the test can send (no pacing), mixed garbage
     and valid requests. The kernel drops what the service's socket cannot hold (measured in
     /proc/net/udp), the service's bounded queue drops and counts the rest; commands stay in

@@ -117,7 +117,7 @@ def test_vehicle_clock_reanchors_after_a_vehicle_restart() -> None:
     asyncio.run(main())
 
 
-def test_align_step_directions() -> None:
+def test_phase_alignment_steps_earlier_when_too_old_later_when_too_close() -> None:
     from autopilot.clock import align_step
 
     t, m = 0.02, 0.002

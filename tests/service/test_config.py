@@ -20,7 +20,7 @@ def test_shipped_config_is_valid_and_keeps_control_defaults() -> None:
     assert math.isclose(cfg.failsafe.max_pitch_rad, math.radians(45))
 
 
-def test_config_is_frozen() -> None:
+def test_the_service_config_cannot_be_changed_in_place() -> None:
     cfg = load(None)
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.tick_hz = 10.0  # type: ignore[misc]
