@@ -298,6 +298,7 @@ def test_at_1_25_m_s_most_dead_fins_are_found_and_none_early(kind: str) -> None:
     assert np.median(found) <= 3.0
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_at_1_m_s_a_dead_fin_is_not_decided_and_never_early() -> None:
     """At 1.0 m/s (0.44x the fin authority of 1.5 m/s) the response estimate's std stays
@@ -340,6 +341,7 @@ def test_no_alarm_on_the_nominal_paper_and_speed_change_scenarios(name: str) -> 
             assert all(s.health == "ok" for _, s in states), (sc.name, seed)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_no_alarm_across_100_varied_plants() -> None:
     rng = random.Random(7)

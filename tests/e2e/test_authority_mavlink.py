@@ -93,6 +93,7 @@ def _first_lost_s(rows: list[dict[str, Any]]) -> float | None:
     return next((r["t_s"] for r in rows if r["authority_health"] == 2), None)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
 def test_a_dead_fin_is_found_over_mavlink_at_three_speeds(loop: Any, tools: Any, kind: str) -> None:
@@ -141,6 +142,7 @@ def _speed_change(tmp: Path) -> Path:
     return _scenario(tmp, "speed-change-short", 60.0, 5.0, 1.5, events)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_no_alarm_on_the_nominal_scenarios_over_mavlink(loop: Any, tools: Any) -> None:
     """paper, hold, the shipped speed-change (10 m changes while the surge goes 1.5 -> 1.0
@@ -214,6 +216,7 @@ def test_surface_action_puts_the_vehicle_in_surface_mode_and_it_rises(
     assert 0.0 < z1 < peak - 5.0  # (the plant has no free surface: the run ends below it)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize("name", ["asmc", "smc"])
 def test_a_plane_at_30_percent_stays_in_control_over_mavlink(

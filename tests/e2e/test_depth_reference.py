@@ -82,6 +82,7 @@ def _fly(loop: Any, tools: Any, config: dict[str, Any], name: str) -> tuple[dict
     return _errors(rows, _truth(truth)), svc.output(), rows
 
 
+@pytest.mark.slow
 def test_depth_uses_the_flight_controllers_surface_pressure(loop, tools) -> None:
     got, out, rows = _fly(loop, tools, {"target_depth_m": 5.0}, "fc")
     assert got["surface"] and got["5m"], got

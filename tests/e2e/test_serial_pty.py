@@ -76,6 +76,7 @@ def _fly_paper(tmp: Path, kids: list[Child], serial: bool) -> tuple[dict[str, An
     return _stats(sitl), compute_metrics(rec, disturbance_times_s(load_scenario(PAPER)))
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_paper_scenario_in_lockstep_over_the_pty_as_over_udp(tmp_path: Path) -> None:
     with children(tmp_path / "logs") as kids:
@@ -109,6 +110,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_unplugged_serial_device_failsafe_no_busy_loop_and_replugged_by_its_name(
     tmp_path: Path,

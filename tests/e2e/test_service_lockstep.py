@@ -97,6 +97,7 @@ def test_dropout_goes_safe_within_stale_plus_one_tick_and_resumes(loop, tools) -
     assert "failsafe" in out and "failsafe cleared" in out
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_gcs_target_and_param_set_through_a_router(loop, tools, hub_factory) -> None:
     """A pymavlink GCS next to the service on a router: a depth target is followed, and

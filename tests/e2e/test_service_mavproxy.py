@@ -114,6 +114,7 @@ def _nvf_names(text: str) -> list[str]:
     return re.findall(r"NAMED_VALUE_FLOAT \{[^}]*name : (\w+)", text)
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
     tmp_path: Path,
@@ -251,6 +252,7 @@ def _tuning_recipe(tmp_path: Path, gcs_port: int) -> None:
         mp.stop()
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_lockstep_through_mavproxy_with_mavproxy_param_set(loop, tools) -> None:
     scen = tools.scenario_file(

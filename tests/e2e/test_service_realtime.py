@@ -42,6 +42,7 @@ class NotifyListener:
         self.sock.close()
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_realtime_dropout_goes_safe_and_resumes_with_sd_notify(loop, tools, tmp_path) -> None:
     scen = tools.scenario_file(

@@ -152,6 +152,8 @@ def test_bad_campaign_keys_are_reported_all_at_once_with_file_key_and_bound(
     assert len(lines) == len(expected), err
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_a_local_cluster_of_two_workers_runs_every_case_and_writes_the_outputs(
     tmp_path: Path,
@@ -199,6 +201,8 @@ def test_a_local_cluster_of_two_workers_runs_every_case_and_writes_the_outputs(
     assert 0.3 < ratio < 1.2
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_resume_runs_only_the_missing_cases_and_keeps_the_others(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -227,6 +231,8 @@ def test_resume_runs_only_the_missing_cases_and_keeps_the_others(
     assert rows_of(out) == after
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_a_case_that_raises_is_a_row_with_its_error_and_the_others_still_run(
     tmp_path: Path,
@@ -287,6 +293,7 @@ def dask_cluster(tmp_path: Path, env: dict[str, str] | None = None) -> Iterator[
         assert not status.exists() or "zombie" in status.read_text().lower()
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.timeout(240)
 def test_a_real_dask_scheduler_and_two_dask_workers_run_the_campaign(tmp_path: Path) -> None:
@@ -304,6 +311,7 @@ def test_a_real_dask_scheduler_and_two_dask_workers_run_the_campaign(tmp_path: P
         assert {r["worker"] for r in rows} == expected  # results from both workers
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.timeout(240)
 def test_a_worker_killed_mid_campaign_leaves_rows_with_its_error_and_a_whole_campaign(
@@ -358,6 +366,7 @@ def test_mavlink_mode_runs_cases_through_the_real_processes_in_the_workers_and_a
         assert float(mav["wall_s"]) > 5 * inp["wall_s"]  # it really ran the processes
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_running_cases_loads_no_plotting_module(tmp_path: Path) -> None:
     """matplotlib is the report's only: a worker running in-process cases never imports it."""

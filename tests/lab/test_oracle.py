@@ -27,6 +27,7 @@ def way_in_s(index: int) -> tuple[float, float]:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_a_heavy_slow_plant_is_attainable_by_the_check_and_the_oracle_flies_it_in_spec() -> None:
     """Case 55 (1.15 m/s, -4.56 N): the first check's PD lost the pitch (saturated fin, the

@@ -199,6 +199,7 @@ def test_experiment_reports_a_missing_or_bad_scenario_in_one_line_each(
     assert not (tmp_path / "o").exists()  # nothing started, nothing written
 
 
+@pytest.mark.slow
 def test_a_fault_run_gets_the_authority_panel_and_a_nominal_one_does_not(
     runs: list[report.RunData], tmp_path: Path
 ) -> None:

@@ -16,6 +16,7 @@ from auv_common.shipped import resolve, shipped, shipped_names
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_params_into_head_ends_quietly() -> None:
     cmd = f"{shlex.quote(sys.executable)} -m autopilot.cli params | head -1"
@@ -27,6 +28,7 @@ def test_params_into_head_ends_quietly() -> None:
     assert done.stdout.startswith("| MAVLink name |") and done.stdout.count("\n") == 1
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_mavproxy_files_are_git_ignored() -> None:
     if shutil.which("git") is None or not (ROOT / ".git").exists():

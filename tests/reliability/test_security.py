@@ -239,6 +239,7 @@ def check_service_frames(frames: list[bytes], key: bytes) -> dict[str, int]:
 
 
 # --------------------------------------------------------------------------------- tests
+@pytest.mark.e2e
 @pytest.mark.timeout(90)
 def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
     tmp_path: Path, reliability
@@ -356,6 +357,7 @@ def test_signed_requests_obeyed_unsigned_wrong_key_and_foreign_sysid_refused(
     )
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_out_of_range_values_and_targets_refused_with_the_bound_reported(
     tmp_path: Path, reliability
@@ -427,6 +429,8 @@ def test_out_of_range_values_and_targets_refused_with_the_bound_reported(
     )
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_vehicle_telemetry_must_be_signed_unless_configured(tmp_path: Path, reliability) -> None:
     """Unsigned (or wrongly signed) telemetry never reaches the controller: the stale-data
@@ -482,6 +486,8 @@ def test_vehicle_telemetry_must_be_signed_unless_configured(tmp_path: Path, reli
     )
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_key_file_modes_and_formats(tmp_path: Path, reliability) -> None:
     from MAVProxy.modules.mavproxy_signing import SigningModule
@@ -543,6 +549,7 @@ def test_key_file_modes_and_formats(tmp_path: Path, reliability) -> None:
     )
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_signing_timestamps_persist_across_a_restart(tmp_path: Path) -> None:
     kf = key_file(tmp_path, (PASSPHRASE + "\n").encode())
@@ -609,6 +616,7 @@ def test_outgoing_timestamps_track_time_so_a_late_peer_accepts_them(tmp_path: Pa
     assert lo + (hi << 32) == values[-1] + 1
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_udpin_replies_are_not_redirected_by_unsigned_or_wrong_key_senders(
     tmp_path: Path, reliability
@@ -677,6 +685,8 @@ def test_udpin_replies_are_not_redirected_by_unsigned_or_wrong_key_senders(
     )
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_mavproxy_with_the_same_passphrase_interoperates_a_wrong_one_does_not(
     tmp_path: Path, reliability

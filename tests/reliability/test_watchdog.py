@@ -67,6 +67,7 @@ def seconds(text: str) -> float:
     return float(text)
 
 
+@pytest.mark.e2e
 def test_unit_file_has_the_watchdog_settings_and_systemd_accepts_it() -> None:
     svc = parse_unit(UNIT)["Service"]
     assert svc["Type"] == ["notify"]
@@ -146,6 +147,8 @@ def record_runs(path: Path) -> list[list[dict[str, Any]]]:
     return runs
 
 
+@pytest.mark.e2e
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_stalled_tick_stops_pings_process_lives_supervisor_restarts_control_resumes(
     tmp_path: Path, reliability

@@ -6,9 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.e2e
 def test_documented_parameter_table_matches_autopilot_params() -> None:
     table = subprocess.run(
         [sys.executable, "-m", "autopilot.cli", "params"],

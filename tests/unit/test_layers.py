@@ -99,6 +99,7 @@ def test_control_core_does_no_io() -> None:
     assert bad == []
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_autopilot_run_loads_no_simulator_lab_plot_or_campaign_module(tmp_path: Path) -> None:
     """Start the real service (no vehicle needed), stop it, and list what it had imported."""

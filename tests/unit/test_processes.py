@@ -5,9 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 from auv_common.processes import children, free_udp_port, start, wait_for
 
 
+@pytest.mark.e2e
 def test_children_are_stopped_on_the_way_out_and_output_survives(tmp_path: Path) -> None:
     with children(tmp_path) as started:
         child = start(

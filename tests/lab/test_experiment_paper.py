@@ -44,6 +44,7 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.timeout(300)
 def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
@@ -70,6 +71,7 @@ def test_adaptive_smc_meets_the_spec_over_mavlink(paper_run: Path) -> None:
     assert len(cruise_end) and np.all((cruise_end > 0.03) & (cruise_end < 0.15)), cruise_end
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.timeout(300)
 def test_report_holds_metrics_and_every_figure(paper_run: Path) -> None:

@@ -2,7 +2,7 @@
 autopilot over loopback UDP, run by ``auv-experiment`` as a user runs it): the hold and the
 sensor dropout on the depth band and the failsafe's times, the jammed stern plane on the
 authority monitor's verdict and detection time, and a real-time run's events on the
-vehicle's clock. The paper's step is tests/e2e/test_experiment_paper.py, the speed changes
+vehicle's clock. The paper's step is tests/lab/test_experiment_paper.py, the speed changes
 tests/e2e/test_speed_change.py (both judged with the same auv_lab.judge)."""
 
 from __future__ import annotations
