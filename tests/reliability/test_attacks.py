@@ -249,6 +249,7 @@ def test_udpin_signed_with_an_unsigned_flight_controller_is_refused(
 # ------------------------------------------------------------- 3. big datagrams
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_big_datagrams_do_not_stall_the_tick(rig, reliability) -> None:
     """Ten datagrams a second of 65,000 bytes, each 5,000 valid 13-byte frames (HEARTBEAT
@@ -302,6 +303,7 @@ def _int_as_float(value: int) -> float:
     return struct.unpack("<f", struct.pack("<i", value))[0]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_param_set_is_decoded_by_its_param_type(rig, reliability) -> None:
     """``LAW_ELEV_LIM = 10`` sent as MAV_PARAM_TYPE_INT32 (the int's bytes in the float
@@ -340,6 +342,7 @@ def test_param_set_is_decoded_by_its_param_type(rig, reliability) -> None:
 # ------------------------------------------------------------- 5. amplification
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
     rig, reliability
@@ -373,6 +376,7 @@ def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
     assert lines <= 1000, lines
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) -> None:
     """Up to 10,000 valid PARAM_SET a second for 10 s (AP_TARGET_M between 5.0 and 5.1
@@ -421,6 +425,7 @@ def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) 
 # ------------------------------------------------------------- 6. STATUSTEXT starvation
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("flooder", [77, 255])
 def test_failsafe_statustext_is_delivered_during_a_request_flood(

@@ -244,6 +244,7 @@ def _commands(tap):
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.timeout(60)
 def test_link_loss_and_return_real_time(rig, reliability) -> None:

@@ -281,6 +281,7 @@ REJECT_KEYS = {
 }  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(400)  # 90 s measured on a busy 2-core machine
 def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     from autopilot import config as config_mod
