@@ -257,9 +257,9 @@ def pitch_limited_settling_s(
     It is not a proof that nothing is faster: it is a good way in, checked against an
     oracle (docs/campaigns.md): on the shipped Monte Carlo the plants it says cannot make
     their limit are exactly those an MPC that knows the plant's true state and model does
-    not settle in time either. A tight PD on the pitch, the first version of this check,
-    lost the pitch on heavy slow plants: its fin saturated, the heave it built up made a
-    Munk moment the fin could not hold, and the pitch fell back to -15 deg.
+    not settle in time either. A tight PD on the pitch would not do as the way in: it
+    loses the pitch on heavy slow plants: its fin saturates, the heave it builds up makes
+    a Munk moment the fin cannot hold, and the pitch falls back to -15 deg.
     Returns ``inf`` if the band is not reached within three times the limit.
     """
     ps = plant_spec(scenario, plant, theta_max_rad, spec)

@@ -254,6 +254,6 @@ def test_a_displacement_toward_the_target_in_the_cruise_is_not_learnt_as_drift()
         f"\npeak learnt drift: 0.5 m jump {drift_05:.3f} m/s, 0.2 m jump {drift_02:.3f} m/s; "
         f"overshoot {overshoot_05:.3f} / {overshoot_02:.3f} m"
     )
-    assert drift_05 < 0.1  # 0.078 (was 0.544)
+    assert drift_05 < 0.1  # 0.078
     assert drift_02 < 0.25  # 0.196: a 0.2 m step still reads as drift for a while
     assert max(overshoot_05, overshoot_02) <= 0.2

@@ -171,10 +171,9 @@ def test_paper_dive_peak_pitch_is_within_theta_max_plus_four_degrees(tick_hz: fl
         res = loop(make_controller(CFG, name), paper_scenario(), tick_hz=tick_hz)
         peaks[name] = peak_pitch_deg(res)
     print(f"\n{tick_hz:.0f} Hz peak pitch: " + ", ".join(f"{k} {v:.2f}" for k, v in peaks.items()))
-    # were 35.2 (asmc) and 36.2 deg (smc) at 20 Hz; 30.8 and 31.3 with the 2 deg tracking
-    # margin; the reference now cruises at theta_max itself (margin 0, sine kinematics:
-    # docs/control.md section 10), peaks 33.6 and 34.0 deg; with the reference's pitch
-    # acceleration at 0.7 (was 0.5) of the fin authority, 33.7 and 34.2 deg at 20 Hz
+    # the reference cruises at theta_max itself (margin 0, sine kinematics: docs/control.md
+    # section 10) with its pitch acceleration at 0.7 of the fin authority: peaks 33.7 (asmc)
+    # and 34.2 deg (smc) at 20 Hz
     assert peaks["asmc"] <= theta_max + 4.5
     assert peaks["smc"] <= theta_max + 4.5
 

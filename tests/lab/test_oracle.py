@@ -1,5 +1,5 @@
-"""The oracle (auv_lab.oracle) and the fair spec's pitch-limited way in agree on a plant the
-first version of that check called unattainable."""
+"""The oracle (auv_lab.oracle) and the fair spec's pitch-limited way in agree on a heavy slow
+plant: attainable, and the oracle flies it in spec."""
 
 from __future__ import annotations
 
