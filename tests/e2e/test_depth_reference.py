@@ -1,4 +1,4 @@
-"""The service takes its depth reference from the flight controller (issue 14.5).
+"""The service takes its depth reference from the flight controller.
 
 auv-sitl reports its surface pressure and water density as ArduSub does
 (``BARO2_GND_PRESS``, ``BARO_SPEC_GRAV``); here they are far from the standard
@@ -82,6 +82,7 @@ def _fly(loop: Any, tools: Any, config: dict[str, Any], name: str) -> tuple[dict
     return _errors(rows, _truth(truth)), svc.output(), rows
 
 
+@pytest.mark.slow
 def test_depth_uses_the_flight_controllers_surface_pressure(loop, tools) -> None:
     got, out, rows = _fly(loop, tools, {"target_depth_m": 5.0}, "fc")
     assert got["surface"] and got["5m"], got

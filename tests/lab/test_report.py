@@ -47,7 +47,7 @@ def runs() -> list[report.RunData]:
     return out
 
 
-def test_scenario_in_words() -> None:
+def test_the_scenario_is_described_in_words() -> None:
     assert report.describe_scenario(SCENARIO) == (
         "50 s, sensor noise on; starts at 0 m, pitch 0 deg, 1.5 m/s. "
         "At 0 s: depth target 10 m; net buoyancy +2 N; current 0.1 m/s down and 0 m/s ahead. "
@@ -199,6 +199,7 @@ def test_experiment_reports_a_missing_or_bad_scenario_in_one_line_each(
     assert not (tmp_path / "o").exists()  # nothing started, nothing written
 
 
+@pytest.mark.slow
 def test_a_fault_run_gets_the_authority_panel_and_a_nominal_one_does_not(
     runs: list[report.RunData], tmp_path: Path
 ) -> None:

@@ -1,12 +1,12 @@
-"""Attacks on the running service (issue 9): the six safety defects an independent test
-found, each replayed over real UDP against the real ``autopilot run`` process and auv-sitl.
+"""Attacks on the running service: six ways to defeat its safety, each replayed over real
+UDP against the real ``autopilot run`` process and auv-sitl.
 
 The rig's relay (``tests.support.udp_relay.UdpRelay``: it forwards both ways, rewrites or
 drops the vehicle's frames through a :func:`per_frame` hook, injects its own from the
 vehicle's address, paced or not, and keeps every datagram the service sent) sits between
 the service (``udpout``) and the SITL. Each test measures what came out (record rows,
 frames on the wire, log lines), reports it through the ``reliability`` fixture and
-asserts the bound of the issue:
+asserts its bound:
 
 1. stale data across a vehicle-time reset or a forged stamp: failsafe within 1 s of the
    data stopping, in both clock modes;
@@ -249,6 +249,7 @@ def test_udpin_signed_with_an_unsigned_flight_controller_is_refused(
 # ------------------------------------------------------------- 3. big datagrams
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_big_datagrams_do_not_stall_the_tick(rig, reliability) -> None:
     """Ten datagrams a second of 65,000 bytes, each 5,000 valid 13-byte frames (HEARTBEAT
@@ -302,6 +303,7 @@ def _int_as_float(value: int) -> float:
     return struct.unpack("<f", struct.pack("<i", value))[0]
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_param_set_is_decoded_by_its_param_type(rig, reliability) -> None:
     """``LAW_ELEV_LIM = 10`` sent as MAV_PARAM_TYPE_INT32 (the int's bytes in the float
@@ -340,6 +342,7 @@ def test_param_set_is_decoded_by_its_param_type(rig, reliability) -> None:
 # ------------------------------------------------------------- 5. amplification
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
     rig, reliability
@@ -373,6 +376,7 @@ def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
     assert lines <= 1000, lines
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) -> None:
     """Up to 10,000 valid PARAM_SET a second for 10 s (AP_TARGET_M between 5.0 and 5.1
@@ -421,6 +425,7 @@ def test_param_set_storm_writes_a_bounded_number_of_log_lines(rig, reliability) 
 # ------------------------------------------------------------- 6. STATUSTEXT starvation
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(90)
 @pytest.mark.parametrize("flooder", [77, 255])
 def test_failsafe_statustext_is_delivered_during_a_request_flood(

@@ -1,4 +1,4 @@
-"""Fuzzing the service's MAVLink input during a lockstep run (issue 6, item 1).
+"""Fuzzing the service's MAVLink input during a lockstep run.
 
 A UDP tap sits between the service and auv-sitl: it forwards the genuine traffic both
 ways and injects >= 100,000 seeded random and mutated datagrams into the service's
@@ -282,6 +282,7 @@ REJECT_KEYS = {
 }  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(400)  # 90 s measured on a busy 2-core machine
 def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     from autopilot import config as config_mod
@@ -422,7 +423,7 @@ def test_a_truncated_datagram_cannot_swallow_the_next_one(cut: int) -> None:
 
 @pytest.mark.e2e
 @pytest.mark.timeout(90)
-def test_flood_unpaced(rig, reliability) -> None:
+def test_an_unpaced_flood_is_dropped_and_counted_and_control_resumes(rig, reliability) -> None:
     """A flood: 2 s of datagrams as fast as the test can send (no pacing), mixed garbage
     and valid requests. The kernel drops what the service's socket cannot hold (measured in
     /proc/net/udp), the service's bounded queue drops and counts the rest; commands stay in
