@@ -114,7 +114,7 @@ def status_values(st: ControlStatus | None) -> dict[str, float]:
 
 def default_factory(cfg: Any, name: str) -> Controller:
     """The control core's factory (imported late so tests can run without it)."""
-    from autopilot.control.config import make_controller
+    from autopilot.control.factory import make_controller
 
     return make_controller(cfg, name)
 

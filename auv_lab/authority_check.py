@@ -18,7 +18,8 @@ import random
 import sys
 from pathlib import Path
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from auv_lab.closed_loop import draw_variation, run_closed_loop, varied_case
 from sitl.vehicle_config import load_vehicle
 

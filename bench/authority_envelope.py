@@ -24,7 +24,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from autopilot.control.config import ControlConfig, make_controller  # noqa: E402
+from autopilot.control.config import ControlConfig  # noqa: E402
+from autopilot.control.factory import make_controller  # noqa: E402
 from auv_lab.closed_loop import (  # noqa: E402
     draw_variation,
     paper_scenario,

@@ -21,7 +21,8 @@ import time
 
 import numpy as np
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from autopilot.control.identifier import RlsIdentifier
 from autopilot.control.law import sliding_law
 from autopilot.control.model import nominal_params, row_from_continuous

@@ -1,4 +1,4 @@
-"""Typed, bounded configuration of the control core, and the controller factory.
+"""Typed, bounded configuration of the control core (the factory: :mod:`autopilot.control.factory`).
 
 Every value is declared once with its default, bounds, unit and doc
 (:func:`auv_common.settings.param`). The declared defaults ARE the tuned ones: a
@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control.authority import AuthorityConfig
-from autopilot.control.types import Controller
 from auv_common.settings import param, section
 
 CONTROLLERS = ("asmc", "smc", "pid")
@@ -650,21 +649,3 @@ class ControlConfig:
                 )
         if self.vehicle.min_speed_mps >= self.vehicle.max_speed_mps:
             raise ValueError("vehicle.min_speed_mps must be below vehicle.max_speed_mps")
-
-
-def make_controller(cfg: ControlConfig, name: str | None = None) -> Controller:
-    """The controller ``name`` (default ``cfg.controller``) built from ``cfg``.
-
-    Every one also has ``reconfigure(cfg)`` (live gains/limits, state kept).
-    """
-    from autopilot.control.controllers import SlidingModeController
-    from autopilot.control.pid import CascadedPid
-
-    which = cfg.controller if name is None else name
-    if which == "asmc":
-        return SlidingModeController(cfg, adaptive=True)
-    if which == "smc":
-        return SlidingModeController(cfg, adaptive=False)
-    if which == "pid":
-        return CascadedPid(cfg)
-    raise ValueError(f"unknown controller {which!r}; choose one of {', '.join(CONTROLLERS)}")

@@ -25,25 +25,7 @@ from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mea
 from autopilot.control.law import sliding_law
 from autopilot.control.model import ContinuousParams, DiscreteModel, model_speed, nominal_params
 from autopilot.control.surface import PAPER_G, design_surface_fast
-from autopilot.control.types import NAN, ControlStatus, Measurement
-
-
-def _finite_inputs(meas: Measurement, target_depth_m: float, dt_s: float) -> bool:
-    isf = math.isfinite
-    return (
-        isf(meas.depth_m)
-        and isf(meas.pitch_rad)
-        and isf(meas.pitch_rate_radps)
-        and isf(meas.elevator_applied_rad)
-        and (meas.speed_mps is None or isf(meas.speed_mps))
-        and isf(target_depth_m)
-        and isf(dt_s)
-        and dt_s > 0.0
-    )
-
-
-def _clamp(x: float, lim: float) -> float:
-    return lim if x > lim else (-lim if x < -lim else x)
+from autopilot.control.types import NAN, ControlStatus, Measurement, clamp, finite_inputs
 
 
 @dataclass(slots=True)
@@ -521,7 +503,7 @@ class SlidingModeController:
         nu = q_m - q_pred
         q_hat = q_pred + pg.lq * nu
         # a model error larger than the whole fin authority is not a bias: bounded by it
-        self._d_q = _clamp(self._d_q + pg.wd2 * nu, abs(b1) * self.cfg.law.elevator_limit_rad)
+        self._d_q = clamp(self._d_q + pg.wd2 * nu, abs(b1) * self.cfg.law.elevator_limit_rad)
         th_pred = self._th_hat + 0.5 * t * (q_prev + q_m)
         th_hat = th_pred + pg.lth * (th_m - th_pred)
         self._q_hat, self._th_hat = q_hat, th_hat
@@ -548,7 +530,7 @@ class SlidingModeController:
             return z_meas
         self._z_hat = z_pred + pg.lz * nu
         self._w_obs = self._w_b + pg.lz / pg.dt_s * nu
-        self._w_b = _clamp(self._w_b + pg.lwb * nu, oc.bias_limit_mps)
+        self._w_b = clamp(self._w_b + pg.lwb * nu, oc.bias_limit_mps)
         return self._z_hat
 
     def _heave(self, dt_s: float) -> float:
@@ -595,7 +577,7 @@ class SlidingModeController:
             # the reference's pitch limit (theta_max unless it depends on the model)
             lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else self.cfg.governor.theta_max_rad
             most = pg.dt_s * u0 * math.sin(lim)
-            self._w_b = _clamp(self._w_b + _clamp(lead, most) / tau, oc.bias_limit_mps)
+            self._w_b = clamp(self._w_b + clamp(lead, most) / tau, oc.bias_limit_mps)
 
     def _reference(
         self,
@@ -712,7 +694,7 @@ class SlidingModeController:
 
     def _limit(self, u_raw: float) -> tuple[float, bool]:
         """The stern-plane clamp: ``(u, saturated)``."""
-        u = _clamp(u_raw, self.cfg.law.elevator_limit_rad)
+        u = clamp(u_raw, self.cfg.law.elevator_limit_rad)
         return u, u != u_raw
 
     def _integrate(
@@ -740,7 +722,7 @@ class SlidingModeController:
         if abs(ez) < sc.integral_zone_m and (
             abs(ref_pitch_rate_radps) <= sc.integral_max_ref_pitch_rate_radps
         ):
-            new_xi = _clamp(xi + model.dt_s * ez, sc.integral_limit_ms)
+            new_xi = clamp(xi + model.dt_s * ez, sc.integral_limit_ms)
             push = -(new_xi - xi) * g[3] / (g[0] * model.b1)
             wound = clamp_dir != 0.0 and (new_xi - xi) * g[3] * clamp_dir < 0.0
             if not (saturated and push * u_raw > 0.0) and not wound:
@@ -864,7 +846,7 @@ class SlidingModeController:
     # -- the tick ------------------------------------------------------------------------------
     def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
         """Elevator command (rad) for this tick; see the class docstring for the stages."""
-        if not _finite_inputs(meas, target_depth_m, dt_s):
+        if not finite_inputs(meas, target_depth_m, dt_s):
             return self._safe()
         cfg = self.cfg
         pg = self._period(dt_s)

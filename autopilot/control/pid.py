@@ -26,10 +26,9 @@ from __future__ import annotations
 import math
 
 from autopilot.control.config import ControlConfig
-from autopilot.control.controllers import _clamp, _finite_inputs
 from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.model import model_speed, nominal_params
-from autopilot.control.types import ControlStatus, Measurement
+from autopilot.control.types import ControlStatus, Measurement, clamp, finite_inputs
 
 
 def model_gains(
@@ -69,8 +68,8 @@ class CascadedPid:
         """New gains and limits live; integrators kept (re-clamped to the new limits)."""
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
-        self._iz = _clamp(self._iz, cfg.pid.depth_integral_limit_rad)
-        self._ith = _clamp(self._ith, cfg.pid.pitch_integral_limit_rad)
+        self._iz = clamp(self._iz, cfg.pid.depth_integral_limit_rad)
+        self._ith = clamp(self._ith, cfg.pid.pitch_integral_limit_rad)
 
     def status(self) -> ControlStatus:
         """Internals after the last step."""
@@ -79,7 +78,7 @@ class CascadedPid:
     def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
         """Elevator command (rad) for this tick."""
         law = self.cfg.law
-        if not _finite_inputs(meas, target_depth_m, dt_s):
+        if not finite_inputs(meas, target_depth_m, dt_s):
             self._status = ControlStatus(
                 controller=self.name, elevator_cmd_rad=law.safe_elevator_rad, safe=True
             )
@@ -119,17 +118,17 @@ class CascadedPid:
         zdot_err = -u0 * (math.sin(meas.pitch_rad) - math.sin(th_r))
         demand = kz * ez + self._iz - kdz * zdot_err
         th_ref_raw = th_r - demand
-        th_ref = _clamp(th_ref_raw, c.pitch_max_rad)
+        th_ref = clamp(th_ref_raw, c.pitch_max_rad)
         clamp_ok = th_ref == th_ref_raw or (th_ref_raw - th_ref) * ez > 0.0
         cruising = c.reference == "governor" and self.governor.cruising  # pitch-limited dive
         if clamp_ok and not cruising and abs(ez) < c.depth_integral_zone_m:
             # integrate unless the pitch clamp is active and integrating would deepen it
-            self._iz = _clamp(self._iz + kiz * ez * t, c.depth_integral_limit_rad)
+            self._iz = clamp(self._iz + kiz * ez * t, c.depth_integral_limit_rad)
         eth = meas.pitch_rad - th_ref
         u_raw = ff + kp * eth + self._ith + kd * (meas.pitch_rate_radps - q_r)
-        u = _clamp(u_raw, lim)
+        u = clamp(u_raw, lim)
         if u == u_raw or (u_raw - u) * eth < 0.0:
-            self._ith = _clamp(self._ith + c.pitch_ki_per_s * eth * t, c.pitch_integral_limit_rad)
+            self._ith = clamp(self._ith + c.pitch_ki_per_s * eth * t, c.pitch_integral_limit_rad)
         if not math.isfinite(u):
             u = law.safe_elevator_rad
         self._status = ControlStatus(

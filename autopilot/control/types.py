@@ -76,3 +76,23 @@ class Controller(Protocol):
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """Apply new gains and limits live (a GCS PARAM_SET), keeping estimator state."""
+
+
+def finite_inputs(meas: Measurement, target_depth_m: float, dt_s: float) -> bool:
+    """Every input of a step is finite (and the period positive); else the step is a safe one."""
+    isf = math.isfinite
+    return (
+        isf(meas.depth_m)
+        and isf(meas.pitch_rad)
+        and isf(meas.pitch_rate_radps)
+        and isf(meas.elevator_applied_rad)
+        and (meas.speed_mps is None or isf(meas.speed_mps))
+        and isf(target_depth_m)
+        and isf(dt_s)
+        and dt_s > 0.0
+    )
+
+
+def clamp(x: float, lim: float) -> float:
+    """``x`` clamped to ``[-lim, lim]``."""
+    return lim if x > lim else (-lim if x < -lim else x)

@@ -34,7 +34,7 @@ import yaml
 
 from autopilot import config as config_mod
 from autopilot import logs
-from autopilot.control.config import make_controller
+from autopilot.control.factory import make_controller
 from autopilot.control.model import nominal_params
 from autopilot.identify import fit as fitmod
 from autopilot.identify.excited import ExcitedController

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from autopilot.control.types import Controller
 from auv_common.settings import replace_path
 from auv_lab.campaign.config import Campaign, Varied, dump_yaml, plain

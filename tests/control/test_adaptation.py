@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
 from autopilot.control.controllers import SlidingModeController
+from autopilot.control.factory import make_controller
 from autopilot.control.types import Measurement
 from auv_common.settings import replace_path
 from auv_lab.closed_loop import paper_scenario, run_closed_loop

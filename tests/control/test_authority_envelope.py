@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from autopilot.control.authority import AuthorityConfig, AuthorityMonitor, AuthoritySample
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from auv_lab.closed_loop import run_closed_loop
 from sitl.scenario import scenario_from_mapping
 from sitl.vehicle_config import load_vehicle

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from auv_common.settings import replace_path
 from auv_lab.campaign.case import run_case
 from auv_lab.campaign.config import load_campaign

@@ -6,8 +6,9 @@ import math
 
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
 from autopilot.control.controllers import SlidingModeController
+from autopilot.control.factory import make_controller
 from autopilot.control.pid import CascadedPid
 from auv_common.settings import ConfigError, build, iter_params
 

@@ -154,7 +154,8 @@ def test_pitch_rate_regression_is_far_better_conditioned_than_the_papers(tick_hz
 
 
 def test_controller_can_restart_its_identifier_alone() -> None:
-    from autopilot.control.config import ControlConfig, make_controller
+    from autopilot.control.config import ControlConfig
+    from autopilot.control.factory import make_controller
     from autopilot.control.types import Measurement
     from auv_common.settings import replace_path
 

@@ -9,7 +9,8 @@ import random
 
 import pytest
 
-from autopilot.control.config import ControlConfig, LawConfig, VehicleNominal, make_controller
+from autopilot.control.config import ControlConfig, LawConfig, VehicleNominal
+from autopilot.control.factory import make_controller
 from autopilot.control.law import sliding_law
 from autopilot.control.model import nominal_params, row_from_continuous
 from autopilot.control.surface import design_surface_fast, discrete_poles

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from auv_common.settings import ConfigError, ParamInfo, iter_params, replace_path
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
 from sitl.vehicle_config import PlantConfig, SensorConfig

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from autopilot.control.config import ControlConfig, VehicleNominal, make_controller
+from autopilot.control.config import ControlConfig, VehicleNominal
+from autopilot.control.factory import make_controller
 from autopilot.control.model import nominal_params
 from autopilot.control.types import Measurement
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from autopilot.control.config import make_controller
+from autopilot.control.factory import make_controller
 from autopilot.control.model import model_speed, nominal_params, paper_from_continuous
 from auv_common.settings import replace_path
 from auv_lab.campaign.case import draw, run_inprocess, setup

@@ -11,7 +11,8 @@ import random
 import numpy as np
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from autopilot.control.identifier import fin_lag_weights, fin_mean_step
 from autopilot.control.model import paper_from_row
 from auv_lab import estimation

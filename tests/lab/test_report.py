@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from autopilot.control.config import ControlConfig, make_controller
+from autopilot.control.config import ControlConfig
+from autopilot.control.factory import make_controller
 from auv_common.settings import replace_path
 from auv_lab import experiment, judge, report
 from auv_lab.closed_loop import paper_scenario, run_closed_loop
