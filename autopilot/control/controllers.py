@@ -24,6 +24,7 @@ from autopilot.control.governor import Reference, ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import sliding_law
 from autopilot.control.model import ContinuousParams, DiscreteModel, model_speed, nominal_params
+from autopilot.control.observer import StateObserver
 from autopilot.control.surface import PAPER_G, design_surface_fast
 from autopilot.control.types import NAN, ControlStatus, Measurement, clamp, finite_inputs
 
@@ -65,11 +66,6 @@ class _PeriodGains:
     fin_decay: float  # exp(-T/tau)
     fin_share: float  # (tau/T)(1 - exp(-T/tau))
     alpha_lim: float  # alpha_abs_max*T
-    lq: float  # 1 - exp(-w_q T)
-    wd2: float  # (w_d T)^2
-    lth: float  # 1 - exp(-w_th T)
-    lz: float  # 2 w T
-    lwb: float  # wb^2 T
     pitch_lim: float  # reference pitch limit when it does not depend on the model (else NaN)
 
 
@@ -116,6 +112,9 @@ class SlidingModeController:
         self.governor = ReferenceGovernor(cfg.governor)
         self.identifier: RlsIdentifier | None = None
         self.authority = AuthorityMonitor(cfg.authority)
+        self.observer = StateObserver(
+            self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
+        )
         self.reset()
 
     @property
@@ -135,17 +134,9 @@ class SlidingModeController:
         self._prev: tuple[float, float] | None = None
         self._fin_hat = NAN
         self._xi = 0.0
-        self._z_hat = NAN
-        self._w_b = 0.0
-        self._depth_jump = False  # the depth observer's jump gate fired this tick
-        self._w_obs = 0.0  # the depth observer's vertical velocity w_b + 2 w nu (m/s)
+        self.observer.reset()
         self._w_heave = 0.0  # its low-pass: the identifier's heave regressor (m/s)
         self._c_heave = 0.0  # the model's heave coefficient in use (rad/s per m/s, per tick)
-        self._obs_theta: float | None = None
-        self._q_hat = NAN
-        self._th_hat = NAN
-        self._d_q = 0.0
-        self._q_meas_prev = NAN
         self._surface_key: tuple[float, float] | None = None
         self._nom_key: tuple[float, float] | None = None
         self._nom = DiscreteModel(1.0, 0.0, 0.0, NAN)
@@ -167,6 +158,9 @@ class SlidingModeController:
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
         self.authority.reconfigure(cfg.authority)
+        self.observer.reconfigure(
+            self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
+        )
         self._surface_key = None
         self._nom_key = None
         self._gains = None
@@ -355,10 +349,7 @@ class SlidingModeController:
         if pg is not None and pg.dt_s == dt_s:
             return pg
         cfg = self.cfg
-        oc = self.observer_cfg
         decay, share = fin_lag_weights(dt_s, cfg.identifier.fin_tau_s)
-        wd_t = oc.pitch_rate_bias_bandwidth_radps * dt_s
-        wb = oc.bias_bandwidth_radps
         gc = cfg.governor
         pitch_lim = NAN
         if gc.hold_authority_fraction <= 0.0:
@@ -369,11 +360,6 @@ class SlidingModeController:
             fin_decay=decay,
             fin_share=share,
             alpha_lim=cfg.identifier.alpha_abs_max_per_s2 * dt_s,
-            lq=1.0 - math.exp(-oc.pitch_rate_bandwidth_radps * dt_s),
-            wd2=wd_t * wd_t,
-            lth=1.0 - math.exp(-oc.pitch_bandwidth_radps * dt_s),
-            lz=2.0 * oc.bandwidth_radps * dt_s,
-            lwb=wb * wb * dt_s,
             pitch_lim=pitch_lim,
         )
         return pg
@@ -480,59 +466,6 @@ class SlidingModeController:
                 h.bound_out = False
         return h.bound_out
 
-    def _observe_pitch(
-        self, q_m: float, th_m: float, model: DiscreteModel, u_fin: float, pg: _PeriodGains
-    ) -> tuple[float, float]:
-        """Pitch observer step (see ObserverConfig); returns ``(q_hat, theta_hat)``.
-
-        ``model`` is the first row used by the law this tick (with its period), ``u_fin``
-        the mean stern-plane angle over the last period (the identifier's fin-lag model).
-        """
-        oc = self.observer_cfg
-        q_prev = self._q_meas_prev
-        self._q_meas_prev = q_m
-        if not oc.pitch_enabled:
-            self._q_hat = NAN  # re-seeded from the samples if enabled again live
-            return q_m, th_m
-        q_hat = self._q_hat
-        if not (math.isfinite(q_hat) and math.isfinite(q_prev)):
-            self._q_hat, self._th_hat, self._d_q = q_m, th_m, 0.0
-            return q_m, th_m
-        a11, a12, b1, t = model
-        q_pred = a11 * q_hat + a12 * self._th_hat + b1 * u_fin + self._d_q
-        nu = q_m - q_pred
-        q_hat = q_pred + pg.lq * nu
-        # a model error larger than the whole fin authority is not a bias: bounded by it
-        self._d_q = clamp(self._d_q + pg.wd2 * nu, abs(b1) * self.cfg.law.elevator_limit_rad)
-        th_pred = self._th_hat + 0.5 * t * (q_prev + q_m)
-        th_hat = th_pred + pg.lth * (th_m - th_pred)
-        self._q_hat, self._th_hat = q_hat, th_hat
-        return q_hat, th_hat
-
-    def _observe(self, z_meas: float, u0: float, pg: _PeriodGains) -> float:
-        """Depth observer step (see ObserverConfig); returns the depth the law uses."""
-        oc = self.observer_cfg
-        self._depth_jump = False
-        if not oc.enabled:
-            self._w_b = 0.0
-            return z_meas
-        th_prev = self._obs_theta
-        if th_prev is None or not math.isfinite(self._z_hat):
-            self._z_hat = z_meas
-            return z_meas
-        if self.cfg.governor.sine_kinematics:
-            th_prev = math.sin(th_prev)
-        z_pred = self._z_hat + pg.dt_s * (-u0 * th_prev + self._w_b)
-        nu = z_meas - z_pred
-        if oc.jump_gate_m > 0.0 and abs(nu) > oc.jump_gate_m:
-            self._z_hat = z_meas
-            self._depth_jump = True  # read by the cruise drift learning: a jump is not drift
-            return z_meas
-        self._z_hat = z_pred + pg.lz * nu
-        self._w_obs = self._w_b + pg.lz / pg.dt_s * nu
-        self._w_b = clamp(self._w_b + pg.lwb * nu, oc.bias_limit_mps)
-        return self._z_hat
-
     def _heave(self, dt_s: float) -> float:
         """The heave regressor's update (called only with ``identifier.heave_regressor``
         on); returns the law's pitch-rate term ``c_w w_h`` for this tick (0 on nominal).
@@ -544,40 +477,22 @@ class SlidingModeController:
         absorbs as a constant moment.
         """
         a = 1.0 - math.exp(-self.cfg.identifier.heave_bandwidth_radps * dt_s)
-        self._w_heave += a * (self._w_obs - self._w_heave)
+        self._w_heave += a * (self.observer.w_obs - self._w_heave)
         return self._c_heave * self._w_heave
 
     def _learn_cruise_drift(
         self, z: float, target_depth_m: float, u0: float, pg: _PeriodGains
     ) -> None:
-        """Cruise drift learning (``observer.cruise_drift_time_s``).
-
-        The drift estimate ``w_b`` converges with the depth observer's slow pole
-        (``wb^2 / 2w``, 33 s at the defaults): a 10 m step is over before it has the
-        current. In the pitch-limited cruise the governor moves ``z_r`` to a vehicle
-        running ahead of it (:meth:`ReferenceGovernor.pull_ahead`), so the fin keeps the
-        pitch at the limit instead of holding the vehicle back to the model's rate, and the
-        lead (m per tick) is added to ``w_b`` with the time constant ``tau``: an integrator
-        on the rate the vehicle outruns the model's kinematics by. One estimate, so the law's
-        ``d``, the reference and the hold after the arrival all get the drift, and nothing is
-        counted twice when the slow correction goes on.
-
-        A jump is not drift, as in the observer: on a tick its jump gate fired nothing is
-        learnt, and a lead is learnt only up to what the pitch-limited rate ``u0 sin(limit)``
-        covers in one tick (a displacement toward the target below the gate, or a pressure
-        step, would otherwise be read as metres per tick of drift).
-        """
-        oc = self.observer_cfg
-        tau = oc.cruise_drift_time_s
+        """Cruise drift learning (:meth:`StateObserver.learn_drift`) from the governor's
+        pull-ahead, at the reference's pitch limit (``theta_max`` unless it depends on
+        the model)."""
+        obs = self.observer
         # without the feed-forward w_b would not reach the reference: nothing to learn into
-        if tau <= 0.0 or not oc.enabled or not oc.feedforward:
+        if not obs.learns_drift:
             return
         lead = self.governor.pull_ahead(z, target_depth_m)
-        if lead != 0.0 and not self._depth_jump:
-            # the reference's pitch limit (theta_max unless it depends on the model)
-            lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else self.cfg.governor.theta_max_rad
-            most = pg.dt_s * u0 * math.sin(lim)
-            self._w_b = clamp(self._w_b + clamp(lead, most) / tau, oc.bias_limit_mps)
+        lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else self.cfg.governor.theta_max_rad
+        obs.learn_drift(lead, u0, lim, pg.dt_s)
 
     def _reference(
         self,
@@ -737,8 +652,7 @@ class SlidingModeController:
         """
         self._prev = None
         self._fin_hat = NAN
-        self._obs_theta = None
-        self._q_hat = NAN
+        self.observer.gap()
         self.authority.gap()
         u = self.cfg.law.safe_elevator_rad
         old = self.status()
@@ -860,14 +774,15 @@ class SlidingModeController:
         law_model = self._floored(model, nom, fallback)
         # from here on the law's model; the status reports the estimate (``model``)
         # observers: the law sees q_hat, theta_hat (on the model just chosen) and z_hat
-        q, th = self._observe_pitch(meas.pitch_rate_radps, meas.pitch_rad, law_model, u_fin, pg)
+        obs = self.observer
+        q, th = obs.pitch(meas.pitch_rate_radps, meas.pitch_rad, law_model, u_fin, dt_s)
         g = self._surface(u0, dt_s)
-        z = self._observe(meas.depth_m, u0, pg)
+        z = obs.depth(meas.depth_m, u0, dt_s)
         if cfg.identifier.heave_regressor:
             d += self._heave(dt_s)
-        self._obs_theta = th
+        obs.theta_seen = th
         self._learn_cruise_drift(z, target_depth_m, u0, pg)
-        w_b = self._w_b if self.observer_cfg.feedforward else 0.0
+        w_b = obs.w_b if self.observer_cfg.feedforward else 0.0
         ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), law_model, u0, w_b, pg)
         use_xi = cfg.surface.integral and cfg.surface.design == "poles"
         xi = self._xi if use_xi else 0.0

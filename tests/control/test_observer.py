@@ -10,6 +10,7 @@ import numpy as np
 from autopilot.control.config import ControlConfig
 from autopilot.control.controllers import SlidingModeController
 from autopilot.control.model import DiscreteModel, nominal_params, row_from_continuous
+from autopilot.control.observer import StateObserver
 
 T = 0.05
 CFG = ControlConfig()
@@ -41,7 +42,7 @@ def observe(data):
     est = []
     u_prev = 0.0
     for _q, _th, qm, thm, u in data:
-        est.append(ctl._observe_pitch(qm, thm, MODEL, u_prev, ctl._period(T)))
+        est.append(ctl.observer.pitch(qm, thm, MODEL, u_prev, T))
         u_prev = u
     return np.array(est), ctl
 
@@ -73,5 +74,34 @@ def test_pitch_rate_bias_state_absorbs_a_constant_model_error() -> None:
     data = simulate(bias=bias, noise=False)
     est, ctl = observe(data)
     truth = np.array([d[0] for d in data])
-    assert abs(ctl._d_q - bias) < 1e-3 * bias
+    assert abs(ctl.observer.status().pitch_rate_bias - bias) < 1e-3 * bias
     assert np.max(np.abs(est[-200:, 0] - truth[-200:])) < 1e-6
+
+
+def test_observer_reset_forgets_every_estimate() -> None:
+    obs = StateObserver(CFG.observer, CFG.law.elevator_limit_rad, CFG.governor.sine_kinematics)
+    fresh = obs.status()
+    for _q, th, qm, thm, u in simulate(seconds=5.0, bias=T * 0.05):
+        obs.pitch(qm, thm, MODEL, u, T)
+        obs.depth(2.0 - th, 1.5, T)
+        obs.theta_seen = th
+    moved = obs.status()
+    assert moved.pitch_rate_bias != 0.0 and math.isfinite(moved.z_hat_m) and moved.drift_mps != 0.0
+    obs.reset()
+    st = obs.status()
+    assert math.isnan(st.q_hat_radps) and math.isnan(st.z_hat_m) and math.isnan(fresh.z_hat_m)
+    assert (st.pitch_rate_bias, st.drift_mps, st.depth_jump) == (0.0, 0.0, False)
+
+
+def test_depth_observer_reseeds_on_a_jump_beyond_the_gate_and_reports_it() -> None:
+    obs = StateObserver(CFG.observer, CFG.law.elevator_limit_rad, CFG.governor.sine_kinematics)
+    for _ in range(40):  # level at 5 m
+        obs.depth(5.0, 1.5, T)
+        obs.theta_seen = 0.0
+    drift = obs.status().drift_mps
+    jump = 5.0 + 2.0 * CFG.observer.jump_gate_m
+    assert obs.depth(jump, 1.5, T) == jump  # the law sees the sample, not a filtered jump
+    st = obs.status()
+    assert st.depth_jump and st.z_hat_m == jump and st.drift_mps == drift  # not read as drift
+    obs.depth(jump, 1.5, T)
+    assert not obs.status().depth_jump
