@@ -16,15 +16,16 @@ the internal state as it was.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
 from autopilot.control.governor import Reference, ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import sliding_law
-from autopilot.control.model import ContinuousParams, DiscreteModel, model_speed, nominal_params
+from autopilot.control.model import DiscreteModel, model_speed, nominal_params
 from autopilot.control.observer import StateObserver
+from autopilot.control.supervision import IdentifierSupervisor
 from autopilot.control.surface import PAPER_G, design_surface_fast
 from autopilot.control.types import NAN, ControlStatus, Measurement, clamp, finite_inputs
 
@@ -65,30 +66,7 @@ class _PeriodGains:
     switching_gain: float  # K_T (see _switching_gain)
     fin_decay: float  # exp(-T/tau)
     fin_share: float  # (tau/T)(1 - exp(-T/tau))
-    alpha_lim: float  # alpha_abs_max*T
     pitch_lim: float  # reference pitch limit when it does not depend on the model (else NaN)
-
-
-@dataclass(slots=True)
-class _Health:
-    """The identifier's health monitor (see :meth:`SlidingModeController._judge_health`)."""
-
-    j_id: float = NAN  # mean-square one-step error of the identified model, (rad/s)^2
-    j_nom: float = NAN  # the same for the nominal model on the same samples
-    bad_s: float = 0.0  # how long the identified model has been judged diverged
-    good_s: float = 0.0  # how long, in fallback, it has been judged back
-    fallback: bool = False
-    fallbacks: int = 0  # divergences detected since reset()
-    # covariance restart (see SlidingModeController._judge_restart)
-    s_ep: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA eps*phi_i
-    s_pp: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # EWMA phi_i^2
-    s_ee: float = 0.0  # EWMA eps^2 on the restart window
-    biased_s: float = 0.0  # how long the error has been correlated with a regressor
-    holdoff_s: float = 0.0  # no new restart before this has run down
-    restarts: int = 0  # covariance restarts since reset()
-    correlation: float = 0.0  # the last max_i |corr(eps, phi_i)|
-    bound_out: bool = False  # the |alpha| guard holds the nominal model
-    bound_in_s: float = 0.0  # how long the estimate has been back inside 0.9 of the bound
 
 
 class SlidingModeController:
@@ -110,7 +88,7 @@ class SlidingModeController:
         self.name = "asmc" if adaptive else "smc"
         self.cfg = cfg
         self.governor = ReferenceGovernor(cfg.governor)
-        self.identifier: RlsIdentifier | None = None
+        self.supervisor = IdentifierSupervisor(cfg.identifier, adaptive)
         self.authority = AuthorityMonitor(cfg.authority)
         self.observer = StateObserver(
             self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
@@ -127,16 +105,10 @@ class SlidingModeController:
         """Forget estimates, integral, reference and the last sample."""
         self.governor.reset()
         self.authority.reset()
-        self.identifier = None
-        self._id_dt_s = NAN
-        self._id_speed_mps = NAN
-        self._health = _Health()
-        self._prev: tuple[float, float] | None = None
+        self.supervisor.reset()
         self._fin_hat = NAN
         self._xi = 0.0
         self.observer.reset()
-        self._w_heave = 0.0  # its low-pass: the identifier's heave regressor (m/s)
-        self._c_heave = 0.0  # the model's heave coefficient in use (rad/s per m/s, per tick)
         self._surface_key: tuple[float, float] | None = None
         self._nom_key: tuple[float, float] | None = None
         self._nom = DiscreteModel(1.0, 0.0, 0.0, NAN)
@@ -149,9 +121,7 @@ class SlidingModeController:
 
     def reset_identifier(self) -> None:
         """Restart the identifier from the nominal prior (the rest of the state is kept)."""
-        self.identifier = None
-        self._health = _Health()
-        self._prev = None
+        self.supervisor.restart()
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """Apply new gains and limits live; estimates, covariance and integral are kept."""
@@ -166,12 +136,12 @@ class SlidingModeController:
         self._gains = None
         if not (cfg.surface.integral and cfg.surface.design == "poles"):
             self._xi = 0.0
-        ident = self.identifier
-        if ident is not None:
-            if ident.n != self._id_size(cfg):
-                self.identifier = None  # regression changed shape: restart it from the prior
-            else:
-                self._tune_identifier(ident, self._id_dt_s)
+        self.supervisor.reconfigure(cfg.identifier)
+
+    @property
+    def identifier(self) -> RlsIdentifier | None:
+        """The running identifier (its supervision's; None until the next step starts one)."""
+        return self.supervisor.identifier
 
     def status(self) -> ControlStatus:
         """Internals after the last step."""
@@ -202,146 +172,6 @@ class SlidingModeController:
             )
         return st
 
-    # -- identifier lifecycle ------------------------------------------------------------------
-    def _tune_identifier(self, ident: RlsIdentifier, dt_s: float) -> None:
-        """The identifier's tuning for period ``dt_s`` from the configuration."""
-        ic = self.cfg.identifier
-        ident.set_tuning(
-            forgetting=math.exp(-dt_s / ic.memory_s),
-            dead_zone=ic.dead_zone_radps,
-            trace_max=ic.trace_max,
-            b_min=dt_s * ic.beta_min_radps2,
-        )
-
-    @staticmethod
-    def _id_size(cfg: ControlConfig) -> int:
-        """Parameters of the regression: ``[A11, A12, B1 (, c_w) (, d)]``."""
-        ic = cfg.identifier
-        return 3 + int(ic.heave_regressor) + int(ic.estimate_bias)
-
-    def _new_identifier(self, nominal: DiscreteModel) -> RlsIdentifier:
-        ic = self.cfg.identifier
-        dt_s = nominal.dt_s
-        prior: tuple[float, ...] = nominal.row + (0.0,) * (self._id_size(self.cfg) - 3)
-        self._id_dt_s = dt_s
-        self._id_speed_mps = self._nom_key[0] if self._nom_key is not None else NAN
-        return RlsIdentifier(
-            prior,
-            forgetting=math.exp(-dt_s / ic.memory_s),
-            dead_zone=ic.dead_zone_radps,
-            p0=ic.p0,
-            trace_max=ic.trace_max,
-            b_index=2,
-            b_sign=-1.0 if nominal.b1 < 0.0 else 1.0,
-            b_min=dt_s * ic.beta_min_radps2,
-        )
-
-    def _rescale_identifier(self, ident: RlsIdentifier, dt_s: float) -> None:
-        """The tick period changed: carry the estimate over through the continuous model."""
-        old = self._id_dt_s
-        p = ident.p
-        new = DiscreteModel(p[0], p[1], p[2], old).resampled(dt_s)
-        rest = tuple(v * dt_s / old for v in p[3:])
-        ident.set_estimate(new.row + rest)
-        self._tune_identifier(ident, dt_s)
-        self._id_dt_s = dt_s
-        self._prev = None
-
-    def _reschedule_identifier(self, ident: RlsIdentifier, speed_mps: float) -> None:
-        """The speed changed: carry the estimate to the new speed as the model scales.
-
-        ``alpha_q ~ u0`` and ``beta ~ u0^2`` (``alpha_th`` does not depend on it), so the
-        estimate keeps what it learnt about the plant (its ratio to the nominal model)
-        instead of applying a 1.5 m/s fin effectiveness at 2 m/s. The covariance is kept.
-        """
-        r = speed_mps / self._id_speed_mps
-        p = ident.p
-        t = self._id_dt_s
-        c = DiscreteModel(p[0], p[1], p[2], t).continuous()
-        moved = DiscreteModel.from_continuous(
-            ContinuousParams(c.alpha_q * r, c.alpha_th, c.beta * r * r), t
-        )
-        ident.set_estimate(moved.row + tuple(p[3:]))
-        self._id_speed_mps = speed_mps
-
-    def _judge_health(self, e_id: float, e_nom: float, dt_s: float) -> bool:
-        """Identifier health from the two models' one-step pitch-rate errors; True = fallback.
-
-        ``J = EWMA(e^2)`` over ``health_window_s`` for the identified and the nominal model on
-        the same samples. Diverged: ``J_id > fallback_ratio * J_nom + g^2`` (``g`` the dead
-        zone: the noise floor) for ``fallback_after_s`` -- the law then uses the nominal
-        model and the identifier restarts from it. Back: ``J_id < reengage_ratio * J_nom +
-        g^2`` for ``reengage_after_s`` (``reengage_ratio < fallback_ratio``: hysteresis).
-        """
-        ic = self.cfg.identifier
-        h = self._health
-        if ic.health_window_s <= 0.0 or not (math.isfinite(e_id) and math.isfinite(e_nom)):
-            return h.fallback
-        a = 1.0 - math.exp(-dt_s / ic.health_window_s)
-        if h.j_id != h.j_id:  # NaN: first sample
-            h.j_id, h.j_nom = e_id * e_id, e_nom * e_nom
-        else:
-            h.j_id += a * (e_id * e_id - h.j_id)
-            h.j_nom += a * (e_nom * e_nom - h.j_nom)
-        floor = ic.dead_zone_radps * ic.dead_zone_radps
-        if not h.fallback:
-            h.bad_s = h.bad_s + dt_s if h.j_id > ic.fallback_ratio * h.j_nom + floor else 0.0
-            if h.bad_s >= ic.fallback_after_s:
-                h.fallback, h.bad_s, h.good_s = True, 0.0, 0.0
-                h.fallbacks += 1
-                self.identifier = None  # restarted from the nominal model on the next tick
-                h.j_id = h.j_nom
-        else:
-            h.good_s = h.good_s + dt_s if h.j_id < ic.reengage_ratio * h.j_nom + floor else 0.0
-            if h.good_s >= ic.reengage_after_s:
-                h.fallback, h.good_s = False, 0.0
-        return h.fallback
-
-    def _judge_restart(
-        self, ident: RlsIdentifier, eps: float, phi: tuple[float, ...], dt_s: float
-    ) -> None:
-        """Covariance restart when the a-priori error is persistently explained by a regressor.
-
-        A converged RLS leaves ``eps`` uncorrelated with its regressors over its memory; an
-        estimate left behind by a plant change does not: its error is a fixed combination of
-        ``q, theta, u`` (``eps = phi^T (p_true - p_hat)``), so it correlates with them while
-        it lasts. Over ``restart_window_s`` (EWMA) the normalised correlation
-        ``r_i = E[eps phi_i] / sqrt(E[eps^2] E[phi_i^2])`` of each of ``q, theta, u``; when
-        ``max |r_i| > restart_correlation`` for ``restart_after_s`` with the mean-square
-        error above twice the dead zone squared, ``P = restart_p*I`` (the estimate kept), so
-        the next seconds of data re-learn the row instead of creeping toward it through the
-        old information. No new restart for ``memory_s`` after one, nor in a new
-        identifier's first ``memory_s`` (it is learning from its prior at ``P = p0``).
-        """
-        ic = self.cfg.identifier
-        h = self._health
-        if ic.restart_correlation <= 0.0 or not math.isfinite(eps):
-            return
-        a = 1.0 - math.exp(-dt_s / ic.restart_window_s)
-        h.s_ee += a * (eps * eps - h.s_ee)
-        r_max = 0.0
-        for i in range(3):
-            f = phi[i]
-            h.s_ep[i] += a * (eps * f - h.s_ep[i])
-            h.s_pp[i] += a * (f * f - h.s_pp[i])
-            den = h.s_ee * h.s_pp[i]
-            if den > 0.0:
-                r = abs(h.s_ep[i]) / math.sqrt(den)
-                r_max = r if r > r_max else r_max
-        h.correlation = r_max
-        if h.holdoff_s > 0.0:
-            h.holdoff_s -= dt_s
-            h.biased_s = 0.0
-            return
-        floor = 2.0 * ic.dead_zone_radps * ic.dead_zone_radps
-        biased = r_max > ic.restart_correlation and h.s_ee > floor
-        h.biased_s = h.biased_s + dt_s if biased else 0.0
-        if h.biased_s >= ic.restart_after_s:
-            ident.restart_covariance(ic.restart_p)
-            h.restarts += 1
-            h.biased_s = 0.0
-            h.holdoff_s = ic.memory_s
-
     # -- stages of a tick ----------------------------------------------------------------------
     def _period(self, dt_s: float) -> _PeriodGains:
         """The period's constants (cached; see :class:`_PeriodGains`)."""
@@ -359,7 +189,6 @@ class SlidingModeController:
             switching_gain=self._switching_gain(dt_s),
             fin_decay=decay,
             fin_share=share,
-            alpha_lim=cfg.identifier.alpha_abs_max_per_s2 * dt_s,
             pitch_lim=pitch_lim,
         )
         return pg
@@ -384,101 +213,6 @@ class SlidingModeController:
         f = self._fin_hat if math.isfinite(self._fin_hat) else u_cmd
         self._fin_hat, mean = fin_mean_step(f, u_cmd, pg.fin_decay, pg.fin_share)
         return mean
-
-    def _identify(
-        self, nom: DiscreteModel, q: float, th: float, u_fin: float, pg: _PeriodGains
-    ) -> tuple[DiscreteModel, float, float, bool, bool]:
-        """The model the law uses: ``(model, d, pred_error, updated, fallback)``.
-
-        One RLS step on the pitch-rate regression (raw samples, the fin the plant had).
-        Adaptive: then the guard -- an estimate implying ``|alpha| > alpha_abs_max`` (or a
-        non-finite bias) is not used, the nominal model is (``fallback``). Fixed: the
-        nominal model; the identifier runs all the same, as the authority monitor's
-        evidence of a weak fin (its ``B1`` rescales the law only through a ``degraded``
-        verdict, :meth:`_scaled`). ``d`` is the estimated pitch-rate bias per tick (0 if
-        none).
-        """
-        t = nom.dt_s
-        ident = self.identifier
-        if ident is None:
-            ident = self.identifier = self._new_identifier(nom)
-            # a fresh identifier learns from its prior at P = p0: no restart for memory_s
-            self._health.holdoff_s = self.cfg.identifier.memory_s
-        elif abs(t - self._id_dt_s) > 0.05 * self._id_dt_s:
-            self._rescale_identifier(ident, t)
-        u0 = self._nom_key[0] if self._nom_key is not None else NAN
-        if abs(u0 - self._id_speed_mps) > 0.01 * self._id_speed_mps:
-            self._reschedule_identifier(ident, u0)
-        pred_error = NAN
-        updated = False
-        prev = self._prev
-        healthy = True
-        ic = self.cfg.identifier
-        if prev is not None:
-            phi: tuple[float, ...] = (prev[0], prev[1], u_fin)
-            if ic.heave_regressor:
-                phi += (self._w_heave,)  # the previous tick's heave, paired with prev
-            if ic.estimate_bias:
-                phi += (1.0,)
-            updated = ident.update(phi, q)
-            pred_error = ident.pred_error
-            self._judge_restart(ident, pred_error, phi, t)
-            e_nom = q - (nom.a11 * prev[0] + nom.a12 * prev[1] + nom.b1 * u_fin)
-            healthy = not self._judge_health(pred_error, e_nom, t)
-        self._prev = (q, th)  # the identifier's next regressor: raw samples
-        self._c_heave = 0.0
-        if not self.adaptive:  # the law flies the nominal model; the estimate is evidence
-            return nom, 0.0, pred_error, updated, False
-        if not healthy:
-            return nom, 0.0, pred_error, updated, True
-        p = ident.p
-        a11, a12, b1 = p[0], p[1], p[2]
-        d = p[-1] if ic.estimate_bias else 0.0
-        if self._beyond_bound(a11, a12, b1, d, pg.alpha_lim, t):
-            return nom, 0.0, pred_error, updated, True
-        if ic.heave_regressor:
-            self._c_heave = p[3]
-        return DiscreteModel(a11, a12, b1, t), d, pred_error, updated, False
-
-    def _beyond_bound(
-        self, a11: float, a12: float, b1: float, d: float, lim_a: float, dt_s: float
-    ) -> bool:
-        """The ``|alpha| <= alpha_abs_max`` guard, with hysteresis: True = use nominal.
-
-        Out as soon as an estimate leaves the bound (or the bias is not finite); back only
-        once every estimate has stayed within 0.9 of it for ``reengage_after_s``, so an
-        estimate hovering at the bound does not switch the law's model tick by tick.
-        """
-        h = self._health
-        if not (
-            abs(a11 - 1.0) <= lim_a
-            and abs(a12) <= lim_a
-            and abs(b1) <= lim_a
-            and math.isfinite(d)
-            and abs(d) <= lim_a
-        ):
-            h.bound_out, h.bound_in_s = True, 0.0
-        elif h.bound_out:
-            lim = 0.9 * lim_a
-            inside = abs(a11 - 1.0) <= lim and abs(a12) <= lim and abs(b1) <= lim
-            h.bound_in_s = h.bound_in_s + dt_s if inside and abs(d) <= lim else 0.0
-            if h.bound_in_s >= self.cfg.identifier.reengage_after_s - 0.5 * dt_s:  # round-off
-                h.bound_out = False
-        return h.bound_out
-
-    def _heave(self, dt_s: float) -> float:
-        """The heave regressor's update (called only with ``identifier.heave_regressor``
-        on); returns the law's pitch-rate term ``c_w w_h`` for this tick (0 on nominal).
-
-        ``w`` is not measured: the depth observer's vertical velocity ``w_b + 2 w nu`` (the
-        drift estimate plus the part of the depth change the kinematics ``-u0 sin(theta)``
-        do not explain), low-passed at ``heave_bandwidth_radps`` against the pressure
-        noise. It carries the current too (``w_b``), which the coefficient then also
-        absorbs as a constant moment.
-        """
-        a = 1.0 - math.exp(-self.cfg.identifier.heave_bandwidth_radps * dt_s)
-        self._w_heave += a * (self.observer.w_obs - self._w_heave)
-        return self._c_heave * self._w_heave
 
     def _learn_cruise_drift(
         self, z: float, target_depth_m: float, u0: float, pg: _PeriodGains
@@ -650,7 +384,7 @@ class SlidingModeController:
         tick it did not see) and the next tick's evidence has no law ``s`` or saturation
         (the law did not run: the last record is dropped once the status is taken).
         """
-        self._prev = None
+        self.supervisor.gap()
         self._fin_hat = NAN
         self.observer.gap()
         self.authority.gap()
@@ -766,8 +500,8 @@ class SlidingModeController:
         pg = self._period(dt_s)
         u0, nom = self._schedule(meas.speed_mps, dt_s)
         u_fin = self._fin_mean(meas.elevator_applied_rad, pg)
-        model, d, pred_error, updated, fallback = self._identify(
-            nom, meas.pitch_rate_radps, meas.pitch_rad, u_fin, pg
+        model, d, pred_error, updated, fallback = self.supervisor.identify(
+            nom, u0, meas.pitch_rate_radps, meas.pitch_rad, u_fin
         )
         self._check_authority(meas.pitch_rate_radps, meas.pitch_rad, u_fin, model, nom, dt_s)
         model = self._scaled(model, fallback)
@@ -779,7 +513,7 @@ class SlidingModeController:
         g = self._surface(u0, dt_s)
         z = obs.depth(meas.depth_m, u0, dt_s)
         if cfg.identifier.heave_regressor:
-            d += self._heave(dt_s)
+            d += self.supervisor.heave(obs.w_obs, dt_s)
         obs.theta_seen = th
         self._learn_cruise_drift(z, target_depth_m, u0, pg)
         w_b = obs.w_b if self.observer_cfg.feedforward else 0.0

@@ -76,7 +76,7 @@ def test_a_diverged_estimate_falls_back_within_5_s_and_reengages_with_hysteresis
     assert len(changes) == 2 and changes[1][1] is False  # back once, no flapping
     t_back = changes[1][0] - changes[0][0]
     assert CFG.identifier.reengage_after_s <= t_back <= 10.0
-    assert ctl._health.fallbacks == 1
+    assert ctl.supervisor.status().fallbacks == 1
     c = res.columns
     tail = c["t_s"] > 35.0
     assert np.max(np.abs(c["true_depth_m"][tail] - 5.0)) < 0.1  # and the depth is held
@@ -174,8 +174,8 @@ def fin_x4(cfg: ControlConfig) -> tuple[list[tuple[float, bool]], list[float]]:
 
     def hook(t: float, c) -> None:
         log.append((t - T, c.status().fallback))  # the status of the tick before t
-        if c._health.restarts != seen[0]:
-            seen[0] = c._health.restarts
+        if c.supervisor.status().restarts != seen[0]:
+            seen[0] = c.supervisor.status().restarts
             restarts.append(t - T)
 
     run_closed_loop(ctl, VEHICLE.plant, VEHICLE.sensors, sc, 1, 20.0, hook)
@@ -209,7 +209,7 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
         scenario,
         1,
         20.0,
-        lambda t, c: restarted.append(c._health.restarts),
+        lambda t, c: restarted.append(c.supervisor.status().restarts),
     )
     # on the paper scenario it fires once, at 6.1 s (the cruise at the full pitch limit,
     # section 10, gives the first memory_s's estimate a correlated error), and costs
@@ -234,7 +234,7 @@ def test_the_alpha_guard_reengages_only_after_the_estimate_stayed_inside_with_ma
     row = (1.0 - 0.36 * T, -0.70 * T)
 
     def out(b1: float) -> bool:
-        return ctl._beyond_bound(row[0], row[1], b1, 0.0, lim, T)
+        return ctl.supervisor.beyond_bound(row[0], row[1], b1, 0.0, lim, T)
 
     assert not out(-1.66 * T)
     assert out(-1.01 * lim)  # beyond: nominal at once
