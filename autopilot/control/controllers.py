@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
+from autopilot.control.fin_authority import FinAuthority
 from autopilot.control.governor import Reference, ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import sliding_law
@@ -90,6 +91,13 @@ class SlidingModeController:
         self.governor = ReferenceGovernor(cfg.governor)
         self.supervisor = IdentifierSupervisor(cfg.identifier, adaptive)
         self.authority = AuthorityMonitor(cfg.authority)
+        self.fin_authority = FinAuthority(
+            self.authority,
+            cfg.authority,
+            cfg.identifier.law_b_floor_fraction,
+            cfg.law.elevator_limit_rad,
+            adaptive,
+        )
         self.observer = StateObserver(
             self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
         )
@@ -128,6 +136,9 @@ class SlidingModeController:
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
         self.authority.reconfigure(cfg.authority)
+        self.fin_authority.reconfigure(
+            cfg.authority, cfg.identifier.law_b_floor_fraction, cfg.law.elevator_limit_rad
+        )
         self.observer.reconfigure(
             self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
         )
@@ -407,90 +418,6 @@ class SlidingModeController:
         )
         return u
 
-    def _check_authority(
-        self,
-        q: float,
-        th: float,
-        u_eff: float,
-        model: DiscreteModel,
-        nom: DiscreteModel,
-        dt_s: float,
-    ) -> None:
-        """Feed the authority monitor (``self.authority``) this tick's evidence.
-
-        What it expects (:class:`~autopilot.control.authority.AuthoritySample`): the raw
-        measured ``q, theta`` (not the observer's), ``u_eff`` the lagged mean fin the
-        identifier regresses on, the row of the model the law uses this tick (identified,
-        or nominal on a fallback), the nominal ``B1`` at the measured speed, the
-        identifier's ``P_bb`` and ``p0`` (NaN without one), and the law's saturation and
-        ``s`` from the previous tick (none after a safe tick).
-
-        The identified fin effectiveness is the running identifier's ``B1`` (smc runs one
-        as evidence only; asmc's is the law's own unless it fell back), so a weak fin is
-        found whichever model the law flies; :meth:`_scaled` applies the verdict.
-        """
-        if not self.cfg.authority.enabled:
-            return
-        ident = self.identifier
-        last = self._record
-        # the row the response test predicts with: the law's model for asmc, the
-        # identifier's (evidence only) for smc, whose law flies the nominal one
-        row = ident.p if ident is not None and not self.adaptive else model.row
-        self.authority.observe(
-            q,
-            th,
-            u_eff,
-            row[0],
-            row[1],
-            ident.p[2] if ident is not None else nom.b1,
-            nom.b1,
-            ident.cov[2][2] if ident is not None else NAN,
-            ident.p0 if ident is not None else NAN,
-            last.saturated if last is not None else False,
-            last.s if last is not None else NAN,
-            dt_s,
-            nom.a12,
-            self.cfg.law.elevator_limit_rad,
-        )
-
-    def _scaled(self, model: DiscreteModel, fallback: bool) -> DiscreteModel:
-        """The law's model with a ``degraded`` fin's ``B1`` rescaled (issue 12).
-
-        A law flying the nominal model (smc; asmc on an identifier fallback) multiplies its
-        ``B1`` by the monitor's ``law_scale`` while the monitor says ``degraded``: the
-        equivalent control, the switching term and the governor's authority limits then
-        plan with the weak fin. asmc's identified ``B1`` already is the weak fin's (the
-        monitor's verdict is built from it), so it is not scaled again.
-        """
-        ac = self.cfg.authority
-        if (self.adaptive and not fallback) or not (ac.enabled and ac.rescale_law):
-            return model
-        st = self.authority.status()
-        if st.health != "degraded":
-            return model
-        return DiscreteModel(model.a11, model.a12, model.b1 * st.law_scale, model.dt_s)
-
-    def _floored(self, model: DiscreteModel, nom: DiscreteModel, fallback: bool) -> DiscreteModel:
-        """The adaptive law's model with ``|B1|`` at least ``law_b_floor_fraction`` of nominal.
-
-        The identified ``b`` is the effective one of a regression without the heave: on slow,
-        heave-coupled plants the Munk moment answers a pitch change within a tick and the
-        estimate reads the fin as a third of nominal (down to the identifier's own
-        ``beta_min`` floor), so a law dividing by it has three times the gain the plant
-        needs and limit-cycles fin stop to fin stop. A fin that weak is not believed
-        without the authority monitor's evidence: while it says ``ok`` the law flies at
-        least the floor; once it confirms a weak fin (``degraded``, or ``lost``) the estimate
-        is flown as it is. Only the law's model: the identifier, its status and the
-        authority monitor keep the estimate. A law flying the nominal model (smc, a
-        fallback) is not touched.
-        """
-        frac = self.cfg.identifier.law_b_floor_fraction
-        if not self.adaptive or fallback or frac <= 0.0 or abs(model.b1) >= frac * abs(nom.b1):
-            return model
-        if not self.authority.ok:
-            return model
-        return DiscreteModel(model.a11, model.a12, frac * nom.b1, model.dt_s)
-
     # -- the tick ------------------------------------------------------------------------------
     def step(self, meas: Measurement, target_depth_m: float, dt_s: float) -> float:
         """Elevator command (rad) for this tick; see the class docstring for the stages."""
@@ -503,9 +430,21 @@ class SlidingModeController:
         model, d, pred_error, updated, fallback = self.supervisor.identify(
             nom, u0, meas.pitch_rate_radps, meas.pitch_rad, u_fin
         )
-        self._check_authority(meas.pitch_rate_radps, meas.pitch_rad, u_fin, model, nom, dt_s)
-        model = self._scaled(model, fallback)
-        law_model = self._floored(model, nom, fallback)
+        last = self._record
+        fa = self.fin_authority
+        fa.observe(
+            meas.pitch_rate_radps,
+            meas.pitch_rad,
+            u_fin,
+            model,
+            nom,
+            self.supervisor.identifier,
+            last.saturated if last is not None else False,
+            last.s if last is not None else NAN,
+            dt_s,
+        )
+        model = fa.scaled(model, fallback)
+        law_model = fa.floored(model, nom, fallback)
         # from here on the law's model; the status reports the estimate (``model``)
         # observers: the law sees q_hat, theta_hat (on the model just chosen) and z_hat
         obs = self.observer

@@ -189,18 +189,41 @@ def _degraded_controller(name: str, cfg=CFG):
     return ctl
 
 
+def test_adaptive_law_flies_the_b_floor_until_the_monitor_confirms_a_weak_fin() -> None:
+    from autopilot.control.model import DiscreteModel
+
+    nom = DiscreteModel(ROW[0], ROW[1], ROW[2], T)
+    weak = DiscreteModel(ROW[0], ROW[1], 0.1 * ROW[2], T)  # a third of the floor
+    frac = CFG.identifier.law_b_floor_fraction
+    asmc = make_controller(CFG, "asmc")
+    assert asmc.fin_authority.floored(weak, nom, fallback=False).b1 == frac * ROW[2]  # ok
+    assert asmc.fin_authority.floored(nom, nom, fallback=False) is nom  # above the floor
+    assert asmc.fin_authority.floored(weak, nom, fallback=True) is weak  # nominal law
+    assert make_controller(CFG, "smc").fin_authority.floored(weak, nom, False) is weak
+    degraded = _degraded_controller("asmc")
+    assert degraded.fin_authority.floored(weak, nom, fallback=False) is weak  # believed
+
+
 def test_degraded_scales_a_nominal_model_law_and_not_the_identified_one() -> None:
     from autopilot.control.model import DiscreteModel
 
     model = DiscreteModel(ROW[0], ROW[1], ROW[2], T)
     smc = _degraded_controller("smc")
-    assert smc._scaled(model, fallback=False).b1 == pytest.approx(0.2 * ROW[2])  # scale_min
+    assert smc.fin_authority.scaled(model, fallback=False).b1 == pytest.approx(
+        0.2 * ROW[2]
+    )  # scale_min
     asmc = _degraded_controller("asmc")
-    assert asmc._scaled(model, fallback=False) is model  # its identified B1 is the weak fin's
-    assert asmc._scaled(model, fallback=True).b1 == pytest.approx(0.2 * ROW[2])  # on nominal
+    assert (
+        asmc.fin_authority.scaled(model, fallback=False) is model
+    )  # its identified B1 is the weak fin's
+    assert asmc.fin_authority.scaled(model, fallback=True).b1 == pytest.approx(
+        0.2 * ROW[2]
+    )  # on nominal
     off = dataclasses.replace(CFG, authority=dataclasses.replace(CFG.authority, rescale_law=False))
-    assert _degraded_controller("smc", off)._scaled(model, fallback=False) is model
-    assert make_controller(CFG, "smc")._scaled(model, fallback=False) is model  # ok: unscaled
+    assert _degraded_controller("smc", off).fin_authority.scaled(model, fallback=False) is model
+    assert (
+        make_controller(CFG, "smc").fin_authority.scaled(model, fallback=False) is model
+    )  # ok: unscaled
 
 
 def test_disabled_monitor_always_reports_ok() -> None:
