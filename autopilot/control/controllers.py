@@ -23,11 +23,11 @@ from autopilot.control.config import ControlConfig, ObserverConfig
 from autopilot.control.fin_authority import FinAuthority
 from autopilot.control.governor import Reference, ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
-from autopilot.control.law import sliding_law
+from autopilot.control.law import period_switching_gain, sliding_law
 from autopilot.control.model import DiscreteModel, model_speed, nominal_params
 from autopilot.control.observer import StateObserver
 from autopilot.control.supervision import IdentifierSupervisor
-from autopilot.control.surface import PAPER_G, design_surface_fast
+from autopilot.control.surface import SurfaceStage
 from autopilot.control.types import NAN, ControlStatus, Measurement, clamp, finite_inputs
 
 
@@ -64,7 +64,7 @@ class _PeriodGains:
     """
 
     dt_s: float
-    switching_gain: float  # K_T (see _switching_gain)
+    switching_gain: float  # K_T (see law.period_switching_gain)
     fin_decay: float  # exp(-T/tau)
     fin_share: float  # (tau/T)(1 - exp(-T/tau))
     pitch_lim: float  # reference pitch limit when it does not depend on the model (else NaN)
@@ -101,6 +101,9 @@ class SlidingModeController:
         self.observer = StateObserver(
             self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
         )
+        self.surface = SurfaceStage(
+            cfg.surface, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
+        )
         self.reset()
 
     @property
@@ -115,12 +118,10 @@ class SlidingModeController:
         self.authority.reset()
         self.supervisor.reset()
         self._fin_hat = NAN
-        self._xi = 0.0
         self.observer.reset()
-        self._surface_key: tuple[float, float] | None = None
+        self.surface.reset()
         self._nom_key: tuple[float, float] | None = None
         self._nom = DiscreteModel(1.0, 0.0, 0.0, NAN)
-        self._g: tuple[float, ...] = PAPER_G
         self._status: ControlStatus | None = ControlStatus(
             controller=self.name, elevator_cmd_rad=self.cfg.law.safe_elevator_rad
         )
@@ -142,11 +143,11 @@ class SlidingModeController:
         self.observer.reconfigure(
             self.observer_cfg, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
         )
-        self._surface_key = None
         self._nom_key = None
         self._gains = None
-        if not (cfg.surface.integral and cfg.surface.design == "poles"):
-            self._xi = 0.0
+        self.surface.reconfigure(
+            cfg.surface, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
+        )
         self.supervisor.reconfigure(cfg.identifier)
 
     @property
@@ -197,7 +198,7 @@ class SlidingModeController:
             pitch_lim = self._pitch_limit(math.inf, math.inf)
         pg = self._gains = _PeriodGains(
             dt_s=dt_s,
-            switching_gain=self._switching_gain(dt_s),
+            switching_gain=period_switching_gain(cfg.law, dt_s),
             fin_decay=decay,
             fin_share=share,
             pitch_lim=pitch_lim,
@@ -259,7 +260,7 @@ class SlidingModeController:
         q, th, z = x
         if not gov.started:
             gov.start(z, th, q)
-            self._xi = 0.0
+            self.surface.xi = 0.0
         gov.leash(z, target_depth_m)
         now = Reference(gov.q_radps, gov.theta_rad, gov.z_m)
         t = model.dt_s
@@ -290,103 +291,10 @@ class SlidingModeController:
             pitch_lim = math.asin(max(0.01, math.sin(pitch_lim) - gc.tracking_margin_rad))
         return pitch_lim
 
-    def _surface(self, speed_mps: float, dt_s: float) -> tuple[float, ...]:
-        key = (speed_mps, dt_s)
-        if key != self._surface_key:
-            sc = self.cfg.surface
-            if sc.design == "paper":
-                self._g = PAPER_G
-            else:
-                n = 3 if sc.integral else 2
-                # a lower fin limit than the poles were tuned for: a slower surface
-                ref = sc.authority_reference_rad
-                lim = self.cfg.law.elevator_limit_rad
-                c = (lim / ref) ** 0.25 if 0.0 < lim < ref else 1.0
-                poles = tuple(math.exp(c * p * dt_s) for p in sc.sliding_poles_per_s[:n])
-                self._g = design_surface_fast(poles, speed_mps, dt_s)
-            self._surface_key = key
-        return self._g
-
-    def _pitch_demand(
-        self,
-        g: tuple[float, ...],
-        thr: float,
-        thr_next: float,
-        ez: float,
-        xi: float,
-        pitch_lim: float,
-    ) -> tuple[tuple[float, ...], float, float, float]:
-        """The surface with its implied pitch bounded: ``(g, theta_ref, theta_ref_next, dir)``.
-
-        ``s = g1 (q - q_r) + g2 (theta - theta_d)`` with
-        ``theta_d = theta_r - (g3 (z - z_r) + g4 xi)/g2``: the pitch the surface asks for
-        (0.6 rad per metre of depth error). ``theta_d`` is clamped to the reference's
-        pitch limit ``sin(pitch_lim)`` (or ``|theta_r|`` while the reference is still
-        outside it, after a start mid-manoeuvre); while clamped, the surface is
-        ``g1 (q - q_r) + g2 (theta - theta_c)`` (``g3 = g4 = 0``, ``theta_c`` fixed),
-        continuous with the linear one at the bound. ``dir`` is +1/-1 when clamped
-        high/low (0 otherwise).
-        """
-        if not self.cfg.surface.pitch_demand_limit or len(g) < 3 or g[1] <= 0.0:
-            return g, thr, thr_next, 0.0
-        lim = max(pitch_lim if self.cfg.governor.sine_kinematics else math.sin(pitch_lim), abs(thr))
-        depth_part = g[2] * ez + (g[3] * xi if len(g) > 3 else 0.0)
-        th_d = thr - depth_part / g[1]
-        if th_d > lim:
-            return (g[0], g[1], 0.0, 0.0), lim, lim, 1.0
-        if th_d < -lim:
-            return (g[0], g[1], 0.0, 0.0), -lim, -lim, -1.0
-        return g, thr, thr_next, 0.0
-
-    def _switching_gain(self, dt_s: float) -> float:
-        """``K`` for this period: the configured ``K`` holds at ``gain_reference_hz``.
-
-        At another rate the in-layer contraction per second is kept:
-        ``1 - K_T/Delta = (1 - K/Delta)^(T*f_ref)`` (for ``K/Delta < 1``), so 10, 20 and
-        50 Hz see the same reaching dynamics and the same noise gain.
-        """
-        law = self.cfg.law
-        k, delta, f_ref = law.switching_gain_radps, law.boundary_layer_radps, law.gain_reference_hz
-        ratio = k / delta
-        if f_ref <= 0.0 or ratio >= 1.0:
-            return k
-        return delta * (1.0 - (1.0 - ratio) ** (dt_s * f_ref))
-
     def _limit(self, u_raw: float) -> tuple[float, bool]:
         """The stern-plane clamp: ``(u, saturated)``."""
         u = clamp(u_raw, self.cfg.law.elevator_limit_rad)
         return u, u != u_raw
-
-    def _integrate(
-        self,
-        g: tuple[float, ...],
-        model: DiscreteModel,
-        ez: float,
-        xi: float,
-        u_raw: float,
-        saturated: bool,
-        clamp_dir: float,
-        ref_pitch_rate_radps: float,
-    ) -> None:
-        """Depth-error integral, with conditional integration (anti-windup).
-
-        Only within ``integral_zone_m`` of the reference and while the reference pitch
-        rate is below ``integral_max_ref_pitch_rate_radps`` (a steady dive or the hold: the
-        depth lag of a pitch-over or a pull-out is the heave the model leaves out, gone
-        once the pitch is steady, and integrated it came back as an undershoot after the
-        arrival); not while the fin is saturated in the direction the integral would push
-        it (``d u / d xi = -(K/Delta) g4/alpha`` inside the layer), nor while the pitch
-        demand is clamped and the integral would push it further.
-        """
-        sc = self.cfg.surface
-        if abs(ez) < sc.integral_zone_m and (
-            abs(ref_pitch_rate_radps) <= sc.integral_max_ref_pitch_rate_radps
-        ):
-            new_xi = clamp(xi + model.dt_s * ez, sc.integral_limit_ms)
-            push = -(new_xi - xi) * g[3] / (g[0] * model.b1)
-            wound = clamp_dir != 0.0 and (new_xi - xi) * g[3] * clamp_dir < 0.0
-            if not (saturated and push * u_raw > 0.0) and not wound:
-                self._xi = new_xi
 
     def _safe(self, reason_fallback: bool = False) -> float:
         """The safe elevator for a tick the law cannot run; the estimators restart.
@@ -411,7 +319,7 @@ class SlidingModeController:
             a1=old.a1,
             a2=old.a2,
             b=old.b,
-            integral=self._xi,
+            integral=self.surface.xi,
             estimator_frozen=True,
             fallback=reason_fallback,
             safe=True,
@@ -449,7 +357,7 @@ class SlidingModeController:
         # observers: the law sees q_hat, theta_hat (on the model just chosen) and z_hat
         obs = self.observer
         q, th = obs.pitch(meas.pitch_rate_radps, meas.pitch_rad, law_model, u_fin, dt_s)
-        g = self._surface(u0, dt_s)
+        g = self.surface.gains(u0, dt_s)
         z = obs.depth(meas.depth_m, u0, dt_s)
         if cfg.identifier.heave_regressor:
             d += self.supervisor.heave(obs.w_obs, dt_s)
@@ -457,10 +365,10 @@ class SlidingModeController:
         self._learn_cruise_drift(z, target_depth_m, u0, pg)
         w_b = obs.w_b if self.observer_cfg.feedforward else 0.0
         ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), law_model, u0, w_b, pg)
-        use_xi = cfg.surface.integral and cfg.surface.design == "poles"
-        xi = self._xi if use_xi else 0.0
+        use_xi = self.surface.uses_integral
+        xi = self.surface.xi if use_xi else 0.0
         ez = z - ref.z_m
-        g_law, th_ref, th_ref_next, clamp_dir = self._pitch_demand(
+        g_law, th_ref, th_ref_next, clamp_dir = self.surface.pitch_demand(
             g, ref.theta_rad, nxt.theta_rad, ez, xi, pitch_lim
         )
         law = cfg.law
@@ -482,7 +390,7 @@ class SlidingModeController:
         u_raw, s, _u_eq, sw = res
         u, saturated = self._limit(u_raw)
         if use_xi:
-            self._integrate(g, law_model, ez, xi, u_raw, saturated, clamp_dir, ref.q_radps)
+            self.surface.integrate(g, law_model, ez, xi, u_raw, saturated, clamp_dir, ref.q_radps)
         self._status = None  # built from the record on demand (status())
         self._record = _StepRecord(
             elevator_cmd_rad=u,
@@ -492,7 +400,7 @@ class SlidingModeController:
             s=s,
             model=model,
             pred_error=pred_error,
-            integral=self._xi,
+            integral=self.surface.xi,
             saturated=saturated,
             switching_saturated=abs(sw) >= 1.0,
             estimator_frozen=self.adaptive and not updated,

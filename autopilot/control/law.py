@@ -24,6 +24,10 @@ Plain floats, one function: this is the hot path.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from autopilot.control.config import LawConfig
 
 
 def sat(x: float) -> float:
@@ -76,3 +80,17 @@ def sliding_law(
     if not math.isfinite(u):
         return None
     return u, s, u_eq, sw
+
+
+def period_switching_gain(law: LawConfig, dt_s: float) -> float:
+    """``K`` for this period: the configured ``K`` holds at ``gain_reference_hz``.
+
+    At another rate the in-layer contraction per second is kept:
+    ``1 - K_T/Delta = (1 - K/Delta)^(T*f_ref)`` (for ``K/Delta < 1``), so 10, 20 and
+    50 Hz see the same reaching dynamics and the same noise gain.
+    """
+    k, delta, f_ref = law.switching_gain_radps, law.boundary_layer_radps, law.gain_reference_hz
+    ratio = k / delta
+    if f_ref <= 0.0 or ratio >= 1.0:
+        return k
+    return delta * (1.0 - (1.0 - ratio) ** (dt_s * f_ref))

@@ -26,8 +26,16 @@ unstable -- slowly, so a 50 s run hides it, but depth errors are never corrected
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+from autopilot.control.config import SurfaceConfig
+from autopilot.control.types import clamp
+
+if TYPE_CHECKING:
+    from autopilot.control.model import DiscreteModel
 
 #: The paper's fixed surface (section 5), ``x = [q, theta, z]``, no integral state.
 PAPER_G: tuple[float, float, float] = (1.0, 0.15, 0.0001)
@@ -143,3 +151,131 @@ def design_surface_fast(
         g0 = -u * t * t
         return (1.0, (-2.0 * u * t - c1 * u * t) / g0, (1.0 + c1 + c0) / g0)
     raise ValueError("need 2 (no integral) or 3 (with integral) sliding poles")
+
+
+@dataclass(frozen=True)
+class SurfaceStatus:
+    """The surface in use and the depth-error integral after the last step."""
+
+    g: tuple[float, ...]
+    integral: float  # xi, m s
+
+
+class SurfaceStage:
+    """The sliding surface of one controller (its ``SurfaceConfig`` section): ``G`` for
+    the speed and period, the bounded pitch demand, and the depth-error integral ``xi``
+    with its anti-windup.
+
+    ``fin_limit_rad`` slows a pole design for a lower fin limit than the poles were tuned
+    for; ``sine_kinematics`` says whether the pitch limit bounds ``theta`` or
+    ``sin(theta)``.
+    """
+
+    def __init__(self, cfg: SurfaceConfig, fin_limit_rad: float, sine_kinematics: bool) -> None:
+        self.reconfigure(cfg, fin_limit_rad, sine_kinematics)
+        self.reset()
+
+    def reconfigure(self, cfg: SurfaceConfig, fin_limit_rad: float, sine_kinematics: bool) -> None:
+        """New setting live: ``G`` is redesigned on the next step; the integral is kept
+        while the new surface has one."""
+        self.cfg = cfg
+        self.fin_limit_rad = fin_limit_rad
+        self.sine_kinematics = sine_kinematics
+        self._key: tuple[float, float] | None = None
+        if not self.uses_integral:
+            self.xi = 0.0
+
+    def reset(self) -> None:
+        """Forget the integral and the designed surface."""
+        self.xi = 0.0
+        self._key = None
+        self._g: tuple[float, ...] = PAPER_G
+
+    @property
+    def uses_integral(self) -> bool:
+        """The surface has the depth-error integral state (a pole design with ``integral``)."""
+        return self.cfg.integral and self.cfg.design == "poles"
+
+    def status(self) -> SurfaceStatus:
+        """The surface and the integral now."""
+        return SurfaceStatus(g=self._g, integral=self.xi)
+
+    def gains(self, speed_mps: float, dt_s: float) -> tuple[float, ...]:
+        """``G`` for this speed and period (designed once per change of either)."""
+        key = (speed_mps, dt_s)
+        if key != self._key:
+            sc = self.cfg
+            if sc.design == "paper":
+                self._g = PAPER_G
+            else:
+                n = 3 if sc.integral else 2
+                # a lower fin limit than the poles were tuned for: a slower surface
+                ref = sc.authority_reference_rad
+                lim = self.fin_limit_rad
+                c = (lim / ref) ** 0.25 if 0.0 < lim < ref else 1.0
+                poles = tuple(math.exp(c * p * dt_s) for p in sc.sliding_poles_per_s[:n])
+                self._g = design_surface_fast(poles, speed_mps, dt_s)
+            self._key = key
+        return self._g
+
+    def pitch_demand(
+        self,
+        g: tuple[float, ...],
+        thr: float,
+        thr_next: float,
+        ez: float,
+        xi: float,
+        pitch_lim: float,
+    ) -> tuple[tuple[float, ...], float, float, float]:
+        """The surface with its implied pitch bounded: ``(g, theta_ref, theta_ref_next, dir)``.
+
+        ``s = g1 (q - q_r) + g2 (theta - theta_d)`` with
+        ``theta_d = theta_r - (g3 (z - z_r) + g4 xi)/g2``: the pitch the surface asks for
+        (0.6 rad per metre of depth error). ``theta_d`` is clamped to the reference's
+        pitch limit ``sin(pitch_lim)`` (or ``|theta_r|`` while the reference is still
+        outside it, after a start mid-manoeuvre); while clamped, the surface is
+        ``g1 (q - q_r) + g2 (theta - theta_c)`` (``g3 = g4 = 0``, ``theta_c`` fixed),
+        continuous with the linear one at the bound. ``dir`` is +1/-1 when clamped
+        high/low (0 otherwise).
+        """
+        if not self.cfg.pitch_demand_limit or len(g) < 3 or g[1] <= 0.0:
+            return g, thr, thr_next, 0.0
+        lim = max(pitch_lim if self.sine_kinematics else math.sin(pitch_lim), abs(thr))
+        depth_part = g[2] * ez + (g[3] * xi if len(g) > 3 else 0.0)
+        th_d = thr - depth_part / g[1]
+        if th_d > lim:
+            return (g[0], g[1], 0.0, 0.0), lim, lim, 1.0
+        if th_d < -lim:
+            return (g[0], g[1], 0.0, 0.0), -lim, -lim, -1.0
+        return g, thr, thr_next, 0.0
+
+    def integrate(
+        self,
+        g: tuple[float, ...],
+        model: DiscreteModel,
+        ez: float,
+        xi: float,
+        u_raw: float,
+        saturated: bool,
+        clamp_dir: float,
+        ref_pitch_rate_radps: float,
+    ) -> None:
+        """Depth-error integral, with conditional integration (anti-windup).
+
+        Only within ``integral_zone_m`` of the reference and while the reference pitch
+        rate is below ``integral_max_ref_pitch_rate_radps`` (a steady dive or the hold: the
+        depth lag of a pitch-over or a pull-out is the heave the model leaves out, gone
+        once the pitch is steady, and integrated it came back as an undershoot after the
+        arrival); not while the fin is saturated in the direction the integral would push
+        it (``d u / d xi = -(K/Delta) g4/alpha`` inside the layer), nor while the pitch
+        demand is clamped and the integral would push it further.
+        """
+        sc = self.cfg
+        if abs(ez) < sc.integral_zone_m and (
+            abs(ref_pitch_rate_radps) <= sc.integral_max_ref_pitch_rate_radps
+        ):
+            new_xi = clamp(xi + model.dt_s * ez, sc.integral_limit_ms)
+            push = -(new_xi - xi) * g[3] / (g[0] * model.b1)
+            wound = clamp_dir != 0.0 and (new_xi - xi) * g[3] * clamp_dir < 0.0
+            if not (saturated and push * u_raw > 0.0) and not wound:
+                self.xi = new_xi

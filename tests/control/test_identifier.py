@@ -169,8 +169,8 @@ def test_controller_can_restart_its_identifier_alone() -> None:
         m = Measurement(5.0, 0.0, rng.gauss(0, 0.05), rng.gauss(0, 0.1), 1.5)
         ctl.step(m, 5.2, T)
     assert ctl.identifier.updates > 0
-    xi = ctl._xi
+    xi = ctl.surface.xi
     ctl.reset_identifier()
     ctl.step(Measurement(5.0, 0.0, 0.0, 0.0, 1.5), 5.2, T)
-    assert ctl.identifier.updates == 0 and ctl.governor.started and ctl._xi != 0.0
-    assert abs(ctl._xi - xi) < 0.01
+    assert ctl.identifier.updates == 0 and ctl.governor.started and ctl.surface.xi != 0.0
+    assert abs(ctl.surface.xi - xi) < 0.01

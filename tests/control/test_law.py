@@ -186,12 +186,12 @@ def test_reconfigure_keeps_the_estimator_state() -> None:
             T,
         )
     ident = ctl.identifier
-    before = (list(ident.p), ident.updates, ctl._xi)
+    before = (list(ident.p), ident.updates, ctl.surface.xi)
     new = replace_path(ControlConfig(), "law.switching_gain_radps", 0.06)
     new = replace_path(new, "identifier.dead_zone_radps", 0.01)
     ctl.reconfigure(new)
     assert ctl.identifier is ident
-    assert (list(ident.p), ident.updates, ctl._xi) == before
+    assert (list(ident.p), ident.updates, ctl.surface.xi) == before
     assert ident.dead_zone == 0.01 and ctl.cfg.law.switching_gain_radps == 0.06
 
 

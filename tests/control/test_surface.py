@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from autopilot.control.config import VehicleNominal
-from autopilot.control.model import nominal_params, row_from_continuous
+from autopilot.control.config import ControlConfig, VehicleNominal
+from autopilot.control.model import DiscreteModel, nominal_params, row_from_continuous
 from autopilot.control.surface import (
     PAPER_G,
+    SurfaceStage,
+    SurfaceStatus,
     continuous_sliding_roots,
     design_surface,
     design_surface_fast,
@@ -65,3 +68,41 @@ def test_paper_surface_is_unstable_as_printed() -> None:
     outside = [e for e in eig if abs(e) > 1.0 + 1e-9]
     assert len(outside) == 1
     assert math.log(abs(outside[0])) / t == pytest.approx(slow, rel=0.05)
+
+
+def _stage(**surface: object) -> SurfaceStage:
+    cfg = ControlConfig()
+    sc = dataclasses.replace(cfg.surface, **surface)
+    return SurfaceStage(sc, cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics)
+
+
+def _wind_up(stage: SurfaceStage, ticks: int = 20) -> tuple[float, ...]:
+    """A small steady depth error on the nominal model: the integral runs."""
+    g = stage.gains(1.5, 0.05)
+    model = DiscreteModel(*row_from_continuous(nominal_params(VehicleNominal(), 1.5), 0.05), 0.05)
+    for _ in range(ticks):
+        stage.integrate(g, model, 0.2, stage.xi, 0.0, False, 0.0, 0.0)
+    return g
+
+
+def test_surface_stage_reset_forgets_the_integral_and_the_design() -> None:
+    stage = _stage()
+    assert stage.status() == SurfaceStatus(g=PAPER_G, integral=0.0)
+    g = _wind_up(stage)
+    st = stage.status()
+    assert len(g) == 4 and st.g == g and st.integral == pytest.approx(20 * 0.05 * 0.2)
+    stage.reset()
+    assert stage.status() == SurfaceStatus(g=PAPER_G, integral=0.0)
+
+
+def test_surface_integral_is_kept_live_only_while_the_new_surface_has_one() -> None:
+    stage = _stage()
+    _wind_up(stage)
+    xi = stage.xi
+    cfg = ControlConfig()
+    limit, sine = cfg.law.elevator_limit_rad, cfg.governor.sine_kinematics
+    stage.reconfigure(dataclasses.replace(cfg.surface, integral_zone_m=3.0), limit, sine)
+    assert stage.xi == xi  # a gain change keeps what the integral holds
+    stage.reconfigure(dataclasses.replace(cfg.surface, design="paper"), limit, sine)
+    assert stage.xi == 0.0 and not stage.uses_integral
+    assert stage.gains(1.5, 0.05) == PAPER_G
