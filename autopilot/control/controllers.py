@@ -21,11 +21,12 @@ from dataclasses import dataclass
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
 from autopilot.control.fin_authority import FinAuthority
-from autopilot.control.governor import Reference, ReferenceGovernor
+from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import period_switching_gain, sliding_law
 from autopilot.control.model import DiscreteModel, model_speed, nominal_params
 from autopilot.control.observer import StateObserver
+from autopilot.control.reference import ReferenceStage
 from autopilot.control.supervision import IdentifierSupervisor
 from autopilot.control.surface import SurfaceStage
 from autopilot.control.types import NAN, ControlStatus, Measurement, clamp, finite_inputs
@@ -67,7 +68,6 @@ class _PeriodGains:
     switching_gain: float  # K_T (see law.period_switching_gain)
     fin_decay: float  # exp(-T/tau)
     fin_share: float  # (tau/T)(1 - exp(-T/tau))
-    pitch_lim: float  # reference pitch limit when it does not depend on the model (else NaN)
 
 
 class SlidingModeController:
@@ -89,6 +89,7 @@ class SlidingModeController:
         self.name = "asmc" if adaptive else "smc"
         self.cfg = cfg
         self.governor = ReferenceGovernor(cfg.governor)
+        self.reference = ReferenceStage(self.governor, cfg.governor, cfg.law.elevator_limit_rad)
         self.supervisor = IdentifierSupervisor(cfg.identifier, adaptive)
         self.authority = AuthorityMonitor(cfg.authority)
         self.fin_authority = FinAuthority(
@@ -114,7 +115,7 @@ class SlidingModeController:
     # -- lifecycle -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Forget estimates, integral, reference and the last sample."""
-        self.governor.reset()
+        self.reference.reset()
         self.authority.reset()
         self.supervisor.reset()
         self._fin_hat = NAN
@@ -136,6 +137,7 @@ class SlidingModeController:
         """Apply new gains and limits live; estimates, covariance and integral are kept."""
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
+        self.reference.reconfigure(cfg.governor, cfg.law.elevator_limit_rad)
         self.authority.reconfigure(cfg.authority)
         self.fin_authority.reconfigure(
             cfg.authority, cfg.identifier.law_b_floor_fraction, cfg.law.elevator_limit_rad
@@ -192,16 +194,11 @@ class SlidingModeController:
             return pg
         cfg = self.cfg
         decay, share = fin_lag_weights(dt_s, cfg.identifier.fin_tau_s)
-        gc = cfg.governor
-        pitch_lim = NAN
-        if gc.hold_authority_fraction <= 0.0:
-            pitch_lim = self._pitch_limit(math.inf, math.inf)
         pg = self._gains = _PeriodGains(
             dt_s=dt_s,
             switching_gain=period_switching_gain(cfg.law, dt_s),
             fin_decay=decay,
             fin_share=share,
-            pitch_lim=pitch_lim,
         )
         return pg
 
@@ -237,59 +234,7 @@ class SlidingModeController:
         if not obs.learns_drift:
             return
         lead = self.governor.pull_ahead(z, target_depth_m)
-        lim = pg.pitch_lim if pg.pitch_lim == pg.pitch_lim else self.cfg.governor.theta_max_rad
-        obs.learn_drift(lead, u0, lim, pg.dt_s)
-
-    def _reference(
-        self,
-        target_depth_m: float,
-        x: tuple[float, float, float],
-        model: DiscreteModel,
-        u0: float,
-        w_b: float,
-        pg: _PeriodGains,
-    ) -> tuple[Reference, Reference, float]:
-        """``(r(k), r(k+1), pitch limit)`` from the governor, limited by the model's authority.
-
-        ``x = (q, theta, z)`` as the law sees them (seeds a bumpless start). The pitch
-        acceleration of the reference is capped at a share of the model's fin authority,
-        its pitch at what that authority can hold against the restoring moment (if on),
-        less the tracking margin.
-        """
-        gov = self.governor
-        q, th, z = x
-        if not gov.started:
-            gov.start(z, th, q)
-            self.surface.xi = 0.0
-        gov.leash(z, target_depth_m)
-        now = Reference(gov.q_radps, gov.theta_rad, gov.z_m)
-        t = model.dt_s
-        gc = self.cfg.governor
-        acc_lim = math.inf
-        authority = abs(model.b1) / t * self.cfg.law.elevator_limit_rad  # |beta|*limit, rad/s^2
-        if gc.fin_authority_fraction > 0.0:
-            acc_lim = gc.fin_authority_fraction * authority
-        pitch_lim = pg.pitch_lim
-        if pitch_lim != pitch_lim:  # NaN: the limit depends on the model (hold authority)
-            pitch_lim = self._pitch_limit(authority, -model.a12 / t)
-        nxt = gov.advance(target_depth_m, u0, t, w_b, acc_lim, pitch_lim, z - now.z_m)
-        return now, nxt, pitch_lim
-
-    def _pitch_limit(self, authority: float, restoring: float) -> float:
-        """The reference's pitch limit: ``theta_max``, capped where the model's fin
-        (``authority`` = ``|beta|*limit``) cannot hold it against the restoring moment
-        (``-alpha_th``, if ``hold_authority_fraction`` is on), less the tracking margin."""
-        gc = self.cfg.governor
-        pitch_lim = gc.theta_max_rad
-        if gc.hold_authority_fraction > 0.0:
-            hold = gc.hold_authority_fraction * authority
-            if restoring > hold:
-                pitch_lim = min(pitch_lim, math.asin(hold / restoring))
-        if gc.tracking_margin_rad > 0.0 and gc.sine_kinematics:  # theta_r within lim - margin
-            pitch_lim = max(0.01, pitch_lim - gc.tracking_margin_rad)
-        elif gc.tracking_margin_rad > 0.0:  # the reference stays inside sin(lim) - margin
-            pitch_lim = math.asin(max(0.01, math.sin(pitch_lim) - gc.tracking_margin_rad))
-        return pitch_lim
+        obs.learn_drift(lead, u0, self.reference.cruise_pitch_limit_rad, pg.dt_s)
 
     def _limit(self, u_raw: float) -> tuple[float, bool]:
         """The stern-plane clamp: ``(u, saturated)``."""
@@ -364,7 +309,11 @@ class SlidingModeController:
         obs.theta_seen = th
         self._learn_cruise_drift(z, target_depth_m, u0, pg)
         w_b = obs.w_b if self.observer_cfg.feedforward else 0.0
-        ref, nxt, pitch_lim = self._reference(target_depth_m, (q, th, z), law_model, u0, w_b, pg)
+        ref, nxt, pitch_lim, started = self.reference.step(
+            target_depth_m, (q, th, z), law_model, u0, w_b
+        )
+        if started:
+            self.surface.xi = 0.0  # the integral restarts with the reference
         use_xi = self.surface.uses_integral
         xi = self.surface.xi if use_xi else 0.0
         ez = z - ref.z_m

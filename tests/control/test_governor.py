@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -9,6 +10,8 @@ import pytest
 
 from autopilot.control.config import GovernorConfig
 from autopilot.control.governor import ReferenceGovernor
+from autopilot.control.model import DiscreteModel
+from autopilot.control.reference import ReferenceStage
 
 T = 0.05
 
@@ -196,3 +199,30 @@ def test_a_vehicle_ahead_in_the_cruise_takes_the_reference_along_but_not_in_brak
     assert not gov.cruising
     z_r = gov.z_m
     assert gov.pull_ahead(z_r + 0.1, 20.0) == 0.0 and gov.z_m == z_r
+
+
+def _reference_stage(**governor: object) -> ReferenceStage:
+    gc = dataclasses.replace(GovernorConfig(), **governor)
+    return ReferenceStage(ReferenceGovernor(gc), gc, math.radians(20.0))
+
+
+def test_reference_stage_starts_from_the_state_once_and_again_after_reset() -> None:
+    stage = _reference_stage()
+    model = DiscreteModel(1.0 - T * 0.36, -T * 0.704, -T * 1.661, T)
+    now, _nxt, lim, started = stage.step(10.0, (0.01, 0.05, 2.0), model, 1.5, 0.0)
+    assert started and now.z_m == 2.0 and now.theta_rad == 0.05  # bumpless
+    assert lim == GovernorConfig().theta_max_rad  # no hold limit: theta_max
+    assert not stage.step(10.0, (0.01, 0.05, 2.0), model, 1.5, 0.0)[3]
+    stage.reset()
+    assert not stage.governor.started
+    assert stage.step(10.0, (0.0, 0.0, 4.0), model, 1.5, 0.0)[0].z_m == 4.0
+
+
+def test_reference_pitch_limit_is_what_the_fin_can_hold_against_the_restoring_moment() -> None:
+    stage = _reference_stage(hold_authority_fraction=0.5)
+    assert math.isnan(stage.fixed_pitch_limit_rad)  # it depends on the model
+    assert stage.cruise_pitch_limit_rad == GovernorConfig().theta_max_rad
+    weak = DiscreteModel(1.0 - T * 0.36, -T * 0.704, -T * 0.1, T)  # beta 0.1 rad/s^2
+    lim = stage.step(10.0, (0.0, 0.0, 0.0), weak, 1.5, 0.0)[2]
+    hold = 0.5 * 0.1 * math.radians(20.0)
+    assert lim == pytest.approx(math.asin(hold / 0.704))
