@@ -1,16 +1,17 @@
-"""The controllers behind :class:`autopilot.control.types.Controller`.
+"""The sliding-mode depth controller behind :class:`autopilot.control.types.Controller`.
 
-* :class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with
-  the reference governor, the depth-error integral, a kinematic depth observer and a
-  pitch observer (:class:`~autopilot.control.config.ObserverConfig`: the law sees
-  estimated ``q, theta, z``, not raw samples); ``adaptive=True`` ("asmc")
-  rebuilds ``A0, B`` each tick from the online identifier, ``adaptive=False`` ("smc")
-  uses the fixed nominal REMUS model (scheduled with the measured speed).
-* the cascaded PID baseline lives in :mod:`autopilot.control.pid`.
+:class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with the
+reference governor, the depth-error integral, a kinematic depth observer and a pitch
+observer (:class:`~autopilot.control.config.ObserverConfig`: the law sees estimated ``q,
+theta, z``, not raw samples); ``adaptive=True`` ("asmc") rebuilds ``A0, B`` each tick from
+the online identifier, ``adaptive=False`` ("smc") uses the fixed nominal REMUS model
+(scheduled with the measured speed). The cascaded PID baseline lives in
+:mod:`autopilot.control.pid`; :func:`autopilot.control.factory.make_controller` builds
+either by name.
 
-Both are pure: ``step(meas, target_depth_m, dt_s)`` -> elevator (rad), clamped and
-always finite; any non-finite input gives the configured safe position and leaves
-the internal state as it was.
+Pure: ``step(meas, target_depth_m, dt_s)`` -> elevator (rad), clamped and always finite;
+any non-finite input gives the configured safe position and leaves the internal state
+as it was.
 """
 
 from __future__ import annotations
@@ -73,15 +74,23 @@ class _PeriodGains:
 class SlidingModeController:
     """Discrete sliding-mode depth controller, adaptive (identifier) or fixed-model.
 
-    One tick (:meth:`step`) runs named stages in order: :meth:`_schedule` (speed ->
-    nominal model), :meth:`_fin_mean` (the fin the plant had), :meth:`_identify` (the
-    model the law uses, with its guard), the authority monitor's say on that model's
-    ``B1`` (:meth:`_scaled`: a nominal-model law scaled down for a confirmed weak fin;
-    :meth:`_floored`: the adaptive law's floor while the fin is not known to be weak),
-    the observers (:meth:`_observe_pitch`,
-    :meth:`_observe`), :meth:`_reference` (governor), :meth:`_surface` and
-    :meth:`_pitch_demand` (the surface), the law, :meth:`_limit` (the fin clamp) and
-    :meth:`_integrate` (the depth-error integral with anti-windup).
+    It composes pure blocks, each with its own config section, ``reset()`` and (where it
+    has state) ``status()``; one tick (:meth:`step`) runs them in order:
+
+    1. :meth:`_schedule` -- the model speed and the nominal REMUS model at it;
+    2. :meth:`_fin_mean` -- the mean fin the plant had over the last period (servo lag);
+    3. ``supervisor`` (:class:`~autopilot.control.supervision.IdentifierSupervisor`) --
+       the RLS step and the model the law uses, with its health fallback and guard;
+    4. ``fin_authority`` (:class:`~autopilot.control.fin_authority.FinAuthority`) -- the
+       authority monitor (``authority``) is fed the evidence and has its say on ``B1``;
+    5. ``observer`` (:class:`~autopilot.control.observer.StateObserver`) -- the ``q,
+       theta, z`` the law sees, and the drift ``w_b``;
+    6. ``reference`` (:class:`~autopilot.control.reference.ReferenceStage`) -- the
+       governor's reference within the model's fin authority;
+    7. ``surface`` (:class:`~autopilot.control.surface.SurfaceStage`) -- ``G``, the
+       bounded pitch demand;
+    8. the law (:func:`~autopilot.control.law.sliding_law`), :meth:`_limit` (the fin
+       clamp), then the surface's depth-error integral with anti-windup.
     """
 
     def __init__(self, cfg: ControlConfig, adaptive: bool = True) -> None:
