@@ -9,7 +9,8 @@ import random
 
 import pytest
 
-from autopilot.control.config import ControlConfig, LawConfig, VehicleNominal, make_controller
+from autopilot.control.config import ControlConfig, LawConfig, VehicleNominal
+from autopilot.control.factory import make_controller
 from autopilot.control.law import sliding_law
 from autopilot.control.model import nominal_params, row_from_continuous
 from autopilot.control.surface import design_surface_fast, discrete_poles
@@ -185,12 +186,12 @@ def test_reconfigure_keeps_the_estimator_state() -> None:
             T,
         )
     ident = ctl.identifier
-    before = (list(ident.p), ident.updates, ctl._xi)
+    before = (list(ident.p), ident.updates, ctl.surface.xi)
     new = replace_path(ControlConfig(), "law.switching_gain_radps", 0.06)
     new = replace_path(new, "identifier.dead_zone_radps", 0.01)
     ctl.reconfigure(new)
     assert ctl.identifier is ident
-    assert (list(ident.p), ident.updates, ctl._xi) == before
+    assert (list(ident.p), ident.updates, ctl.surface.xi) == before
     assert ident.dead_zone == 0.01 and ctl.cfg.law.switching_gain_radps == 0.06
 
 
