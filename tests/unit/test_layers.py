@@ -33,7 +33,6 @@ MAX_LINES = 600
 # Files over MAX_LINES and the line count each may not exceed: split one and its line goes.
 OVERSIZE_CEILINGS = {
     "autopilot/service.py": 1087,
-    "autopilot/control/controllers.py": 933,
     "autopilot/control/config.py": 853,
     "autopilot/link.py": 782,
     "tests/reliability/test_security.py": 780,
@@ -42,10 +41,6 @@ OVERSIZE_CEILINGS = {
 }
 # Import circles (strongly connected modules) that exist; each may lose modules, none gain.
 ALLOWED_CIRCLES = (
-    frozenset({  # make_controller imports the controllers lazily
-        "autopilot.control.config", "autopilot.control.controllers",
-        "autopilot.control.governor", "autopilot.control.model", "autopilot.control.pid",
-    }),
     frozenset({"autopilot.cli", "autopilot.identify.command"}),  # _print_problems, lazily
     frozenset({"auv_lab.ardusub", "auv_lab.experiment"}),  # RunPaths, Progress, lazily
 )  # fmt: skip
