@@ -293,7 +293,17 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     vehicle.write_text(PATIENT_VEHICLE)
     sitl = rig.sitl(scen, "--config", str(vehicle))
     tap = rig.tap()
-    svc = rig.service({"target_depth_m": 5.0, "gcs": {"status_hz": 5.0}}, port=tap.port)
+    # The storm replays genuine frames out of order, which the stern-plane authority monitor
+    # reads as a fin without response (docs/reliability.md): this run is the link's, so the
+    # monitor is off and the service holds its depth under the storm.
+    svc = rig.service(
+        {
+            "target_depth_m": 5.0,
+            "gcs": {"status_hz": 5.0},
+            "control": {"authority": {"enabled": False}},
+        },
+        port=tap.port,
+    )
     params = build_params(config_mod.from_mapping({}))
     fz = Fuzzer(SEED, params)
     # wait for the loop to run
@@ -310,7 +320,7 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         while (queued := rx_queue(svc_port)[0]) > QUEUE_MAX_BYTES:
             assert time.monotonic() - waited_from < DRAIN_WAIT_S, (
                 f"the service left {queued} bytes in its socket for {DRAIN_WAIT_S} s "
-                f"after {sent} datagrams: {rig.service_counters(svc)}"
+                f"after {sent} datagrams:\n{svc.output()[-3000:]}"
             )
             time.sleep(0.001)
         if len(tap.from_vehicle) and (sent % 64 == 0):
