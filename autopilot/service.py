@@ -42,11 +42,13 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
+from autopilot import commander as cmdr
 from autopilot import config as config_mod
 from autopilot import logs
 from autopilot.actuation import ActuationWatch
 from autopilot.authority_action import AuthorityAction, monitor_status
 from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
+from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
@@ -206,7 +208,7 @@ class Service:
         self._baro_recal = asyncio.Event()
         self.telemetry.depth_ref = self._reference()
         self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
-        self._speed_measured = False  # as last announced (the speed source's readings used)
+        self.commander = Commander()  # the tick's mode policy (what it has announced)
         self.output = make_output(
             self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
         )
@@ -253,7 +255,6 @@ class Service:
         self._tx_problem = ""
         self.last_status: ControlStatus | None = None
         self.mode = "failsafe"
-        self.fallback = False
         self.ticks = 0
         self.stopping = False
         self.latencies_s: list[float] = []  # telemetry arrival -> command sent (bench)
@@ -399,19 +400,13 @@ class Service:
         """A speed source's reading became unusable (the configured speed is used) or
         usable again: one STATUSTEXT and log line per change."""
         tel = self.cfg.telemetry
-        measured = self.failsafe.speed_measured
-        if tel.speed_source == "config" or measured == self._speed_measured:
-            return
-        self._speed_measured = measured
-        problem = self.failsafe.speed_problem
-        if measured:
-            text = f"Speed from {tel.speed_source}"
-        else:
-            text = f"Speed source lost: {problem}; configured {tel.speed_mps:.2f} m/s"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning("speed source", measured=measured, source=tel.speed_source,
-                         problem=problem)  # fmt: skip
-        self._input_events.append("speed_measured" if measured else f"speed_fallback: {problem}")
+        measured, problem = self.failsafe.speed_measured, self.failsafe.speed_problem
+        say = self.commander.speed(tel.speed_source, measured, tel.speed_mps, problem)
+        if say is not None:
+            self._say(say)
+            self._input_events.append(
+                "speed_measured" if measured else f"speed_fallback: {problem}"
+            )
 
     # ------------------------------------------------------ depth reference
     def _reference(self) -> DepthReference | None:
@@ -646,12 +641,15 @@ class Service:
         status: ControlStatus | None = None
         stepped = False  # the controller stepped: its status snapshot is taken after the send
         cmd = self.failsafe.safe_elevator_rad
-        if not self.engaged:
-            mode, cmd = "off", 0.0
-        elif control and a.meas is not None and self.actuation.holds_safe:
-            mode = "no_actuation"
+        plan = cmdr.plan(self.engaged, control, a.meas is not None, self.actuation.holds_safe,
+                         self.target_depth_m is not None)  # fmt: skip
+        mode = cmdr.FAILSAFE
+        if plan == cmdr.OFF:
+            mode, cmd = cmdr.OFF, 0.0
+        elif plan == cmdr.HOLD_SAFE and a.meas is not None:
+            mode = cmdr.NO_ACTUATION
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
-        elif control and a.meas is not None and self.target_depth_m is not None:
+        elif plan == cmdr.STEP and a.meas is not None and self.target_depth_m is not None:
             target_m = self.failsafe.control_target(self.target_depth_m)
             try:
                 out = self.controller.step(a.meas, target_m, tick.dt_s)
@@ -661,23 +659,18 @@ class Service:
                 self.stats["controller_error"] += 1
                 self.log.error("controller step failed", error=repr(exc), exc_info=exc)
                 out, problem = math.nan, f"controller error {type(exc).__name__}"
-            if not problem:  # (a servo echo that contradicts: the law flies on, unbelieved)
-                mode = "no_actuation" if self.actuation.active else "control"
+            mode = cmdr.stepped_mode(problem, self.actuation.active)
+            if mode != cmdr.FAILSAFE:  # (a contradicting servo echo: flown on, unbelieved)
                 cmd, limited = self.failsafe.envelope_command(out, a.meas)
                 if limited:
                     self.stats["surface_no_climb"] += 1
             else:
-                t = self.failsafe.force("controller", problem)
-                if t is not None:
-                    self._announce(t)
-                mode = "failsafe"
-        else:
-            mode = "failsafe"
+                self._force("controller", problem)
         self.authority.update(
             self.actuation.authority_status(monitor_status(self.controller)), tick.t_s
         )
-        if mode == "control" and self.authority.lost:  # the fin does not act: hold it safe
-            mode = "authority_lost"
+        mode = cmdr.authority_mode(mode, self.authority.lost)
+        if mode == cmdr.AUTHORITY_LOST and a.meas is not None:  # the fin does not act: safe
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
         sent = self.output.command(cmd)
         t_sent = time.monotonic()
@@ -688,11 +681,9 @@ class Service:
         else:  # the record must not say "control" for a command that never left
             self.stats["command_not_sent"] += 1
             self._tx_problem = self.link.unable() or "the link failed to send it"
-            if mode in ("control", "authority_lost", "no_actuation"):
-                mode = "failsafe"
-                t = self.failsafe.force("link_tx", f"cannot send: {self._tx_problem}")
-                if t is not None:
-                    self._announce(t)
+        mode, forced = cmdr.sent_mode(mode, sent.sent)
+        if forced:
+            self._force("link_tx", f"cannot send: {self._tx_problem}")
         # Everything below waits for the command: in lockstep it overlaps the vehicle's step.
         if a.meas is not None:
             self._speed_changed()
@@ -702,24 +693,14 @@ class Service:
             except Exception as exc:  # the command left; the next tick is in failsafe
                 self.stats["controller_error"] += 1
                 self.log.error("controller status failed", error=repr(exc), exc_info=exc)
-                t = self.failsafe.force("controller", f"controller error {type(exc).__name__}")
-                if t is not None:
-                    self._announce(t)
+                self._force("controller", f"controller error {type(exc).__name__}")
         self.mode = mode
         self.ticks += 1
         id_change = ""  # the record's identifier_change: the tick the health changes
         if status is not None:
             self.last_status = status
-            if status.fallback != self.fallback:
-                self.fallback = status.fallback
-                id_change = "fallback" if status.fallback else "reengaged"
-                text = (
-                    "Identifier fallback: nominal model"
-                    if status.fallback
-                    else ("Identifier estimates back in use")
-                )
-                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-                self.log.warning("identifier", fallback=status.fallback, t_s=tick.t_s)
+            id_change, say = self.commander.identifier(status.fallback, tick.t_s)
+            self._say(say)
         self._align(tick)
         self._latency(tick, t_sent)
         if self.keep_latencies:
@@ -825,14 +806,28 @@ class Service:
         return self.authority.status.reason if mode == "authority_lost" else ""
 
     def _announce(self, t: Transition) -> None:
-        if t.kind == "resume":
-            self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, "Failsafe cleared: control resumed")
-            self.log.info("failsafe cleared")
-            if self.cfg.failsafe.reset_on_resume:
-                self.controller.reset()
+        self._say(cmdr.failsafe_announcement(t.kind, t.reason, self.failsafe.code))
+        if t.kind == "resume" and self.cfg.failsafe.reset_on_resume:
+            self.controller.reset()
+
+    def _force(self, code: str, reason: str) -> None:
+        """Force the failsafe (a controller error, a command that could not leave)."""
+        t = self.failsafe.force(code, reason)
+        if t is not None:
+            self._announce(t)
+
+    def _say(self, say: Announcement | None) -> None:
+        """Send one announcement: its STATUSTEXT and its log line."""
+        if say is None:
             return
-        self.gcs.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Failsafe: {t.reason}")
-        self.log.warning("failsafe", reason=t.reason, code=self.failsafe.code)
+        self.gcs.statustext(say.severity, say.text)
+        if say.event:
+            getattr(self.log, say.level)(say.event, **say.fields)
+
+    @property
+    def fallback(self) -> bool:
+        """The identifier's estimates are not in use (as last announced)."""
+        return self.commander.fallback
 
     # ------------------------------------------------------ heartbeat, rates
     @property
@@ -840,23 +835,9 @@ class Service:
         return self.cfg.control.controller if self.engaged else "off"
 
     def system_status(self) -> int:
-        """Truthful MAV_STATE for our heartbeat."""
-        if self.stopping:
-            return mavlink.MAV_STATE_POWEROFF
-        if not self.engaged:
-            return mavlink.MAV_STATE_STANDBY
-        if (
-            self.ticks == 0
-            or self.failsafe.code in ("no_data",)
-            or (self.failsafe.code.startswith("missing_"))
-        ):
-            return mavlink.MAV_STATE_BOOT
-        if self.mode == "failsafe":
-            return mavlink.MAV_STATE_CRITICAL
-        if self.mode == "no_actuation":  # the fin does not act; past critical_s: emergency
-            escalated = self.actuation.escalated
-            return mavlink.MAV_STATE_EMERGENCY if escalated else mavlink.MAV_STATE_CRITICAL
-        return mavlink.MAV_STATE_ACTIVE
+        """Truthful MAV_STATE for our heartbeat (:func:`autopilot.commander.system_state`)."""
+        return cmdr.system_state(self.stopping, self.engaged, self.ticks, self.failsafe.code,
+                                 self.mode, self.actuation.escalated)  # fmt: skip
 
     def _send_heartbeat(self) -> None:
         self.gcs.heartbeat(self.system_status(), CONTROLLER_CHOICES.index(self.controller_name))
