@@ -56,10 +56,11 @@ from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, P
 from autopilot.link import Link, mavlink
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
+from autopilot.rates import RateRequests
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
 from autopilot.signing import key_fingerprint, open_signing_key, signature_state
-from autopilot.telemetry import Request, Telemetry, valid_value
+from autopilot.telemetry import Telemetry, valid_value
 from autopilot.vehicle_params import (
     BARO_CALIBRATION_KINDS,
     BARO_EXTERNAL,
@@ -79,8 +80,6 @@ from auv_common.pressure import PA_PER_M_FRESH_WATER
 from auv_common.settings import ConfigError, get_path, replace_path
 
 ControllerFactory = Callable[[Any, str], Controller]
-REQUEST_RETRY_S = 2.0  # SET_MESSAGE_INTERVAL batches: at most one this often after the burst
-REQUEST_BURST = 3  # batches at once (start, vehicle found, a restart)
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
 ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
 ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
@@ -239,15 +238,11 @@ class Service:
             except OSError as exc:  # unwritable path: fly without a record, and say so
                 self.stats["record_error"] += 1
                 self._record_problem = f"{record_path}: {exc.strerror or exc}"
-        self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
-        self._last_request_s = -1e9
-        # Rate requests are bounded (a forged SYSTEM_TIME flip-flop once made 20,002
-        # "restarts" and 60,006 requests); a batch refused by the limit waits as pending.
-        self._request_limit = RateLimit(1.0 / REQUEST_RETRY_S, REQUEST_BURST)
-        self._requests_pending = ""
+        self.rates = RateRequests(
+            self.link, self.vehicle, self.telemetry.requests(cfg.tick_hz, self.vehicle_clock),
+            self.stats, self.log,
+        )  # fmt: skip
         self._waiting_log = RateLimit(1.0 / WAITING_LOG_S, 1)
-        self._interval_acks = 0  # SET_MESSAGE_INTERVAL accepted since the last batch
-        self._unacked_batches = 0
         self._t0 = time.monotonic()
         self.last_command_rad = self.failsafe.safe_elevator_rad
         # Why the last command could not leave ("" = it did): the next ticks stay in
@@ -294,7 +289,7 @@ class Service:
             self.log.error("flight record cannot be opened", error=self._record_problem)
             self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record")
         self._send_heartbeat()
-        self._request_rates("start")
+        self.rates.request("start")
         # Everything built so far lives for the whole run: keep the collector from walking
         # it during ticks (a full collection of the import-time heap is a multi-ms pause).
         gc.collect()
@@ -359,8 +354,7 @@ class Service:
             tel.handle_vehicle(msg, kind, t_rx)
             if first:
                 self.log.info("vehicle found", sysid=msg.get_srcSystem(), type=msg.type)
-                self._unacked_batches = 0
-                self._request_rates("vehicle found")
+                self.rates.renew("vehicle found")
                 self._vehicle_seen.set()
             if kind in _REFERENCE_KINDS:
                 self._depth_reference_input(msg, kind)
@@ -379,7 +373,7 @@ class Service:
                 ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
                 self.stats["vehicle_ack_ok" if ok else "vehicle_ack_refused"] += 1
                 if ok and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-                    self._interval_acks += 1
+                    self.rates.on_ack()
             return
         if not self.gcs.handle(msg):
             self.stats["ignored_msgs"] += 1
@@ -853,53 +847,18 @@ class Service:
             now = time.monotonic()
             if self.telemetry.heartbeat_rx_s is None and self._waiting_log.allow():
                 self.log.info("waiting for vehicle", url=self.cfg.link.connect)
-            if self._requests_pending and self._request_limit.ready():
-                self._request_rates(self._requests_pending)
+            if self.rates.send_pending():
                 continue
             if self.telemetry.check_heartbeat(now):
                 self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost")
                 self.log.warning("vehicle heartbeat lost")
-            if now - self._last_request_s < REQUEST_RETRY_S:
-                continue
-            missing = self.telemetry.missing(self.requests, now, REQUEST_RETRY_S)
-            if missing:
-                self._request_rates("missing " + ",".join(missing))
-            elif self._interval_acks < len(self.requests) and self._unacked_batches < 5:
-                # A request may have been lost (a router not yet up): ask again until the
-                # vehicle has accepted every one (a vehicle that never acks: 5 tries).
-                self._unacked_batches += 1
-                self._request_rates(f"{self._interval_acks}/{len(self.requests)} acknowledged")
-
-    def _request_rates(self, why: str) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for every message the tick needs.
-
-        At most ``REQUEST_BURST`` batches at once, then one every ``REQUEST_RETRY_S``: a
-        batch over the limit is remembered (``rate_requests_deferred``) and sent by the
-        heartbeat task as soon as the limit allows, so a storm of (forged) restarts costs a
-        bounded number of requests and a genuine one still gets its rates."""
-        if not self._request_limit.allow():
-            self.stats["rate_requests_deferred"] += 1
-            self._requests_pending = why
-            return
-        self._requests_pending = ""
-        self._last_request_s = time.monotonic()
-        self._interval_acks = 0
-        self.stats["rate_requests"] += 1
-        for req in self.requests:
-            self.link.send(
-                mavlink.MAVLink_command_long_message(
-                    self.vehicle[0], self.vehicle[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                    float(req.msg_id), float(req.interval_us), 0.0, 0.0, 0.0, 0.0, 0.0,
-                )
-            )  # fmt: skip
-        self.log.info("requested message rates", why=why, n=len(self.requests))
+            self.rates.check(self.telemetry, now)
 
     def _vehicle_restarted(self, why: str) -> None:
-        self._unacked_batches = 0
         self._baro_recal.set()  # ArduSub calibrates its barometers again at boot
         self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
         self.log.warning("vehicle restart", why=why)
-        self._request_rates("vehicle restart")
+        self.rates.renew("vehicle restart")
 
     def _period_mismatch(self, step_ms: int, period_ms: float) -> None:
         text = f"Frame step {step_ms}ms != tick {period_ms:g}ms"

@@ -301,12 +301,12 @@ def test_rate_requests_are_bounded_in_a_restart_storm(svc, make_decoded) -> None
         svc.dispatch(make_decoded(st(0, 4_000_000_000)), 0.0)
         svc.dispatch(make_decoded(st(0, 0)), 0.0)
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
-    from autopilot.service import REQUEST_BURST
+    from autopilot.rates import REQUEST_BURST
 
     assert svc.telemetry.rejected["vehicle_restart"] == 2000
-    assert len(reqs) == REQUEST_BURST * len(svc.requests)
+    assert len(reqs) == REQUEST_BURST * len(svc.rates.requests)
     assert svc.stats["rate_requests_deferred"] > 1900
-    assert svc._requests_pending == "vehicle restart"  # sent when the limit allows
+    assert svc.rates.pending == "vehicle restart"  # sent when the limit allows
 
 
 @pytest.mark.timeout(30)

@@ -127,7 +127,7 @@ def test_rates_are_requested_again_after_a_vehicle_reboot(svc, make_decoded) -> 
     svc.dispatch(make_decoded(att(90_000, 0, 0, 0, 0, 0, 0)), 0.1)
     svc.dispatch(make_decoded(att(20, 0, 0, 0, 0, 0, 0)), 0.2)  # rebooted: another batch
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
-    n = len(svc.requests)
+    n = len(svc.rates.requests)
     assert len(reqs) == 2 * n
     assert {int(m.param1) for m in reqs} == {30, 137, 36, 2}
     assert any("Vehicle restart" in t for t in svc.texts)
