@@ -273,9 +273,7 @@ class Gcs:
         link: Any,
         cfg: ServiceConfig,
         *,
-        on_param_set: Callable[[ParamDef, Any], str | None],
-        on_target: Callable[[float, str], str | None],
-        param_state: Callable[[], tuple[ServiceConfig, bool, float]],
+        owner: Any,
         log: Any = None,
     ) -> None:
         self.link = link
@@ -286,9 +284,10 @@ class Gcs:
         self.signed_only = cfg.link.signing_key_file is not None
         self.params = build_params(cfg)
         self.by_name = {p.name: p for p in self.params}
-        self.on_param_set = on_param_set
-        self.on_target = on_target
-        self.param_state = param_state
+        # The owner of what a ground station changes (autopilot.live.LiveSettings):
+        # param_set(d, value) and target(depth_m, source) answer with an error text or
+        # None; state() is (config, engaged, target) for the published values.
+        self.owner = owner
         self.log = log
         self.stats: Counter[str] = Counter()
         self._statustext_id = 0
@@ -304,7 +303,7 @@ class Gcs:
         self.ftp = ParamFtp(link.send, self.param_file, self.stats)
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
-        """Live settings changed (PARAM_SET): published values come from ``param_state``;
+        """Live settings changed (PARAM_SET): published values come from the owner;
         the table itself (names, bounds) is fixed for the run."""
         self.cfg = cfg
 
@@ -394,7 +393,7 @@ class Gcs:
             value = d.from_wire(wire)  # errors start with the name
             sysid = msg.get_srcSystem()
             if _budget(self._sets, sysid, SET_RATE_HZ, SET_BURST):
-                error = self.on_param_set(d, value)
+                error = self.owner.param_set(d, value)
             else:
                 self.stats["set_over_budget"] += 1
                 error = f"more than {SET_RATE_HZ:g} changes a second from system {sysid}"
@@ -429,10 +428,10 @@ class Gcs:
 
     def _target(self, msg: Any, depth_m: float, source: str) -> None:
         self.stats["targets"] += 1
-        error = self.on_target(depth_m, source)
+        error = self.owner.target(depth_m, source)
         if error:
             self._reject_target(msg, error)
-            self.send_param_named("AP_TARGET_M")  # the target still in force
+        self.send_param_named("AP_TARGET_M")  # the target now (or still) in force
 
     def _reject_target(self, msg: Any, why: str) -> None:
         self.stats["targets_rejected"] += 1
@@ -450,13 +449,13 @@ class Gcs:
     # ------------------------------------------------------------------ send
     def param_file(self) -> bytes:
         """The table as MAVFTP serves it (``@PARAM/param.pck``): PARAM_VALUE's values."""
-        cfg, engaged, target = self.param_state()
+        cfg, engaged, target = self.owner.state()
         values = [d.to_wire(stored_value(d, cfg, engaged, target)) for d in self.params]
         return pack_params([d.name for d in self.params], values)
 
     def send_param(self, index: int) -> None:
         d = self.params[index]
-        cfg, engaged, target = self.param_state()
+        cfg, engaged, target = self.owner.state()
         value = d.to_wire(stored_value(d, cfg, engaged, target))
         self.link.send(
             mavlink.MAVLink_param_value_message(

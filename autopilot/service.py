@@ -33,7 +33,6 @@ POWEROFF heartbeat are sent, and the record is flushed.
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import gc
 import math
 import selectors
@@ -52,8 +51,9 @@ from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
-from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
+from autopilot.gcs import CONTROLLER_CHOICES, Gcs
 from autopilot.link import Link, mavlink
+from autopilot.live import ControllerFactory, LiveSettings
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
 from autopilot.rates import RateRequests
@@ -77,9 +77,7 @@ from autopilot.vehicle_params import (
     resolve_reference,
 )
 from auv_common.pressure import PA_PER_M_FRESH_WATER
-from auv_common.settings import ConfigError, get_path, replace_path
 
-ControllerFactory = Callable[[Any, str], Controller]
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
 ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
 ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
@@ -158,14 +156,11 @@ class Service:
         notifier: Notifier | None = None,
         log: Any = None,
     ) -> None:
-        self.cfg = cfg
-        self.factory = controller_factory
         self.notifier = notifier if notifier is not None else Notifier()
         self.log = log if log is not None else logs.get("service")
+        # What a ground station changes in flight (config, controller, target): its owner.
+        self.live = LiveSettings(cfg, controller_factory, self.log)
         self.vehicle_clock = cfg.clock == "vehicle"
-        self.engaged = cfg.engaged
-        self.controller: Controller = controller_factory(cfg.control, cfg.control.controller)
-        self.target_depth_m: float | None = cfg.target_depth_m
         self.stats: Counter[str] = Counter()
         self.link = Link(
             cfg.link.connect,
@@ -212,16 +207,11 @@ class Service:
             self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
         )
         self.fate = CommandFate(cfg.output.form, cfg.actuation)  # what became of the commands
-        self.gcs = Gcs(
-            self.link,
-            cfg,
-            on_param_set=self._param_set,
-            on_target=self._target_from_gcs,
-            param_state=lambda: (self.cfg, self.engaged, self._target_or_nan()),
-            log=self.log,
-        )
+        self.gcs = Gcs(self.link, cfg, owner=self.live, log=self.log)
         self.authority = AuthorityAction(cfg, self.gcs, self.link, self.vehicle, self.log)
         self.actuation = ActuationWatch(cfg.actuation, self.gcs, self.log)
+        parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
+        self.live.attach(self.gcs, self.failsafe, parts)
         self.clock: Clock
         if self.vehicle_clock:
             self.clock = VehicleClock(
@@ -243,12 +233,12 @@ class Service:
             self.stats, self.log,
         )  # fmt: skip
         self._waiting_log = RateLimit(1.0 / WAITING_LOG_S, 1)
-        self._t0 = time.monotonic()
+        self._t0 = self.live.t0
         self.last_command_rad = self.failsafe.safe_elevator_rad
         # Why the last command could not leave ("" = it did): the next ticks stay in
         # failsafe until one gets through, so a link that cannot send is announced once.
         self._tx_problem = ""
-        self.last_status: ControlStatus | None = None
+        self._status: tuple[Controller | None, ControlStatus | None] = (None, None)
         self.mode = "failsafe"
         self.ticks = 0
         self.stopping = False
@@ -256,11 +246,33 @@ class Service:
         self.work_s: list[float] = []  # tick start -> command sent (bench)
         self.keep_latencies = False
         self.on_tick: Callable[[Tick, dict[str, Any]], None] | None = None
-        # Parameters that are actions, not settings (everything else: _param_set's one path).
-        self._param_actions: dict[str, Callable[[Any], str | None]] = {
-            KEY_TARGET: self._target_param,
-            KEY_CONTROLLER: lambda value: self._select_controller(str(value)),
-        }
+
+    # The live settings' owner holds these (autopilot.live): read here, changed there.
+    @property
+    def cfg(self) -> ServiceConfig:
+        return self.live.cfg
+
+    @property
+    def controller(self) -> Controller:
+        return self.live.controller
+
+    @property
+    def engaged(self) -> bool:
+        return self.live.engaged
+
+    @property
+    def target_depth_m(self) -> float | None:
+        return self.live.target_depth_m
+
+    @property
+    def last_status(self) -> ControlStatus | None:
+        """The controller's last status snapshot (None since a controller switch)."""
+        ctl, st = self._status
+        return st if ctl is self.live.controller else None
+
+    def reconfigure(self, new: ServiceConfig) -> None:
+        """Hand a new configuration to every part (:meth:`LiveSettings.reconfigure`)."""
+        self.live.reconfigure(new)
 
     # ------------------------------------------------------------------ run
     async def run(self, stop: asyncio.Event) -> int:
@@ -625,8 +637,7 @@ class Service:
         if transition is not None:
             self._announce(transition)
         if self.target_depth_m is None and a.meas is not None:
-            g = self.cfg.gcs
-            self._adopt_target(min(g.target_max_m, max(g.target_min_m, a.meas.depth_m)), "hold")
+            self.live.hold(a.meas.depth_m)
         # What became of the last commands (ACK, servo echo): a fin that does not act is not
         # flown (docs/service.md "Command fate and no_actuation").
         fate = self.fate.verdict(tick.t_s, self._echo(now, tick))
@@ -692,7 +703,7 @@ class Service:
         self.ticks += 1
         id_change = ""  # the record's identifier_change: the tick the health changes
         if status is not None:
-            self.last_status = status
+            self._status = (self.controller, status)
             id_change, say = self.commander.identifier(status.fallback, tick.t_s)
             self._say(say)
         self._align(tick)
@@ -770,7 +781,7 @@ class Service:
             "depth_m": meas.depth_m if meas else valid_value(tel.depth),
             "pitch_rad": meas.pitch_rad if meas else valid_value(tel.pitch),
             "pitch_rate_radps": meas.pitch_rate_radps if meas else valid_value(tel.pitch_rate),
-            "target_depth_m": self._target_or_nan(),
+            "target_depth_m": self.live.target_or_nan(),
             "elevator_cmd_rad": cmd_rad,
             "elevator_applied_rad": meas.elevator_applied_rad
             if meas
@@ -826,7 +837,7 @@ class Service:
     # ------------------------------------------------------ heartbeat, rates
     @property
     def controller_name(self) -> str:
-        return self.cfg.control.controller if self.engaged else "off"
+        return self.live.controller_name
 
     def system_status(self) -> int:
         """Truthful MAV_STATE for our heartbeat (:func:`autopilot.commander.system_state`)."""
@@ -920,7 +931,7 @@ class Service:
             "pitch": valid_value(self.telemetry.pitch),
             **{name: status[f] for f, name in STATUS_FIELDS},
             "elev_cmd": self.last_command_rad,
-            "target": self._target_or_nan(),
+            "target": self.live.target_or_nan(),
             "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
             "no_act": float(self.actuation.active) + float(self.actuation.escalated),
             "fallback": 1.0 if self.fallback else 0.0,
@@ -929,99 +940,3 @@ class Service:
         }
         ms = int((time.monotonic() - self._t0) * 1000)
         self.gcs.named_values(ms, values)
-
-    # ------------------------------------------------------- targets, params
-    def _target_or_nan(self) -> float:
-        return math.nan if self.target_depth_m is None else self.target_depth_m
-
-    def _check_target(self, depth_m: float) -> str | None:
-        g = self.cfg.gcs
-        if not math.isfinite(depth_m):
-            return f"{depth_m} is not finite"
-        if not g.target_min_m <= depth_m <= g.target_max_m:
-            return f"{depth_m:g}m outside [{g.target_min_m:g}, {g.target_max_m:g}]m"
-        return None
-
-    def _adopt_target(self, depth_m: float, source: str) -> None:
-        self.target_depth_m = depth_m
-        ms = int((time.monotonic() - self._t0) * 1000)
-        self.gcs.position_target(ms, depth_m)
-        text = f"Depth target {depth_m:.2f} m ({source})"
-        held = self.failsafe.held_target(depth_m)
-        if held is not None:
-            text += f", held at {held:.2f} m (surface envelope)"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, text)
-        self.log.info("depth target", depth_m=depth_m, source=source)
-
-    def _target_from_gcs(self, depth_m: float, source: str) -> str | None:
-        error = self._check_target(depth_m)
-        if error:
-            return error
-        self._adopt_target(depth_m, source)
-        self.gcs.send_param_named("AP_TARGET_M")
-        return None
-
-    def _param_set(self, d: ParamDef, value: Any) -> str | None:
-        """Apply one PARAM_SET (already decoded and bound-checked); an error text refuses it.
-
-        The two parameters that are actions rather than settings (the depth target, the
-        controller choice) have their handler in ``_param_actions``; every other one is a
-        live setting: the new configuration is built and checked like the file, then handed
-        to every part (:meth:`reconfigure`). No key is special-cased."""
-        action = self._param_actions.get(d.key)
-        if action is not None:
-            return action(value)
-        if d.index is not None:
-            items = list(get_path(self.cfg, d.key))  # tuples are set item by item
-            if d.index >= len(items):
-                return f"{d.key} has only {len(items)} items"
-            items[d.index] = value
-            value = tuple(items)
-        try:
-            new = replace_path(self.cfg, d.key, value, source="PARAM_SET")
-        except ConfigError as exc:
-            return "; ".join(f"{p.key}: {p.message}" for p in exc.problems)
-        problems = config_mod.check(new, "PARAM_SET")
-        if problems:
-            return "; ".join(f"{p.key}: {p.message}" for p in problems)
-        try:
-            self.reconfigure(new)
-        except ValueError as exc:
-            return str(exc)
-        self.log.info("parameter set", name=d.name, key=d.key, value=value)
-        return None
-
-    def reconfigure(self, new: ServiceConfig) -> None:
-        """Hand a new configuration to every part that has live settings. The controller
-        goes first: it may refuse (ValueError), and then nothing has changed."""
-        self.controller.reconfigure(new.control)
-        parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
-        for part in parts:
-            part.reconfigure(new)
-        self.cfg = new
-
-    def _target_param(self, value: Any) -> str | None:
-        error = self._check_target(float(value))
-        if error is None:
-            self._adopt_target(float(value), "param")
-        return error
-
-    def _select_controller(self, name: str) -> str | None:
-        if name == "off":
-            if self.engaged:
-                self.engaged = False
-                self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Controller off: elevator trim")
-            return None
-        if name != self.cfg.control.controller or not self.engaged:
-            try:
-                new = dataclasses.replace(
-                    self.cfg, control=dataclasses.replace(self.cfg.control, controller=name)
-                )
-                controller = self.factory(new.control, name)
-            except (ValueError, ConfigError) as exc:
-                return str(exc)
-            self.cfg, self.controller, self.engaged = new, controller, True
-            self.last_status = None
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, f"Controller {name} engaged")
-            self.log.info("controller", name=name)
-        return None

@@ -283,7 +283,7 @@ def test_answers_have_their_own_budget_per_sender_and_events_keep_theirs(make_de
             sent.append(msg)
             return True
 
-    gcs = Gcs(Sink(), load(None), on_param_set=None, on_target=None, param_state=None)
+    gcs = Gcs(Sink(), load(None), owner=None)
     read = mavlink.MAVLink_param_request_read_message(1, 191, b"NO_SUCH", -1)
     for _ in range(100):
         gcs.handle(make_decoded(read, 77, 190))

@@ -112,8 +112,11 @@ def test_ftp_requests_go_through_the_gcs_trust_checks_first() -> None:
             return True
 
     cfg = config_mod.from_mapping({"link": {"allowed_sysids": [255]}})
-    gcs = Gcs(Sink(), cfg, on_param_set=None, on_target=None,
-              param_state=lambda: (cfg, True, 5.0))  # type: ignore[arg-type]  # fmt: skip
+    class Owner:  # what the parameter table publishes (autopilot.live.LiveSettings.state)
+        def state(self) -> tuple[Any, bool, float]:
+            return cfg, True, 5.0
+
+    gcs = Gcs(Sink(), cfg, owner=Owner())
     assert gcs.handle(_request(ftp.OP_LIST_DIRECTORY, data=b"/", sysid=77))
     assert sent == [] and gcs.stats["rejected_sysid"] == 1
     assert gcs.handle(_request(ftp.OP_OPEN_FILE_RO, data=b"@PARAM/param.pck", sysid=255))

@@ -197,7 +197,7 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
         def send(self, msg) -> None:
             sent.append(msg)
 
-    gcs = Gcs(Sink(), load(None), on_param_set=None, on_target=None, param_state=None)
+    gcs = Gcs(Sink(), load(None), owner=None)
     gcs.statustext(mavlink.MAV_SEVERITY_INFO, "x" * 120)  # 3 chunks, one id
     assert [len(m.text) for m in sent] == [50, 50, 20]
     assert len({m.id for m in sent}) == 1 and [m.chunk_seq for m in sent] == [0, 1, 2]
@@ -229,14 +229,14 @@ def test_a_live_param_set_is_one_path_that_reconfigures_every_part(make_config, 
 
     svc = Service(make_config(9), controller_factory=lambda c, n: tiny(cfg=c, name=n))
     by_name = svc.gcs.by_name
-    assert svc._param_set(by_name["LAW_ELEV_LIM"], math.radians(5.0)) is None
+    assert svc.live.param_set(by_name["LAW_ELEV_LIM"], math.radians(5.0)) is None
     assert svc.output.limit_rad == pytest.approx(math.radians(5.0))  # the output followed
     assert svc.controller.reconfigured[-1].law.elevator_limit_rad == pytest.approx(
         math.radians(5.0)
     )
-    assert svc._param_set(by_name["FS_STALE"], 0.3) is None
+    assert svc.live.param_set(by_name["FS_STALE"], 0.3) is None
     assert svc.failsafe.cfg.stale_s == 0.3 and svc.cfg.failsafe.stale_s == 0.3
-    assert svc._param_set(by_name["GCS_STATUS"], 2.0) is None
+    assert svc.live.param_set(by_name["GCS_STATUS"], 2.0) is None
     assert svc.gcs.cfg.gcs.status_hz == 2.0
 
     def refuse(cfg) -> None:
@@ -244,5 +244,5 @@ def test_a_live_param_set_is_one_path_that_reconfigures_every_part(make_config, 
 
     svc.controller.reconfigure = refuse
     before = svc.cfg
-    assert svc._param_set(by_name["FS_STALE"], 0.4) == "the core refuses"
+    assert svc.live.param_set(by_name["FS_STALE"], 0.4) == "the core refuses"
     assert svc.cfg is before and svc.failsafe.cfg.stale_s == 0.3  # nothing applied
