@@ -51,16 +51,16 @@ from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.failsafe import Assessment, Failsafe, Transition
-from autopilot.gcs import CONTROLLER_CHOICES, Gcs
+from autopilot.gcs import CONTROLLER_CHOICES, Gcs, internals
 from autopilot.link import Link, mavlink
 from autopilot.live import ControllerFactory, LiveSettings
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
 from autopilot.rates import RateRequests
-from autopilot.record import FlightRecord
+from autopilot.record import FlightRecord, tick_row
 from autopilot.sdnotify import Notifier
 from autopilot.signing import key_fingerprint, open_signing_key, signature_state
-from autopilot.telemetry import Telemetry, valid_value
+from autopilot.telemetry import Telemetry
 from autopilot.vehicle_params import (
     BARO_CALIBRATION_KINDS,
     BARO_EXTERNAL,
@@ -95,20 +95,6 @@ REJECTION_KEYS = (
 _REJECTION_SET = frozenset(REJECTION_KEYS)
 # The vehicle messages _depth_reference_input reads (the rest skip the call).
 _REFERENCE_KINDS = frozenset(("PARAM_VALUE", "SCALED_PRESSURE2", *BARO_CALIBRATION_KINDS))
-
-
-# The controller status published every tick: (ControlStatus field = record column,
-# NAMED_VALUE_FLOAT name, at most 10 characters). NaN where there is no status yet.
-STATUS_FIELDS = (
-    ("ref_depth_m", "ref_depth"), ("ref_pitch_rad", "ref_pitch"), ("s", "s"), ("a1", "a1"),
-    ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"), ("law_scale", "law_scale"),
-    ("drift_mps", "drift"),
-)  # fmt: skip
-
-
-def status_values(st: ControlStatus | None) -> dict[str, float]:
-    """The :data:`STATUS_FIELDS` of ``st`` by record column (NaN without a status)."""
-    return {f: (getattr(st, f) if st is not None else math.nan) for f, _ in STATUS_FIELDS}
 
 
 def default_factory(cfg: Any, name: str) -> Controller:
@@ -772,35 +758,12 @@ class Service:
         status: ControlStatus | None,
         mode: str,
     ) -> dict[str, Any]:
-        tel = self.telemetry
-        meas = a.meas
-        auth_health, auth_eff = self.authority.values()
-        return {
-            "t_s": tick.t_s,
-            "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
-            "depth_m": meas.depth_m if meas else valid_value(tel.depth),
-            "pitch_rad": meas.pitch_rad if meas else valid_value(tel.pitch),
-            "pitch_rate_radps": meas.pitch_rate_radps if meas else valid_value(tel.pitch_rate),
-            "target_depth_m": self.live.target_or_nan(),
-            "elevator_cmd_rad": cmd_rad,
-            "elevator_applied_rad": meas.elevator_applied_rad
-            if meas
-            else valid_value(tel.elevator),
-            **status_values(status),
-            "controller": self.controller_name,
-            "mode": mode,
-            "failsafe_reason": self._mode_reason(mode),
-            "lateness_s": tick.lateness_s,
-            "fallback": bool(status.fallback) if status else False,
-            "identifier_change": "",
-            "speed_mps": meas.speed_mps if meas and meas.speed_mps is not None else math.nan,
-            "authority_health": auth_health,
-            "authority_effectiveness": auth_eff,
-            "missed": tick.missed,
-            "rejected": self.rejections(),
-            "command_fate": self.actuation.fate.fate,
-            "input_event": "",
-        }
+        return tick_row(
+            tick, self.telemetry, a.meas, cmd_rad, status, target_m=self.live.target_or_nan(),
+            controller=self.controller_name, mode=mode, reason=self._mode_reason(mode),
+            authority=self.authority.values(), rejected=self.rejections(),
+            fate=self.actuation.fate.fate,
+        )  # fmt: skip
 
     def _mode_reason(self, mode: str) -> str:
         """Why a tick is not ``control`` (the record's ``failsafe_reason``)."""
@@ -925,18 +888,11 @@ class Service:
                 self.log.info("stats", **self.counters())
 
     def _publish_internals(self) -> None:
-        status = status_values(self.last_status)
-        values = {
-            "depth": valid_value(self.telemetry.depth),
-            "pitch": valid_value(self.telemetry.pitch),
-            **{name: status[f] for f, name in STATUS_FIELDS},
-            "elev_cmd": self.last_command_rad,
-            "target": self.live.target_or_nan(),
-            "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
-            "no_act": float(self.actuation.active) + float(self.actuation.escalated),
-            "fallback": 1.0 if self.fallback else 0.0,
-            "rejected": float(self.rejections()),
-            **dict(zip(("auth", "auth_eff"), map(float, self.authority.values()), strict=True)),
-        }
+        values = internals(
+            self.telemetry, self.last_status, elev_cmd=self.last_command_rad,
+            target=self.live.target_or_nan(), failsafe=self.mode == "failsafe",
+            no_act=float(self.actuation.active) + float(self.actuation.escalated),
+            fallback=self.fallback, rejected=self.rejections(), authority=self.authority.values(),
+        )  # fmt: skip
         ms = int((time.monotonic() - self._t0) * 1000)
         self.gcs.named_values(ms, values)
