@@ -42,7 +42,6 @@ from collections.abc import Callable
 from typing import Any
 
 from autopilot import commander as cmdr
-from autopilot import config as config_mod
 from autopilot import logs
 from autopilot.actuation import ActuationWatch
 from autopilot.authority_action import AuthorityAction, monitor_status
@@ -50,6 +49,7 @@ from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
 from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
+from autopilot.depth_ref import REFERENCE_KINDS, DepthReferenceKeeper
 from autopilot.failsafe import Assessment, Failsafe, Transition
 from autopilot.gcs import CONTROLLER_CHOICES, Gcs, internals
 from autopilot.link import Link, mavlink
@@ -61,29 +61,12 @@ from autopilot.record import FlightRecord, tick_row
 from autopilot.sdnotify import Notifier
 from autopilot.signing import key_fingerprint, open_signing_key, signature_state
 from autopilot.telemetry import Telemetry
-from autopilot.vehicle_params import (
-    BARO_CALIBRATION_KINDS,
-    BARO_EXTERNAL,
-    DepthReference,
-    ParamClient,
-    SurfaceCalibration,
-    baro_param_names,
-    depth_baro,
-    depth_reference,
-    is_baro_calibration,
-    read_startup_params,
-    reference_disagrees,
-    reference_shift_m,
-    resolve_reference,
-)
-from auv_common.pressure import PA_PER_M_FRESH_WATER
 
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
 ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
 ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
 STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
 LOG_FLUSH_S = 5.0  # lines held back by the log rate limit are reported (counted) this often
-FC_PARAMS_RETRY_S = 5.0  # a failed re-read of the depth reference is tried again after this
 # Counters (of the link, the GCS handler and the service) that each mean one bad input
 # rejected; with the telemetry's rejections and every ``refused_*`` they make
 # Service.rejections(), in the flight record and NAMED_VALUE_FLOAT ``rejected``.
@@ -93,8 +76,6 @@ REJECTION_KEYS = (
     "commands_unsupported", "ignored_msgs", "handler_error", "rx_over_budget",
 )  # fmt: skip
 _REJECTION_SET = frozenset(REJECTION_KEYS)
-# The vehicle messages _depth_reference_input reads (the rest skip the call).
-_REFERENCE_KINDS = frozenset(("PARAM_VALUE", "SCALED_PRESSURE2", *BARO_CALIBRATION_KINDS))
 
 
 def default_factory(cfg: Any, name: str) -> Controller:
@@ -173,20 +154,7 @@ class Service:
             on_restart=self._vehicle_restarted,
             frame_s=cfg.period_s,
         )
-        # The depth reference (docs/service.md "Depth reference"): pinned by the config,
-        # else the flight controller's parameters, else a surface calibration. Until it is
-        # known the telemetry has no depth (failsafe), so nothing flies on a guess.
-        self.fc_params = ParamClient(self.link, *self.vehicle, on_refused=self._fc_param_refused)
         self._input_events: list[str] = []  # outside values refused or held: the next row's
-        self._ref_held: DepthReference | None = None  # a large change, until the surface
-        self._baro = depth_baro(cfg.telemetry.depth_source)
-        self._fc_depth: DepthReference | None = None
-        self._fc_silent = False  # the flight controller answered no valid GND_PRESS
-        self._fc_depth_used: DepthReference | None = None  # the one depth_ref came from
-        self._surface_cal: SurfaceCalibration | None = None
-        self._vehicle_seen = asyncio.Event()
-        self._baro_recal = asyncio.Event()
-        self.telemetry.depth_ref = self._reference()
         self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
         self.commander = Commander()  # the tick's mode policy (what it has announced)
         self.output = make_output(
@@ -194,6 +162,10 @@ class Service:
         )
         self.fate = CommandFate(cfg.output.form, cfg.actuation)  # what became of the commands
         self.gcs = Gcs(self.link, cfg, owner=self.live, log=self.log)
+        self.depth_ref = DepthReferenceKeeper(
+            cfg.telemetry, cfg.output, self.link, self.vehicle, self.telemetry, self.gcs,
+            self.stats, self.log, self._input_events,
+        )  # fmt: skip
         self.authority = AuthorityAction(cfg, self.gcs, self.link, self.vehicle, self.log)
         self.actuation = ActuationWatch(cfg.actuation, self.gcs, self.log)
         parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
@@ -278,7 +250,7 @@ class Service:
         if self.telemetry.depth_ref is None:
             self.log.info(
                 "no depth reference yet: failsafe until the flight controller's "
-                f"BARO{self._baro}_GND_PRESS is read (or a surface calibration)"
+                f"BARO{self.depth_ref.baro}_GND_PRESS is read (or a surface calibration)"
             )
         if self.record is not None and self.record.cut_bytes:  # a crash cut its last row
             self.log.warning("flight record: the cut last row of the previous run removed",
@@ -297,7 +269,7 @@ class Service:
                 tg.create_task(self._tick_task(), name="tick")
                 tg.create_task(self._heartbeat_task(), name="heartbeat")
                 tg.create_task(self._status_task(), name="status")
-                tg.create_task(self._fc_params_task(), name="fc_params")
+                tg.create_task(self.depth_ref.run(), name="fc_params")
                 tg.create_task(self._stop_task(stop), name="stop")
         except* _Stop:
             pass
@@ -353,9 +325,9 @@ class Service:
             if first:
                 self.log.info("vehicle found", sysid=msg.get_srcSystem(), type=msg.type)
                 self.rates.renew("vehicle found")
-                self._vehicle_seen.set()
-            if kind in _REFERENCE_KINDS:
-                self._depth_reference_input(msg, kind)
+                self.depth_ref.vehicle_seen.set()
+            if kind in REFERENCE_KINDS:
+                self.depth_ref.on_message(msg, kind)
             if kind == "SYSTEM_TIME":
                 if self.vehicle_clock:
                     assert isinstance(self.clock, VehicleClock)
@@ -399,171 +371,6 @@ class Service:
             self._input_events.append(
                 "speed_measured" if measured else f"speed_fallback: {problem}"
             )
-
-    # ------------------------------------------------------ depth reference
-    def _reference(self) -> DepthReference | None:
-        """The reference to decode depth with now (None: not known yet)."""
-        tel = self.cfg.telemetry
-        if self._baro is None:  # the flight controller sends depth already converted
-            return None
-        cal = self._surface_cal.result if self._surface_cal is not None else None
-        fc, silent = self._fc_depth, self._fc_silent
-        return resolve_reference(tel.surface_pa, tel.spec_grav, fc, cal, silent)
-
-    def _fc_param_refused(self, name: str, why: str) -> None:
-        """A flight-controller value outside its declared bounds: the last good one stays."""
-        self.stats["refused_fc_param"] += 1
-        if not name.startswith("SERVO"):  # the output's are in the one "Mapping:" text
-            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, why)
-        self.log.warning("flight controller parameter refused", name=name, reason=why)
-        self._input_events.append(f"fc_param_refused: {why}")
-
-    def _apply_reference(self) -> None:
-        """Decode depth with the reference in force now; a change that moves the measured
-        depth by more than ``telemetry.depth_ref_step_max_m`` is held until the surface
-        (docs/service.md "Depth reference")."""
-        ref = self._reference()
-        if ref is None or ref == self.telemetry.depth_ref:
-            self._ref_held = None
-            return
-        old = self.telemetry.depth_ref
-        tel, tel_cfg, depth = self.telemetry, self.cfg.telemetry, self.telemetry.depth
-        shift = 0.0
-        if old is not None and tel.press_hpa and tel.fc_depth_m:  # two sources: cross-check
-            (press, f1), (fc_depth, f2) = tel.press_hpa, tel.fc_depth_m
-            why = None
-            if tel.frames - min(f1, f2) <= 2:  # both of the last frames
-                why = reference_disagrees(old, ref, press, fc_depth, tel_cfg.depth_ref_step_max_m)
-            if why is not None:
-                self._fc_depth = self._fc_depth_used  # the last good one stays
-                self._fc_param_refused("depth reference", why)
-                return
-        if old is not None:
-            z = depth.value if depth is not None and depth.valid else math.nan
-            shift = reference_shift_m(old, ref, z if math.isfinite(z) else 0.0)
-            if shift > tel_cfg.depth_ref_step_max_m and not z < tel_cfg.depth_ref_surface_m:
-                if ref != self._ref_held:  # said once per held value
-                    self._ref_held = ref
-                    self.stats["depth_reference_held"] += 1
-                    text = (
-                        f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} held until "
-                        f"surface: moves depth {shift:.2f} m > {tel_cfg.depth_ref_step_max_m:g} m"
-                    )
-                    self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-                    self.log.warning("depth reference held", surface_pa=ref.surface_pa,
-                                     spec_grav=ref.spec_grav, shift_m=shift, depth_m=z)  # fmt: skip
-                    self._input_events.append(f"depth_ref_held: {shift:.2f} m at {z:.2f} m")
-                return
-        large = shift > tel_cfg.depth_ref_step_max_m
-        if large or self._ref_held is not None:
-            self._input_events.append(f"depth_ref_applied: {shift:.2f} m")
-        self._ref_held = None
-        self._fc_depth_used = self._fc_depth
-        self.telemetry.depth_ref = ref
-        self.stats["depth_reference_changes"] += 1
-        text = f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} ({ref.source})"
-        if large:
-            text += f": depth moved {shift:.2f} m"
-        severity = mavlink.MAV_SEVERITY_WARNING if large else mavlink.MAV_SEVERITY_INFO
-        self.gcs.statustext(severity, text)
-        self.log.info(
-            "depth reference", surface_pa=ref.surface_pa, spec_grav=ref.spec_grav,
-            source=ref.source, previous_pa=old.surface_pa if old else None,
-        )  # fmt: skip
-
-    def _depth_reference_input(self, msg: Any, kind: str) -> None:
-        """Vehicle messages that bear on the depth reference: a calibration reported (read
-        it again), a GND_PRESS/SPEC_GRAV broadcast, the surface calibration's readings."""
-        if kind == "PARAM_VALUE":
-            name = self.fc_params.on_message(msg)  # None: refused (said) or not ours
-            if self._baro is not None and name in baro_param_names(self._baro):
-                fc = depth_reference(self.fc_params.values, self._baro)
-                known = self._fc_depth is not None or self._fc_silent  # first read done
-                if fc is not None and known and fc != self._fc_depth:
-                    # a broadcast after a calibration or a PARAM_SET, or a late answer
-                    self._fc_depth = fc
-                    self._apply_reference()
-        elif is_baro_calibration(msg):
-            self.log.info("flight controller barometer calibration: reading it again")
-            self._baro_recal.set()
-        elif kind == "SCALED_PRESSURE2" and self._ref_held is not None:
-            self._apply_reference()  # a held change: applied once at the surface
-        elif kind == "SCALED_PRESSURE2" and self._surface_cal is not None:
-            cal = self._surface_cal
-            if cal.result is None and cal.feed(float(msg.press_abs) * 100.0) is not None:
-                self._apply_reference()
-
-    async def _fc_params_task(self) -> None:
-        """Read the flight controller's parameters once it is found (module docstring)."""
-        await self._vehicle_seen.wait()
-        out, tel = self.cfg.output, self.cfg.telemetry
-        got = await read_startup_params(
-            self.fc_params, out.servo, out.pwm, out.form, out.rc_channel,
-            baro=self._baro or BARO_EXTERNAL, timeout_s=tel.fc_params_timeout_s,
-            attempts=tel.fc_params_attempts,
-        )  # fmt: skip
-        self._servo_report(got.values, got.mismatches)
-        self._fc_depth = got.depth
-        if self._baro is not None and got.depth is None:
-            self._start_surface_calibration()
-        self._apply_reference()
-        while True:
-            await self._baro_recal.wait()
-            self._baro_recal.clear()
-            if self._baro is None:
-                continue
-            names = baro_param_names(self._baro)
-            values = await self.fc_params.read(
-                names, timeout_s=tel.fc_params_timeout_s, attempts=tel.fc_params_attempts
-            )
-            fc = depth_reference(values, self._baro)
-            if fc is None:
-                self.log.warning("depth reference re-read unanswered or refused: keeping the "
-                                 "current one")  # fmt: skip
-                await asyncio.sleep(FC_PARAMS_RETRY_S)
-                continue
-            self._fc_depth = fc
-            self._apply_reference()
-
-    def _servo_report(self, values: dict[str, Any], mismatches: list[str]) -> None:
-        """Warn (log + STATUSTEXT) on every disagreement of the output's mapping."""
-        out = self.cfg.output
-        if out.form == "actuator":  # PX4: no SERVOn_* parameters to compare
-            return
-        refused = any(m.startswith(f"SERVO{out.servo}_") and " refused" in m for m in mismatches)
-        if not refused and not any(k.startswith(f"SERVO{out.servo}_") for k in values):
-            self.log.warning("flight controller did not report the output's parameters",
-                             servo=out.servo)  # fmt: skip
-            self.gcs.statustext(
-                mavlink.MAV_SEVERITY_WARNING, f"SERVO{out.servo} params not reported"
-            )
-            return
-        for m in mismatches:
-            self.stats["servo_mismatch"] += 1
-            self.log.warning("servo mapping mismatch", detail=m)
-        if mismatches:  # one text (chunked): the event budget stays for what follows
-            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mapping: {'; '.join(mismatches)}")
-        if not mismatches:
-            self.log.info("servo mapping agrees with the flight controller", servo=out.servo)
-
-    def _start_surface_calibration(self) -> None:
-        """No GND_PRESS from the flight controller: average readings at the surface."""
-        tel = self.cfg.telemetry
-        self._fc_silent = True
-        if tel.surface_pa is not None:
-            return  # pinned: nothing to calibrate
-        grav = tel.spec_grav if tel.spec_grav is not None else 1.0
-        self._surface_cal = SurfaceCalibration(
-            tel.surface_cal_samples,
-            tel.surface_cal_spread_m * PA_PER_M_FRESH_WATER * grav,
-            *config_mod.SURFACE_PA_RANGE,
-        )
-        text = f"No BARO{self._baro}_GND_PRESS: surface calibration"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning(
-            "flight controller has no depth reference: surface calibration (vehicle at "
-            "the surface)", samples=tel.surface_cal_samples,
-        )  # fmt: skip
 
     def _vehicle_trusted(self, msg: Any) -> bool:
         """With signing on: vehicle messages must be signed (unsigned ones only with
@@ -829,7 +636,7 @@ class Service:
             self.rates.check(self.telemetry, now)
 
     def _vehicle_restarted(self, why: str) -> None:
-        self._baro_recal.set()  # ArduSub calibrates its barometers again at boot
+        self.depth_ref.baro_recal.set()  # ArduSub calibrates its barometers again at boot
         self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
         self.log.warning("vehicle restart", why=why)
         self.rates.renew("vehicle restart")

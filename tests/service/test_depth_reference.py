@@ -107,8 +107,8 @@ def test_silent_flight_controller_gets_a_surface_calibration_and_no_depth_before
     assert svc.telemetry.depth_ref is None
 
     async def ask_nobody() -> None:  # the vehicle is found, no PARAM_VALUE ever comes
-        svc._vehicle_seen.set()
-        task = asyncio.create_task(svc._fc_params_task())
+        svc.depth_ref.vehicle_seen.set()
+        task = asyncio.create_task(svc.depth_ref.run())
         await asyncio.sleep(0.5)  # 2 attempts x 0.1 s, then the fallback
         task.cancel()
 
@@ -148,10 +148,11 @@ def test_a_large_reference_change_at_depth_is_held_and_applied_at_the_surface(
         )
         svc.dispatch(make_decoded(msg), 0.0)
 
-    svc._fc_depth, svc._fc_silent = DepthReference(102000.0, 1.0, "BARO2_GND_PRESS"), False
-    svc.fc_params.on_message(make_decoded(mavlink.MAVLink_param_value_message(
+    keeper = svc.depth_ref
+    keeper._fc_depth, keeper._fc_silent = DepthReference(102000.0, 1.0, "BARO2_GND_PRESS"), False
+    svc.depth_ref.fc_params.on_message(make_decoded(mavlink.MAVLink_param_value_message(
         b"BARO_SPEC_GRAV", 1.0, mavlink.MAV_PARAM_TYPE_REAL32, 40, 0)))  # fmt: skip
-    svc._apply_reference()
+    svc.depth_ref.apply()
     at_10m = depth_to_press_hpa(10.0, 102000.0, 1.0)
     svc.tick(_frame(svc, make_decoded, 0, at_10m))
     broadcast("BARO2_GND_PRESS", 90000.0)  # plausible, but 1.22 m at any depth
