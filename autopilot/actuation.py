@@ -26,7 +26,7 @@ import math
 from collections import Counter
 from typing import Any
 
-from autopilot.config import ActuationConfig, ServiceConfig
+from autopilot.config import ActuationConfig
 from autopilot.control.authority import AuthorityStatus
 from autopilot.link import mavlink
 from autopilot.output import Fate
@@ -45,8 +45,8 @@ class ActuationWatch:
         self.since_s = math.nan  # tick time no_actuation began (NaN: commands act)
         self.escalated = False
 
-    def reconfigure(self, cfg: ServiceConfig) -> None:
-        self.cfg = cfg.actuation
+    def reconfigure(self, cfg: ActuationConfig) -> None:
+        self.cfg = cfg
 
     @property
     def probing(self) -> bool:

@@ -29,7 +29,7 @@ import math
 from collections import Counter
 from typing import Any
 
-from autopilot.config import AuthorityActionConfig, ServiceConfig
+from autopilot.config import AuthorityActionConfig
 from autopilot.control.authority import HEALTH_STATES, AuthorityStatus
 from autopilot.link import mavlink
 
@@ -58,9 +58,9 @@ class AuthorityAction:
     """Announce authority changes once each; on ``lost`` with ``surface``, get SURFACE mode."""
 
     def __init__(
-        self, cfg: ServiceConfig, gcs: Any, link: Any, vehicle: tuple[int, int], log: Any
+        self, cfg: AuthorityActionConfig, gcs: Any, link: Any, vehicle: tuple[int, int], log: Any
     ) -> None:
-        self.cfg: AuthorityActionConfig = cfg.authority
+        self.cfg = cfg
         self.gcs = gcs
         self.link = link
         self.vehicle = vehicle
@@ -76,8 +76,8 @@ class AuthorityAction:
         self._surface_last_s = math.nan
         self.surface_state = ""  # "" | requested | confirmed | not_confirmed
 
-    def reconfigure(self, new: ServiceConfig) -> None:
-        self.cfg = new.authority
+    def reconfigure(self, cfg: AuthorityActionConfig) -> None:
+        self.cfg = cfg
 
     @property
     def lost(self) -> bool:

@@ -26,7 +26,7 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
-from autopilot.config import FailsafeConfig, ServiceConfig, TelemetryConfig
+from autopilot.config import FailsafeConfig, TelemetryConfig
 from autopilot.control.types import Measurement
 from autopilot.telemetry import Sample, Telemetry
 
@@ -79,10 +79,11 @@ class Failsafe:
         self.speed_problem = "no reading"  # why the speed source's reading is not used
         self._speed_was_useful = False  # a reading at the fin's useful speed was flown
 
-    def reconfigure(self, cfg: ServiceConfig) -> None:
+    def reconfigure(
+        self, cfg: FailsafeConfig, tel_cfg: TelemetryConfig, useful_speed_mps: float
+    ) -> None:
         """Live settings changed (PARAM_SET): the thresholds apply from the next tick."""
-        self.cfg, self.tel_cfg = cfg.failsafe, cfg.telemetry
-        self.useful_speed_mps = cfg.control.vehicle.min_speed_mps
+        self.cfg, self.tel_cfg, self.useful_speed_mps = cfg, tel_cfg, useful_speed_mps
 
     @property
     def safe_elevator_rad(self) -> float:

@@ -30,8 +30,10 @@ ControllerFactory = Callable[[Any, str], Controller]
 class LiveSettings:
     """The owner of the live configuration, the controller and the depth target.
 
-    ``attach`` hands it the GCS side (announcements, the target echo), the failsafe (the
-    surface envelope a target is held at) and the parts a new configuration goes to."""
+    ``attach`` hands it the parts built after it: the GCS side (announcements, the target
+    echo, the parameter table), the failsafe (the surface envelope a target is held at)
+    and the other parts with live settings; each gets its own section of a new
+    configuration (:meth:`reconfigure`)."""
 
     def __init__(self, cfg: ServiceConfig, factory: ControllerFactory, log: Any) -> None:
         self.cfg = cfg
@@ -43,15 +45,20 @@ class LiveSettings:
         self.target_depth_m: float | None = cfg.target_depth_m
         self.gcs: Any = None
         self.failsafe: Any = None
-        self.parts: Sequence[Any] = ()
+        self.output: Any = None
+        self.authority: Any = None
+        self.actuation: Sequence[Any] = ()  # the command fate and the actuation watch
         self._actions: dict[str, Callable[[Any], str | None]] = {
             KEY_TARGET: self._target_param,
             KEY_CONTROLLER: lambda value: self._select_controller(str(value)),
         }
 
-    def attach(self, gcs: Any, failsafe: Any, parts: Sequence[Any]) -> None:
+    def attach(
+        self, gcs: Any, failsafe: Any, output: Any, authority: Any, actuation: Sequence[Any]
+    ) -> None:
         """The parts built after this one: where changes are said and applied."""
-        self.gcs, self.failsafe, self.parts = gcs, failsafe, parts
+        self.gcs, self.failsafe, self.output = gcs, failsafe, output
+        self.authority, self.actuation = authority, actuation
 
     @property
     def controller_name(self) -> str:
@@ -91,11 +98,16 @@ class LiveSettings:
         return None
 
     def reconfigure(self, new: ServiceConfig) -> None:
-        """Hand a new configuration to every part that has live settings. The controller
-        goes first: it may refuse (ValueError), and then nothing has changed."""
+        """Hand each part that has live settings its section of a new configuration (the
+        GCS side the whole: its parameter table is the whole). The controller goes first:
+        it may refuse (ValueError), and then nothing has changed."""
         self.controller.reconfigure(new.control)
-        for part in self.parts:
-            part.reconfigure(new)
+        self.failsafe.reconfigure(new.failsafe, new.telemetry, new.control.vehicle.min_speed_mps)
+        self.output.reconfigure(new.control.law.elevator_limit_rad)
+        self.gcs.reconfigure(new)
+        self.authority.reconfigure(new.authority)
+        for part in self.actuation:
+            part.reconfigure(new.actuation)
         self.cfg = new
 
     def _select_controller(self, name: str) -> str | None:

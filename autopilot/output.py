@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from autopilot.config import ActuationConfig, OutputConfig, ServiceConfig
+from autopilot.config import ActuationConfig, OutputConfig
 from autopilot.link import mavlink
 
 _F32 = struct.Struct("<f")
@@ -66,7 +66,7 @@ class ElevatorOutput(Protocol):
     def command(self, angle_rad: float) -> Sent:
         """Encode and send ``angle_rad`` (finite); returns what was sent."""
 
-    def reconfigure(self, cfg: ServiceConfig) -> None:
+    def reconfigure(self, limit_rad: float) -> None:
         """Live settings changed: the clamp follows ``control.law.elevator_limit_rad``."""
 
 
@@ -77,8 +77,8 @@ class _Form:
 
     limit_rad: float
 
-    def reconfigure(self, cfg: ServiceConfig) -> None:
-        self.limit_rad = cfg.control.law.elevator_limit_rad
+    def reconfigure(self, limit_rad: float) -> None:
+        self.limit_rad = limit_rad
 
 
 def _checked(angle_rad: float, limit_rad: float) -> float:
@@ -260,8 +260,8 @@ class CommandFate:
         self._contra_since: float | None = None
         self._stuck_rad: float | None = None  # the echo when it was found contradicting
 
-    def reconfigure(self, cfg: ServiceConfig) -> None:
-        self.cfg = cfg.actuation
+    def reconfigure(self, cfg: ActuationConfig) -> None:
+        self.cfg = cfg
 
     @property
     def uses_ack(self) -> bool:

@@ -166,10 +166,10 @@ class Service:
             cfg.telemetry, cfg.output, self.link, self.vehicle, self.telemetry, self.gcs,
             self.stats, self.log, self._input_events,
         )  # fmt: skip
-        self.authority = AuthorityAction(cfg, self.gcs, self.link, self.vehicle, self.log)
+        self.authority = AuthorityAction(cfg.authority, self.gcs, self.link, self.vehicle, self.log)
         self.actuation = ActuationWatch(cfg.actuation, self.gcs, self.log)
-        parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
-        self.live.attach(self.gcs, self.failsafe, parts)
+        acts = (self.fate, self.actuation)
+        self.live.attach(self.gcs, self.failsafe, self.output, self.authority, acts)
         self.clock: Clock
         if self.vehicle_clock:
             self.clock = VehicleClock(

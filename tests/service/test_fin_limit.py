@@ -35,7 +35,7 @@ def test_every_form_clamps_to_the_fin_limit_and_follows_a_live_change(form: str)
     new = config_mod.from_mapping(
         {"output": {"form": form}, "control": {"law": {"elevator_limit_deg": 8}}}, "t"
     )
-    out.reconfigure(new)
+    out.reconfigure(new.control.law.elevator_limit_rad)
     assert out.command(-1.0).angle_rad == pytest.approx(-math.radians(8))
 
 
