@@ -53,6 +53,10 @@ class Tick:
     deadline_s: float | None = None  # wall clock: the monotonic deadline this tick served
 
 
+ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
+ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
+
+
 def align_step(
     age_at_deadline_s: float, period_s: float, margin_s: float, gain: float, max_step_s: float
 ) -> float:
@@ -110,6 +114,18 @@ class WallClock:
     def slew(self, delta_s: float) -> None:
         """Shift every later deadline by ``delta_s`` (small: a phase adjustment)."""
         self._offset_s += delta_s
+
+    def align(self, tick: Tick, rx_s: float | None, margin_s: float) -> None:
+        """Slew the tick phase towards ``margin_s`` after the attitude arrivals (``rx_s``,
+        the newest sample's arrival): a fraction ``ALIGN_GAIN`` of the phase error per
+        tick, at most ``ALIGN_MAX_STEP`` of a period (dt stays within 1 % of nominal)."""
+        if tick.deadline_s is None or rx_s is None:
+            return
+        age = tick.deadline_s - rx_s
+        period = self.period_s
+        if not 0.0 <= age < 1.5 * period:
+            return  # no periodic attitude stream to align to right now
+        self.slew(align_step(age, period, margin_s, ALIGN_GAIN, ALIGN_MAX_STEP * period))
 
     async def next_tick(self) -> Tick:
         if self._t0 is None:

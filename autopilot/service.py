@@ -45,7 +45,7 @@ from autopilot import commander as cmdr
 from autopilot import logs
 from autopilot.actuation import ActuationWatch
 from autopilot.authority_action import AuthorityAction, monitor_status
-from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
+from autopilot.clock import Clock, Tick, VehicleClock, WallClock
 from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
@@ -59,12 +59,10 @@ from autopilot.output import CommandFate, make_output
 from autopilot.rates import RateRequests
 from autopilot.record import FlightRecord, tick_row
 from autopilot.sdnotify import Notifier
-from autopilot.signing import key_fingerprint, open_signing_key, signature_state
+from autopilot.signing import key_fingerprint, open_signing_key, telemetry_trusted
 from autopilot.telemetry import Telemetry
 
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
-ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
-ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
 STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
 LOG_FLUSH_S = 5.0  # lines held back by the log rate limit are reported (counted) this often
 # Counters (of the link, the GCS handler and the service) that each mean one bad input
@@ -318,7 +316,9 @@ class Service:
         kind = msg.get_type()
         tel = self.telemetry
         if tel.is_vehicle(msg):
-            if self.link.signing and not self._vehicle_trusted(msg):
+            if self.link.signing and not telemetry_trusted(
+                msg, self.cfg.link.accept_unsigned_telemetry, self.stats, self.log
+            ):
                 return
             first = kind == "HEARTBEAT" and tel.heartbeat_rx_s is None
             tel.handle_vehicle(msg, kind, t_rx)
@@ -371,19 +371,6 @@ class Service:
             self._input_events.append(
                 "speed_measured" if measured else f"speed_fallback: {problem}"
             )
-
-    def _vehicle_trusted(self, msg: Any) -> bool:
-        """With signing on: vehicle messages must be signed (unsigned ones only with
-        ``link.accept_unsigned_telemetry``); the rest never reach telemetry, so the stale
-        data failsafe takes over. Counted ``refused_<unsigned|badsig>_telemetry``."""
-        state = signature_state(msg)
-        if state == "signed" or (state == "unsigned" and self.cfg.link.accept_unsigned_telemetry):
-            return True
-        key = f"refused_{state}_telemetry"
-        if not self.stats[key]:
-            self.log.warning("vehicle message without a valid signature dropped", state=state)
-        self.stats[key] += 1
-        return False
 
     # ----------------------------------------------------------------- tick
     def _stalled(self) -> bool:
@@ -525,22 +512,9 @@ class Service:
 
     def _align(self, tick: Tick) -> None:
         """Wall clock: slew the tick phase towards just after the ATTITUDE arrivals."""
-        if (
-            self.vehicle_clock
-            or not self.cfg.align_to_telemetry
-            or tick.deadline_s is None
-            or not isinstance(self.clock, WallClock)
-        ):
-            return
-        p = self.telemetry.pitch
-        if p is None:
-            return
-        age = tick.deadline_s - p.t_rx_s
-        period = self.cfg.period_s
-        if not 0.0 <= age < 1.5 * period:
-            return  # no periodic attitude stream to align to right now
-        step = align_step(age, period, self.cfg.align_margin_s, ALIGN_GAIN, ALIGN_MAX_STEP * period)
-        self.clock.slew(step)
+        if isinstance(self.clock, WallClock) and self.cfg.align_to_telemetry:
+            p = self.telemetry.pitch
+            self.clock.align(tick, p.t_rx_s if p is not None else None, self.cfg.align_margin_s)
 
     def _echo(self, now: float, tick: Tick) -> float | None:
         """The fresh servo echo (SERVO_OUTPUT_RAW) angle, else None."""

@@ -111,6 +111,21 @@ def signature_state(msg: Any) -> str:
     return "badsig" if flags & mavlink.MAVLINK_IFLAG_SIGNED else "unsigned"
 
 
+def telemetry_trusted(msg: Any, accept_unsigned: bool, stats: Any, log: Any) -> bool:
+    """With signing on: a vehicle message must be signed (an unsigned one only with
+    ``accept_unsigned``, ``link.accept_unsigned_telemetry``); the rest never reach the
+    telemetry, so the stale-data failsafe takes over. Counted in ``stats`` as
+    ``refused_<unsigned|badsig>_telemetry``, logged at the first of each kind."""
+    state = signature_state(msg)
+    if state == "signed" or (state == "unsigned" and accept_unsigned):
+        return True
+    key = f"refused_{state}_telemetry"
+    if not stats[key]:
+        log.warning("vehicle message without a valid signature dropped", state=state)
+    stats[key] += 1
+    return False
+
+
 def wall_timestamp() -> int:
     """Now as a MAVLink 2 signing timestamp (10 us since 2015-01-01; 0 for a clock before)."""
     return max(0, int((time.time() - SIGNING_EPOCH) * TS_PER_S))
