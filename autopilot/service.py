@@ -1,33 +1,15 @@
-"""The onboard service: one asyncio loop wiring link, telemetry, clock, controller and output.
+"""The onboard service: builds the parts, runs one ``asyncio.TaskGroup`` and orders the tick.
 
-A thin adapter (all control math is in :mod:`autopilot.control`). Each decoded message
-is dispatched to telemetry, the lockstep clock and the GCS handler as the link decodes
-it, in its protocol callback: the link's receive budget bounds that work per event-loop
-turn (:data:`autopilot.link.RX_FRAMES_PER_TURN`), so no queue and no task hop sit between
-a frame and its tick. One ``asyncio.TaskGroup`` runs the named tasks:
-
-- ``tick`` — the control tick on the configured :mod:`~autopilot.clock`: assess
-  the telemetry (:mod:`~autopilot.failsafe`), step the controller or choose the
-  safe position, send exactly one elevator command, write the flight record and
-  ping systemd (READY once, then WATCHDOG) — only here, so a stalled tick is seen.
-  In lockstep the tick of a due frame runs inside that frame's datagram callback
-  (:attr:`autopilot.clock.VehicleClock.on_due`, no event-loop pass before the command);
-  the task then ticks only on a frame timeout and raises what such a tick raised.
-  Only what the command needs comes before the send; the status snapshot, notices,
-  the record row and its write come after it (in lockstep they overlap the vehicle's step);
-- ``heartbeat`` — our HEARTBEAT, vehicle heartbeat-loss detection, re-requesting
-  message rates the vehicle stopped sending;
-- ``status`` — NAMED_VALUE_FLOAT internals at ``gcs.status_hz`` and time-bounded
-  flushes of the tlog (the flight record has its own writer thread);
-- ``fc_params`` — once the vehicle is found, reads the flight controller's output
-  mapping (warns on a mismatch with the config, never moves the fin) and depth
-  reference (``BARO2_GND_PRESS``, ``BARO_SPEC_GRAV``), again after each barometer
-  calibration it reports; a surface calibration where it has none. Until a depth
-  reference is known (pinned, read or calibrated) there is no depth: failsafe;
-- ``stop`` — waits for the stop event (SIGTERM/SIGINT) and ends the group.
-
-On the way out the elevator is commanded to its safe position, a STATUSTEXT and a
-POWEROFF heartbeat are sent, and the record is flushed.
+Each decoded message is dispatched (telemetry, lockstep clock, GCS side, depth reference)
+in the link's protocol callback; the link's receive budget bounds that work per event-loop
+turn, so no queue sits between a frame and its tick. The tasks: ``tick`` (assess, choose
+the mode with :mod:`autopilot.commander`, send exactly one elevator command, then the
+status, announcements, record row and systemd ping; in lockstep a due frame's tick runs
+in its datagram callback), ``heartbeat`` (ours, vehicle heartbeat loss, rate requests:
+:mod:`autopilot.rates`), ``status`` (NAMED_VALUE_FLOAT, tlog flushes), ``fc_params``
+(:mod:`autopilot.depth_ref`) and ``stop`` (SIGTERM/SIGINT). What a ground station
+changes is owned by :mod:`autopilot.live`. On the way out: the elevator safe, a
+STATUSTEXT, a POWEROFF heartbeat, the record flushed (docs/service.md "Architecture").
 """
 
 from __future__ import annotations
