@@ -41,7 +41,7 @@ from autopilot.output import CommandFate, make_output
 from autopilot.rates import RateRequests
 from autopilot.record import FlightRecord, tick_row
 from autopilot.sdnotify import Notifier
-from autopilot.signing import key_fingerprint, open_signing_key, telemetry_trusted
+from autopilot.signing import start_signing, telemetry_trusted
 from autopilot.telemetry import Telemetry
 
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
@@ -117,15 +117,7 @@ class Service:
             baud=cfg.link.baud,
             tlog_path=expand_path(cfg.record.tlog),
         )
-        if cfg.link.signing_key_file:  # docs/service.md "Security"; refuses a readable key
-            key, form = open_signing_key(cfg.link.signing_key_file)
-            state = cfg.link.signing_state_file
-            self.link.setup_signing(key, accept_unsigned=True, state_file=state)
-            self.log.info(
-                "signing on", key_file=cfg.link.signing_key_file, format=form,
-                fingerprint=key_fingerprint(key),
-                unsigned_telemetry=cfg.link.accept_unsigned_telemetry,
-            )  # fmt: skip
+        start_signing(self.link, cfg.link, self.log)
         self.vehicle = (cfg.link.vehicle_system, cfg.link.vehicle_component)
         self.telemetry = Telemetry(
             cfg.telemetry,

@@ -111,6 +111,20 @@ def signature_state(msg: Any) -> str:
     return "badsig" if flags & mavlink.MAVLINK_IFLAG_SIGNED else "unsigned"
 
 
+def start_signing(link: Any, cfg: Any, log: Any) -> None:
+    """Signing on ``link`` from the ``link`` config section (``cfg``), if it names a key
+    file (docs/service.md "Security"; a key file others can read is refused). Unsigned
+    frames are decoded and passed on: the service decides by source and kind."""
+    if not cfg.signing_key_file:
+        return
+    key, form = open_signing_key(cfg.signing_key_file)
+    link.setup_signing(key, accept_unsigned=True, state_file=cfg.signing_state_file)
+    log.info(
+        "signing on", key_file=cfg.signing_key_file, format=form,
+        fingerprint=key_fingerprint(key), unsigned_telemetry=cfg.accept_unsigned_telemetry,
+    )  # fmt: skip
+
+
 def telemetry_trusted(msg: Any, accept_unsigned: bool, stats: Any, log: Any) -> bool:
     """With signing on: a vehicle message must be signed (an unsigned one only with
     ``accept_unsigned``, ``link.accept_unsigned_telemetry``); the rest never reach the
