@@ -154,3 +154,51 @@ class Commander:
             mavlink.MAV_SEVERITY_WARNING, text, "warning", "speed source",
             {"measured": measured, "source": source, "problem": problem},
         )  # fmt: skip
+
+
+# The service's own events (each a STATUSTEXT and its log line, sent by Service._say).
+def no_speed_source(speed_mps: float) -> Announcement:
+    """Said once at start with ``speed_source: config``: the configured speed is flown."""
+    return Announcement(
+        mavlink.MAV_SEVERITY_NOTICE, f"No speed source: configured {speed_mps:.2f} m/s",
+        "warning", "no speed source: the configured speed is used", {"speed_mps": speed_mps},
+    )  # fmt: skip
+
+
+def record_failing(error: str, opened: bool) -> Announcement:
+    """The flight record cannot be opened (``opened`` False), or a write failed."""
+    if not opened:
+        return Announcement(
+            mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record", "error",
+            "flight record cannot be opened", {"error": error},
+        )  # fmt: skip
+    return Announcement(
+        mavlink.MAV_SEVERITY_ERROR, "Flight record failing", "error",
+        "flight record write failed", {"error": error},
+    )  # fmt: skip
+
+
+def stopping() -> Announcement:
+    """On the way out, after the safe command."""
+    return Announcement(mavlink.MAV_SEVERITY_NOTICE, "Autopilot stopping: elevator safe")
+
+
+def heartbeat_lost() -> Announcement:
+    return Announcement(
+        mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost", "warning", "vehicle heartbeat lost"
+    )
+
+
+def vehicle_restart(why: str) -> Announcement:
+    return Announcement(
+        mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested", "warning",
+        "vehicle restart", {"why": why},
+    )  # fmt: skip
+
+
+def period_mismatch(step_ms: int, period_ms: float) -> Announcement:
+    """Lockstep: the vehicle's frame step is not the tick period."""
+    return Announcement(
+        mavlink.MAV_SEVERITY_WARNING, f"Frame step {step_ms}ms != tick {period_ms:g}ms",
+        "warning", "lockstep period mismatch", {"frame_step_ms": step_ms, "tick_ms": period_ms},
+    )  # fmt: skip

@@ -228,8 +228,7 @@ class Service:
             self.log.warning("flight record: the cut last row of the previous run removed",
                              path=self.record.path, bytes=self.record.cut_bytes)  # fmt: skip
         if self._record_problem:
-            self.log.error("flight record cannot be opened", error=self._record_problem)
-            self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record")
+            self._say(cmdr.record_failing(self._record_problem, opened=False))
         self._send_heartbeat()
         self.rates.request("start")
         # Everything built so far lives for the whole run: keep the collector from walking
@@ -263,7 +262,7 @@ class Service:
         try:
             sent = self.output.command(self.failsafe.safe_elevator_rad)
             self.last_command_rad = sent.angle_rad
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Autopilot stopping: elevator safe")
+            self._say(cmdr.stopping())
             self._send_heartbeat()
         except Exception as exc:
             self.log.error("safe command on exit failed", error=repr(exc))
@@ -327,10 +326,7 @@ class Service:
         """Said once at start: where the controller's forward speed comes from."""
         tel = self.cfg.telemetry
         if tel.speed_source == "config":
-            text = f"No speed source: configured {tel.speed_mps:.2f} m/s"
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, text)
-            self.log.warning("no speed source: the configured speed is used",
-                             speed_mps=tel.speed_mps)  # fmt: skip
+            self._say(cmdr.no_speed_source(tel.speed_mps))
         else:
             self.log.info("speed source", source=tel.speed_source, fallback_mps=tel.speed_mps)
 
@@ -474,8 +470,7 @@ class Service:
                 self.record.write(row)
             except OSError as exc:  # disk full or gone: keep flying, say it once
                 if not self.stats["record_error"]:
-                    self.log.error("flight record write failed", error=str(exc))
-                    self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing")
+                    self._say(cmdr.record_failing(str(exc), opened=True))
                 self.stats["record_error"] += 1
         if self.on_tick is not None:
             self.on_tick(tick, row)
@@ -540,7 +535,8 @@ class Service:
             self._announce(t)
 
     def _say(self, say: Announcement | None) -> None:
-        """Send one announcement: its STATUSTEXT and its log line."""
+        """Send one announcement: its STATUSTEXT and its log line (the one place the
+        service's own texts leave; the parts say theirs through ``gcs.statustext``)."""
         if say is None:
             return
         self.gcs.statustext(say.severity, say.text)
@@ -579,20 +575,16 @@ class Service:
             if self.rates.send_pending():
                 continue
             if self.telemetry.check_heartbeat(now):
-                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost")
-                self.log.warning("vehicle heartbeat lost")
+                self._say(cmdr.heartbeat_lost())
             self.rates.check(self.telemetry, now)
 
     def _vehicle_restarted(self, why: str) -> None:
         self.depth_ref.baro_recal.set()  # ArduSub calibrates its barometers again at boot
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
-        self.log.warning("vehicle restart", why=why)
+        self._say(cmdr.vehicle_restart(why))
         self.rates.renew("vehicle restart")
 
     def _period_mismatch(self, step_ms: int, period_ms: float) -> None:
-        text = f"Frame step {step_ms}ms != tick {period_ms:g}ms"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning("lockstep period mismatch", frame_step_ms=step_ms, tick_ms=period_ms)
+        self._say(cmdr.period_mismatch(step_ms, period_ms))
 
     # --------------------------------------------------------------- status
     def counters(self) -> dict[str, Any]:

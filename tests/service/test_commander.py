@@ -100,3 +100,25 @@ def test_the_speed_source_is_said_once_per_change_and_never_for_a_configured_spe
     say = c.speed("vfr_hud", False, 1.5, "stale 0.60s")
     assert say is not None and say.text == "Speed source lost: stale 0.60s; configured 1.50 m/s"
     assert say.severity == mavlink.MAV_SEVERITY_WARNING
+
+
+def test_the_services_own_events_have_their_fixed_texts_and_severities() -> None:
+    said = [
+        cmdr.no_speed_source(1.5),
+        cmdr.record_failing("/x: Permission denied", opened=False),
+        cmdr.record_failing("No space left on device", opened=True),
+        cmdr.stopping(),
+        cmdr.heartbeat_lost(),
+        cmdr.vehicle_restart("time went back"),
+        cmdr.period_mismatch(100, 50.0),
+    ]
+    assert [(a.severity, a.text) for a in said] == [
+        (mavlink.MAV_SEVERITY_NOTICE, "No speed source: configured 1.50 m/s"),
+        (mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record"),
+        (mavlink.MAV_SEVERITY_ERROR, "Flight record failing"),
+        (mavlink.MAV_SEVERITY_NOTICE, "Autopilot stopping: elevator safe"),
+        (mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost"),
+        (mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested"),
+        (mavlink.MAV_SEVERITY_WARNING, "Frame step 100ms != tick 50ms"),
+    ]
+    assert said[1].fields == {"error": "/x: Permission denied"} and said[3].event == ""
