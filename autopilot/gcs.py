@@ -46,9 +46,7 @@ from autopilot.control.config import CONTROLLERS
 from autopilot.ftp import ParamFtp, pack_params
 from autopilot.link import mavlink
 from autopilot.logs import RateLimit
-from autopilot.record import STATUS_FIELDS, status_values
 from autopilot.signing import signature_state
-from autopilot.telemetry import valid_value
 from auv_common.settings import ParamInfo, get_path, iter_params
 
 CONTROLLER_CHOICES = ("off", *CONTROLLERS)  # AP_CONTROLLER: 0 off, 1 asmc, 2 smc, 3 pid
@@ -265,37 +263,6 @@ def stored_value(d: ParamDef, cfg: ServiceConfig, engaged: bool, target_m: float
     if d.index is not None:
         return value[d.index] if d.index < len(value) else math.nan
     return value
-
-
-def internals(
-    tel: Any,
-    status: Any,
-    *,
-    elev_cmd: float,
-    target: float,
-    failsafe: bool,
-    no_act: float,
-    fallback: bool,
-    rejected: int,
-    authority: tuple[float, float],
-) -> dict[str, float]:
-    """The NAMED_VALUE_FLOAT internals (names of at most 10 characters): the latest valid
-    depth and pitch, the controller status (:data:`autopilot.record.STATUS_FIELDS`), the
-    last command and target, the failsafe / no_actuation / fallback flags, the rejections
-    and the authority monitor's health and effectiveness."""
-    st = status_values(status)
-    return {
-        "depth": valid_value(tel.depth),
-        "pitch": valid_value(tel.pitch),
-        **{name: st[f] for f, name in STATUS_FIELDS},
-        "elev_cmd": elev_cmd,
-        "target": target,
-        "failsafe": 1.0 if failsafe else 0.0,
-        "no_act": no_act,
-        "fallback": 1.0 if fallback else 0.0,
-        "rejected": float(rejected),
-        **dict(zip(("auth", "auth_eff"), map(float, authority), strict=True)),
-    }
 
 
 class Gcs:

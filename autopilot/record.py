@@ -45,7 +45,6 @@ there (the process killed mid-write, a power cut, a full disk) is truncated away
 from __future__ import annotations
 
 import errno
-import math
 import os
 import threading
 import time
@@ -54,78 +53,16 @@ from itertools import islice
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from autopilot.telemetry import valid_value
 from auv_common.record import FIELDS, json_line, record_files, segment_index, segment_path
 
 if TYPE_CHECKING:
-    from autopilot.clock import Tick
     from autopilot.config import RecordConfig
-    from autopilot.control.types import ControlStatus, Measurement
-    from autopilot.telemetry import Telemetry
 
 MB = 1_000_000
 CHUNK_MAX_BYTES = 256 * 1024  # one write() at most: a long backlog drains in steps
 WAKE_BYTES = 16 * 1024  # this much queued wakes the writer before flush_s (fast lockstep runs)
 CLOSE_TIMEOUT_S = 5.0  # close() waits this long for a stalled disk, then gives up
 _FIELD_SET = frozenset(FIELDS)
-
-
-# The controller status published every tick: (ControlStatus field = record column,
-# NAMED_VALUE_FLOAT name, at most 10 characters). NaN where there is no status yet.
-STATUS_FIELDS = (
-    ("ref_depth_m", "ref_depth"), ("ref_pitch_rad", "ref_pitch"), ("s", "s"), ("a1", "a1"),
-    ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"), ("law_scale", "law_scale"),
-    ("drift_mps", "drift"),
-)  # fmt: skip
-
-
-def status_values(st: ControlStatus | None) -> dict[str, float]:
-    """The :data:`STATUS_FIELDS` of ``st`` by record column (NaN without a status)."""
-    return {f: (getattr(st, f) if st is not None else math.nan) for f, _ in STATUS_FIELDS}
-
-
-def tick_row(
-    tick: Tick,
-    tel: Telemetry,
-    meas: Measurement | None,
-    cmd_rad: float,
-    status: ControlStatus | None,
-    *,
-    target_m: float,
-    controller: str,
-    mode: str,
-    reason: str,
-    authority: tuple[float, float],
-    rejected: int,
-    fate: str,
-) -> dict[str, Any]:
-    """One tick's row (the fields of the module docstring, in order): the measurement the
-    tick used, else the telemetry's latest valid values; ``identifier_change`` (the tick
-    the identifier's health changes) and ``input_event`` are set by the caller."""
-    return {
-        "t_s": tick.t_s,
-        "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
-        "depth_m": meas.depth_m if meas else valid_value(tel.depth),
-        "pitch_rad": meas.pitch_rad if meas else valid_value(tel.pitch),
-        "pitch_rate_radps": meas.pitch_rate_radps if meas else valid_value(tel.pitch_rate),
-        "target_depth_m": target_m,
-        "elevator_cmd_rad": cmd_rad,
-        "elevator_applied_rad": meas.elevator_applied_rad if meas else valid_value(tel.elevator),
-        **status_values(status),
-        "controller": controller,
-        "mode": mode,
-        "failsafe_reason": reason,
-        "lateness_s": tick.lateness_s,
-        "fallback": bool(status.fallback) if status else False,
-        "identifier_change": "",
-        "speed_mps": meas.speed_mps if meas and meas.speed_mps is not None else math.nan,
-        "authority_health": authority[0],
-        "authority_effectiveness": authority[1],
-        "missed": tick.missed,
-        "rejected": rejected,
-        "command_fate": fate,
-        "input_event": "",
-    }
 
 
 class FlightRecord:

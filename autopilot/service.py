@@ -33,13 +33,14 @@ from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
 from autopilot.depth_ref import REFERENCE_KINDS, DepthReferenceKeeper
 from autopilot.failsafe import Assessment, Failsafe, Transition
-from autopilot.gcs import CONTROLLER_CHOICES, Gcs, internals
+from autopilot.gcs import CONTROLLER_CHOICES, Gcs
 from autopilot.link import Link, mavlink
 from autopilot.live import ControllerFactory, LiveSettings
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
+from autopilot.published import internals, tick_row
 from autopilot.rates import RateRequests
-from autopilot.record import FlightRecord, tick_row
+from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
 from autopilot.signing import start_signing, telemetry_trusted
 from autopilot.telemetry import Telemetry

@@ -38,7 +38,6 @@ OVERSIZE_CEILINGS = {
     "tests/reliability/test_security.py": 780,
     "autopilot/config.py": 703,
     "autopilot/control/authority.py": 666,
-    "autopilot/gcs.py": 625,
 }
 # Import circles (strongly connected modules) that exist; each may lose modules, none gain.
 ALLOWED_CIRCLES = (
