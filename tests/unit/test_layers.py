@@ -32,7 +32,7 @@ SOURCE_DIRS = (*LAYERS, "bench", "tests")  # every Python file of the repository
 MAX_LINES = 600
 # Files over MAX_LINES and the line count each may not exceed: split one and its line goes.
 OVERSIZE_CEILINGS = {
-    "autopilot/service.py": 1087,
+    "autopilot/service.py": 646,
     "autopilot/control/config.py": 853,
     "autopilot/link.py": 782,
     "tests/reliability/test_security.py": 780,
