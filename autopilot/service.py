@@ -1,39 +1,20 @@
-"""The onboard service: one asyncio loop wiring link, telemetry, clock, controller and output.
+"""The onboard service: builds the parts, runs one ``asyncio.TaskGroup`` and orders the tick.
 
-A thin adapter (all control math is in :mod:`autopilot.control`). Each decoded message
-is dispatched to telemetry, the lockstep clock and the GCS handler as the link decodes
-it, in its protocol callback: the link's receive budget bounds that work per event-loop
-turn (:data:`autopilot.link.RX_FRAMES_PER_TURN`), so no queue and no task hop sit between
-a frame and its tick. One ``asyncio.TaskGroup`` runs the named tasks:
-
-- ``tick`` — the control tick on the configured :mod:`~autopilot.clock`: assess
-  the telemetry (:mod:`~autopilot.failsafe`), step the controller or choose the
-  safe position, send exactly one elevator command, write the flight record and
-  ping systemd (READY once, then WATCHDOG) — only here, so a stalled tick is seen.
-  In lockstep the tick of a due frame runs inside that frame's datagram callback
-  (:attr:`autopilot.clock.VehicleClock.on_due`, no event-loop pass before the command);
-  the task then ticks only on a frame timeout and raises what such a tick raised.
-  Only what the command needs comes before the send; the status snapshot, notices,
-  the record row and its write come after it (in lockstep they overlap the vehicle's step);
-- ``heartbeat`` — our HEARTBEAT, vehicle heartbeat-loss detection, re-requesting
-  message rates the vehicle stopped sending;
-- ``status`` — NAMED_VALUE_FLOAT internals at ``gcs.status_hz`` and time-bounded
-  flushes of the tlog (the flight record has its own writer thread);
-- ``fc_params`` — once the vehicle is found, reads the flight controller's output
-  mapping (warns on a mismatch with the config, never moves the fin) and depth
-  reference (``BARO2_GND_PRESS``, ``BARO_SPEC_GRAV``), again after each barometer
-  calibration it reports; a surface calibration where it has none. Until a depth
-  reference is known (pinned, read or calibrated) there is no depth: failsafe;
-- ``stop`` — waits for the stop event (SIGTERM/SIGINT) and ends the group.
-
-On the way out the elevator is commanded to its safe position, a STATUSTEXT and a
-POWEROFF heartbeat are sent, and the record is flushed.
+Each decoded message is dispatched (telemetry, lockstep clock, GCS side, depth reference)
+in the link's protocol callback; the link's receive budget bounds that work per event-loop
+turn, so no queue sits between a frame and its tick. The tasks: ``tick`` (assess, choose
+the mode with :mod:`autopilot.commander`, send exactly one elevator command, then the
+status, announcements, record row and systemd ping; in lockstep a due frame's tick runs
+in its datagram callback), ``heartbeat`` (ours, vehicle heartbeat loss, rate requests:
+:mod:`autopilot.rates`), ``status`` (NAMED_VALUE_FLOAT, tlog flushes), ``fc_params``
+(:mod:`autopilot.depth_ref`) and ``stop`` (SIGTERM/SIGINT). What a ground station
+changes is owned by :mod:`autopilot.live`. On the way out: the elevator safe, a
+STATUSTEXT, a POWEROFF heartbeat, the record flushed (docs/service.md "Architecture").
 """
 
 from __future__ import annotations
 
 import asyncio
-import dataclasses
 import gc
 import math
 import selectors
@@ -42,49 +23,31 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from autopilot import config as config_mod
+from autopilot import commander as cmdr
 from autopilot import logs
 from autopilot.actuation import ActuationWatch
 from autopilot.authority_action import AuthorityAction, monitor_status
-from autopilot.clock import Clock, Tick, VehicleClock, WallClock, align_step
+from autopilot.clock import Clock, Tick, VehicleClock, WallClock
+from autopilot.commander import Announcement, Commander
 from autopilot.config import ServiceConfig
 from autopilot.control.types import Controller, ControlStatus
+from autopilot.depth_ref import REFERENCE_KINDS, DepthReferenceKeeper
 from autopilot.failsafe import Assessment, Failsafe, Transition
-from autopilot.gcs import CONTROLLER_CHOICES, KEY_CONTROLLER, KEY_TARGET, Gcs, ParamDef
+from autopilot.gcs import CONTROLLER_CHOICES, Gcs
 from autopilot.link import Link, mavlink
+from autopilot.live import ControllerFactory, LiveSettings
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
+from autopilot.published import internals, tick_row
+from autopilot.rates import RateRequests
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
-from autopilot.signing import key_fingerprint, open_signing_key, signature_state
-from autopilot.telemetry import Request, Telemetry, valid_value
-from autopilot.vehicle_params import (
-    BARO_CALIBRATION_KINDS,
-    BARO_EXTERNAL,
-    DepthReference,
-    ParamClient,
-    SurfaceCalibration,
-    baro_param_names,
-    depth_baro,
-    depth_reference,
-    is_baro_calibration,
-    read_startup_params,
-    reference_disagrees,
-    reference_shift_m,
-    resolve_reference,
-)
-from auv_common.pressure import PA_PER_M_FRESH_WATER
-from auv_common.settings import ConfigError, get_path, replace_path
+from autopilot.signing import start_signing, telemetry_trusted
+from autopilot.telemetry import Telemetry
 
-ControllerFactory = Callable[[Any, str], Controller]
-REQUEST_RETRY_S = 2.0  # SET_MESSAGE_INTERVAL batches: at most one this often after the burst
-REQUEST_BURST = 3  # batches at once (start, vehicle found, a restart)
 WAITING_LOG_S = 5.0  # "waiting for vehicle" is logged this often until its first heartbeat
-ALIGN_GAIN = 0.1  # fraction of the phase error corrected per tick
-ALIGN_MAX_STEP = 0.01  # at most 1 % of a period per tick (dt stays within 1 % of nominal)
 STATS_LOG_S = 60.0  # the counters are logged this often (and at exit)
 LOG_FLUSH_S = 5.0  # lines held back by the log rate limit are reported (counted) this often
-FC_PARAMS_RETRY_S = 5.0  # a failed re-read of the depth reference is tried again after this
 # Counters (of the link, the GCS handler and the service) that each mean one bad input
 # rejected; with the telemetry's rejections and every ``refused_*`` they make
 # Service.rejections(), in the flight record and NAMED_VALUE_FLOAT ``rejected``.
@@ -94,22 +57,6 @@ REJECTION_KEYS = (
     "commands_unsupported", "ignored_msgs", "handler_error", "rx_over_budget",
 )  # fmt: skip
 _REJECTION_SET = frozenset(REJECTION_KEYS)
-# The vehicle messages _depth_reference_input reads (the rest skip the call).
-_REFERENCE_KINDS = frozenset(("PARAM_VALUE", "SCALED_PRESSURE2", *BARO_CALIBRATION_KINDS))
-
-
-# The controller status published every tick: (ControlStatus field = record column,
-# NAMED_VALUE_FLOAT name, at most 10 characters). NaN where there is no status yet.
-STATUS_FIELDS = (
-    ("ref_depth_m", "ref_depth"), ("ref_pitch_rad", "ref_pitch"), ("s", "s"), ("a1", "a1"),
-    ("a2", "a2"), ("b", "b"), ("pred_error", "pred_err"), ("law_scale", "law_scale"),
-    ("drift_mps", "drift"),
-)  # fmt: skip
-
-
-def status_values(st: ControlStatus | None) -> dict[str, float]:
-    """The :data:`STATUS_FIELDS` of ``st`` by record column (NaN without a status)."""
-    return {f: (getattr(st, f) if st is not None else math.nan) for f, _ in STATUS_FIELDS}
 
 
 def default_factory(cfg: Any, name: str) -> Controller:
@@ -157,14 +104,11 @@ class Service:
         notifier: Notifier | None = None,
         log: Any = None,
     ) -> None:
-        self.cfg = cfg
-        self.factory = controller_factory
         self.notifier = notifier if notifier is not None else Notifier()
         self.log = log if log is not None else logs.get("service")
+        # What a ground station changes in flight (config, controller, target): its owner.
+        self.live = LiveSettings(cfg, controller_factory, self.log)
         self.vehicle_clock = cfg.clock == "vehicle"
-        self.engaged = cfg.engaged
-        self.controller: Controller = controller_factory(cfg.control, cfg.control.controller)
-        self.target_depth_m: float | None = cfg.target_depth_m
         self.stats: Counter[str] = Counter()
         self.link = Link(
             cfg.link.connect,
@@ -174,15 +118,7 @@ class Service:
             baud=cfg.link.baud,
             tlog_path=expand_path(cfg.record.tlog),
         )
-        if cfg.link.signing_key_file:  # docs/service.md "Security"; refuses a readable key
-            key, form = open_signing_key(cfg.link.signing_key_file)
-            state = cfg.link.signing_state_file
-            self.link.setup_signing(key, accept_unsigned=True, state_file=state)
-            self.log.info(
-                "signing on", key_file=cfg.link.signing_key_file, format=form,
-                fingerprint=key_fingerprint(key),
-                unsigned_telemetry=cfg.link.accept_unsigned_telemetry,
-            )  # fmt: skip
+        start_signing(self.link, cfg.link, self.log)
         self.vehicle = (cfg.link.vehicle_system, cfg.link.vehicle_component)
         self.telemetry = Telemetry(
             cfg.telemetry,
@@ -191,36 +127,22 @@ class Service:
             on_restart=self._vehicle_restarted,
             frame_s=cfg.period_s,
         )
-        # The depth reference (docs/service.md "Depth reference"): pinned by the config,
-        # else the flight controller's parameters, else a surface calibration. Until it is
-        # known the telemetry has no depth (failsafe), so nothing flies on a guess.
-        self.fc_params = ParamClient(self.link, *self.vehicle, on_refused=self._fc_param_refused)
         self._input_events: list[str] = []  # outside values refused or held: the next row's
-        self._ref_held: DepthReference | None = None  # a large change, until the surface
-        self._baro = depth_baro(cfg.telemetry.depth_source)
-        self._fc_depth: DepthReference | None = None
-        self._fc_silent = False  # the flight controller answered no valid GND_PRESS
-        self._fc_depth_used: DepthReference | None = None  # the one depth_ref came from
-        self._surface_cal: SurfaceCalibration | None = None
-        self._vehicle_seen = asyncio.Event()
-        self._baro_recal = asyncio.Event()
-        self.telemetry.depth_ref = self._reference()
         self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)
-        self._speed_measured = False  # as last announced (the speed source's readings used)
+        self.commander = Commander()  # the tick's mode policy (what it has announced)
         self.output = make_output(
             self.link, cfg.output, self.vehicle, cfg.control.law.elevator_limit_rad
         )
         self.fate = CommandFate(cfg.output.form, cfg.actuation)  # what became of the commands
-        self.gcs = Gcs(
-            self.link,
-            cfg,
-            on_param_set=self._param_set,
-            on_target=self._target_from_gcs,
-            param_state=lambda: (self.cfg, self.engaged, self._target_or_nan()),
-            log=self.log,
-        )
-        self.authority = AuthorityAction(cfg, self.gcs, self.link, self.vehicle, self.log)
+        self.gcs = Gcs(self.link, cfg, owner=self.live, log=self.log)
+        self.depth_ref = DepthReferenceKeeper(
+            cfg.telemetry, cfg.output, self.link, self.vehicle, self.telemetry, self.gcs,
+            self.stats, self.log, self._input_events,
+        )  # fmt: skip
+        self.authority = AuthorityAction(cfg.authority, self.gcs, self.link, self.vehicle, self.log)
         self.actuation = ActuationWatch(cfg.actuation, self.gcs, self.log)
+        acts = (self.fate, self.actuation)
+        self.live.attach(self.gcs, self.failsafe, self.output, self.authority, acts)
         self.clock: Clock
         if self.vehicle_clock:
             self.clock = VehicleClock(
@@ -237,34 +159,51 @@ class Service:
             except OSError as exc:  # unwritable path: fly without a record, and say so
                 self.stats["record_error"] += 1
                 self._record_problem = f"{record_path}: {exc.strerror or exc}"
-        self.requests: list[Request] = self.telemetry.requests(cfg.tick_hz, self.vehicle_clock)
-        self._last_request_s = -1e9
-        # Rate requests are bounded (a forged SYSTEM_TIME flip-flop once made 20,002
-        # "restarts" and 60,006 requests); a batch refused by the limit waits as pending.
-        self._request_limit = RateLimit(1.0 / REQUEST_RETRY_S, REQUEST_BURST)
-        self._requests_pending = ""
+        self.rates = RateRequests(
+            self.link, self.vehicle, self.telemetry.requests(cfg.tick_hz, self.vehicle_clock),
+            self.stats, self.log,
+        )  # fmt: skip
         self._waiting_log = RateLimit(1.0 / WAITING_LOG_S, 1)
-        self._interval_acks = 0  # SET_MESSAGE_INTERVAL accepted since the last batch
-        self._unacked_batches = 0
-        self._t0 = time.monotonic()
+        self._t0 = self.live.t0
         self.last_command_rad = self.failsafe.safe_elevator_rad
         # Why the last command could not leave ("" = it did): the next ticks stay in
         # failsafe until one gets through, so a link that cannot send is announced once.
         self._tx_problem = ""
-        self.last_status: ControlStatus | None = None
+        self._status: tuple[Controller | None, ControlStatus | None] = (None, None)
         self.mode = "failsafe"
-        self.fallback = False
         self.ticks = 0
         self.stopping = False
         self.latencies_s: list[float] = []  # telemetry arrival -> command sent (bench)
         self.work_s: list[float] = []  # tick start -> command sent (bench)
         self.keep_latencies = False
         self.on_tick: Callable[[Tick, dict[str, Any]], None] | None = None
-        # Parameters that are actions, not settings (everything else: _param_set's one path).
-        self._param_actions: dict[str, Callable[[Any], str | None]] = {
-            KEY_TARGET: self._target_param,
-            KEY_CONTROLLER: lambda value: self._select_controller(str(value)),
-        }
+
+    # The live settings' owner holds these (autopilot.live): read here, changed there.
+    @property
+    def cfg(self) -> ServiceConfig:
+        return self.live.cfg
+
+    @property
+    def controller(self) -> Controller:
+        return self.live.controller
+
+    @property
+    def engaged(self) -> bool:
+        return self.live.engaged
+
+    @property
+    def target_depth_m(self) -> float | None:
+        return self.live.target_depth_m
+
+    @property
+    def last_status(self) -> ControlStatus | None:
+        """The controller's last status snapshot (None since a controller switch)."""
+        ctl, st = self._status
+        return st if ctl is self.live.controller else None
+
+    def reconfigure(self, new: ServiceConfig) -> None:
+        """Hand a new configuration to every part (:meth:`LiveSettings.reconfigure`)."""
+        self.live.reconfigure(new)
 
     # ------------------------------------------------------------------ run
     async def run(self, stop: asyncio.Event) -> int:
@@ -284,16 +223,15 @@ class Service:
         if self.telemetry.depth_ref is None:
             self.log.info(
                 "no depth reference yet: failsafe until the flight controller's "
-                f"BARO{self._baro}_GND_PRESS is read (or a surface calibration)"
+                f"BARO{self.depth_ref.baro}_GND_PRESS is read (or a surface calibration)"
             )
         if self.record is not None and self.record.cut_bytes:  # a crash cut its last row
             self.log.warning("flight record: the cut last row of the previous run removed",
                              path=self.record.path, bytes=self.record.cut_bytes)  # fmt: skip
         if self._record_problem:
-            self.log.error("flight record cannot be opened", error=self._record_problem)
-            self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing: no record")
+            self._say(cmdr.record_failing(self._record_problem, opened=False))
         self._send_heartbeat()
-        self._request_rates("start")
+        self.rates.request("start")
         # Everything built so far lives for the whole run: keep the collector from walking
         # it during ticks (a full collection of the import-time heap is a multi-ms pause).
         gc.collect()
@@ -303,7 +241,7 @@ class Service:
                 tg.create_task(self._tick_task(), name="tick")
                 tg.create_task(self._heartbeat_task(), name="heartbeat")
                 tg.create_task(self._status_task(), name="status")
-                tg.create_task(self._fc_params_task(), name="fc_params")
+                tg.create_task(self.depth_ref.run(), name="fc_params")
                 tg.create_task(self._stop_task(stop), name="stop")
         except* _Stop:
             pass
@@ -325,7 +263,7 @@ class Service:
         try:
             sent = self.output.command(self.failsafe.safe_elevator_rad)
             self.last_command_rad = sent.angle_rad
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Autopilot stopping: elevator safe")
+            self._say(cmdr.stopping())
             self._send_heartbeat()
         except Exception as exc:
             self.log.error("safe command on exit failed", error=repr(exc))
@@ -352,17 +290,18 @@ class Service:
         kind = msg.get_type()
         tel = self.telemetry
         if tel.is_vehicle(msg):
-            if self.link.signing and not self._vehicle_trusted(msg):
+            if self.link.signing and not telemetry_trusted(
+                msg, self.cfg.link.accept_unsigned_telemetry, self.stats, self.log
+            ):
                 return
             first = kind == "HEARTBEAT" and tel.heartbeat_rx_s is None
             tel.handle_vehicle(msg, kind, t_rx)
             if first:
                 self.log.info("vehicle found", sysid=msg.get_srcSystem(), type=msg.type)
-                self._unacked_batches = 0
-                self._request_rates("vehicle found")
-                self._vehicle_seen.set()
-            if kind in _REFERENCE_KINDS:
-                self._depth_reference_input(msg, kind)
+                self.rates.renew("vehicle found")
+                self.depth_ref.vehicle_seen.set()
+            if kind in REFERENCE_KINDS:
+                self.depth_ref.on_message(msg, kind)
             if kind == "SYSTEM_TIME":
                 if self.vehicle_clock:
                     assert isinstance(self.clock, VehicleClock)
@@ -378,7 +317,7 @@ class Service:
                 ok = msg.result == mavlink.MAV_RESULT_ACCEPTED
                 self.stats["vehicle_ack_ok" if ok else "vehicle_ack_refused"] += 1
                 if ok and msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-                    self._interval_acks += 1
+                    self.rates.on_ack()
             return
         if not self.gcs.handle(msg):
             self.stats["ignored_msgs"] += 1
@@ -388,10 +327,7 @@ class Service:
         """Said once at start: where the controller's forward speed comes from."""
         tel = self.cfg.telemetry
         if tel.speed_source == "config":
-            text = f"No speed source: configured {tel.speed_mps:.2f} m/s"
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, text)
-            self.log.warning("no speed source: the configured speed is used",
-                             speed_mps=tel.speed_mps)  # fmt: skip
+            self._say(cmdr.no_speed_source(tel.speed_mps))
         else:
             self.log.info("speed source", source=tel.speed_source, fallback_mps=tel.speed_mps)
 
@@ -399,197 +335,13 @@ class Service:
         """A speed source's reading became unusable (the configured speed is used) or
         usable again: one STATUSTEXT and log line per change."""
         tel = self.cfg.telemetry
-        measured = self.failsafe.speed_measured
-        if tel.speed_source == "config" or measured == self._speed_measured:
-            return
-        self._speed_measured = measured
-        problem = self.failsafe.speed_problem
-        if measured:
-            text = f"Speed from {tel.speed_source}"
-        else:
-            text = f"Speed source lost: {problem}; configured {tel.speed_mps:.2f} m/s"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning("speed source", measured=measured, source=tel.speed_source,
-                         problem=problem)  # fmt: skip
-        self._input_events.append("speed_measured" if measured else f"speed_fallback: {problem}")
-
-    # ------------------------------------------------------ depth reference
-    def _reference(self) -> DepthReference | None:
-        """The reference to decode depth with now (None: not known yet)."""
-        tel = self.cfg.telemetry
-        if self._baro is None:  # the flight controller sends depth already converted
-            return None
-        cal = self._surface_cal.result if self._surface_cal is not None else None
-        fc, silent = self._fc_depth, self._fc_silent
-        return resolve_reference(tel.surface_pa, tel.spec_grav, fc, cal, silent)
-
-    def _fc_param_refused(self, name: str, why: str) -> None:
-        """A flight-controller value outside its declared bounds: the last good one stays."""
-        self.stats["refused_fc_param"] += 1
-        if not name.startswith("SERVO"):  # the output's are in the one "Mapping:" text
-            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, why)
-        self.log.warning("flight controller parameter refused", name=name, reason=why)
-        self._input_events.append(f"fc_param_refused: {why}")
-
-    def _apply_reference(self) -> None:
-        """Decode depth with the reference in force now; a change that moves the measured
-        depth by more than ``telemetry.depth_ref_step_max_m`` is held until the surface
-        (docs/service.md "Depth reference")."""
-        ref = self._reference()
-        if ref is None or ref == self.telemetry.depth_ref:
-            self._ref_held = None
-            return
-        old = self.telemetry.depth_ref
-        tel, tel_cfg, depth = self.telemetry, self.cfg.telemetry, self.telemetry.depth
-        shift = 0.0
-        if old is not None and tel.press_hpa and tel.fc_depth_m:  # two sources: cross-check
-            (press, f1), (fc_depth, f2) = tel.press_hpa, tel.fc_depth_m
-            why = None
-            if tel.frames - min(f1, f2) <= 2:  # both of the last frames
-                why = reference_disagrees(old, ref, press, fc_depth, tel_cfg.depth_ref_step_max_m)
-            if why is not None:
-                self._fc_depth = self._fc_depth_used  # the last good one stays
-                self._fc_param_refused("depth reference", why)
-                return
-        if old is not None:
-            z = depth.value if depth is not None and depth.valid else math.nan
-            shift = reference_shift_m(old, ref, z if math.isfinite(z) else 0.0)
-            if shift > tel_cfg.depth_ref_step_max_m and not z < tel_cfg.depth_ref_surface_m:
-                if ref != self._ref_held:  # said once per held value
-                    self._ref_held = ref
-                    self.stats["depth_reference_held"] += 1
-                    text = (
-                        f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} held until "
-                        f"surface: moves depth {shift:.2f} m > {tel_cfg.depth_ref_step_max_m:g} m"
-                    )
-                    self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-                    self.log.warning("depth reference held", surface_pa=ref.surface_pa,
-                                     spec_grav=ref.spec_grav, shift_m=shift, depth_m=z)  # fmt: skip
-                    self._input_events.append(f"depth_ref_held: {shift:.2f} m at {z:.2f} m")
-                return
-        large = shift > tel_cfg.depth_ref_step_max_m
-        if large or self._ref_held is not None:
-            self._input_events.append(f"depth_ref_applied: {shift:.2f} m")
-        self._ref_held = None
-        self._fc_depth_used = self._fc_depth
-        self.telemetry.depth_ref = ref
-        self.stats["depth_reference_changes"] += 1
-        text = f"Depth ref {ref.surface_pa:.0f} Pa SG {ref.spec_grav:.3f} ({ref.source})"
-        if large:
-            text += f": depth moved {shift:.2f} m"
-        severity = mavlink.MAV_SEVERITY_WARNING if large else mavlink.MAV_SEVERITY_INFO
-        self.gcs.statustext(severity, text)
-        self.log.info(
-            "depth reference", surface_pa=ref.surface_pa, spec_grav=ref.spec_grav,
-            source=ref.source, previous_pa=old.surface_pa if old else None,
-        )  # fmt: skip
-
-    def _depth_reference_input(self, msg: Any, kind: str) -> None:
-        """Vehicle messages that bear on the depth reference: a calibration reported (read
-        it again), a GND_PRESS/SPEC_GRAV broadcast, the surface calibration's readings."""
-        if kind == "PARAM_VALUE":
-            name = self.fc_params.on_message(msg)  # None: refused (said) or not ours
-            if self._baro is not None and name in baro_param_names(self._baro):
-                fc = depth_reference(self.fc_params.values, self._baro)
-                known = self._fc_depth is not None or self._fc_silent  # first read done
-                if fc is not None and known and fc != self._fc_depth:
-                    # a broadcast after a calibration or a PARAM_SET, or a late answer
-                    self._fc_depth = fc
-                    self._apply_reference()
-        elif is_baro_calibration(msg):
-            self.log.info("flight controller barometer calibration: reading it again")
-            self._baro_recal.set()
-        elif kind == "SCALED_PRESSURE2" and self._ref_held is not None:
-            self._apply_reference()  # a held change: applied once at the surface
-        elif kind == "SCALED_PRESSURE2" and self._surface_cal is not None:
-            cal = self._surface_cal
-            if cal.result is None and cal.feed(float(msg.press_abs) * 100.0) is not None:
-                self._apply_reference()
-
-    async def _fc_params_task(self) -> None:
-        """Read the flight controller's parameters once it is found (module docstring)."""
-        await self._vehicle_seen.wait()
-        out, tel = self.cfg.output, self.cfg.telemetry
-        got = await read_startup_params(
-            self.fc_params, out.servo, out.pwm, out.form, out.rc_channel,
-            baro=self._baro or BARO_EXTERNAL, timeout_s=tel.fc_params_timeout_s,
-            attempts=tel.fc_params_attempts,
-        )  # fmt: skip
-        self._servo_report(got.values, got.mismatches)
-        self._fc_depth = got.depth
-        if self._baro is not None and got.depth is None:
-            self._start_surface_calibration()
-        self._apply_reference()
-        while True:
-            await self._baro_recal.wait()
-            self._baro_recal.clear()
-            if self._baro is None:
-                continue
-            names = baro_param_names(self._baro)
-            values = await self.fc_params.read(
-                names, timeout_s=tel.fc_params_timeout_s, attempts=tel.fc_params_attempts
+        measured, problem = self.failsafe.speed_measured, self.failsafe.speed_problem
+        say = self.commander.speed(tel.speed_source, measured, tel.speed_mps, problem)
+        if say is not None:
+            self._say(say)
+            self._input_events.append(
+                "speed_measured" if measured else f"speed_fallback: {problem}"
             )
-            fc = depth_reference(values, self._baro)
-            if fc is None:
-                self.log.warning("depth reference re-read unanswered or refused: keeping the "
-                                 "current one")  # fmt: skip
-                await asyncio.sleep(FC_PARAMS_RETRY_S)
-                continue
-            self._fc_depth = fc
-            self._apply_reference()
-
-    def _servo_report(self, values: dict[str, Any], mismatches: list[str]) -> None:
-        """Warn (log + STATUSTEXT) on every disagreement of the output's mapping."""
-        out = self.cfg.output
-        if out.form == "actuator":  # PX4: no SERVOn_* parameters to compare
-            return
-        refused = any(m.startswith(f"SERVO{out.servo}_") and " refused" in m for m in mismatches)
-        if not refused and not any(k.startswith(f"SERVO{out.servo}_") for k in values):
-            self.log.warning("flight controller did not report the output's parameters",
-                             servo=out.servo)  # fmt: skip
-            self.gcs.statustext(
-                mavlink.MAV_SEVERITY_WARNING, f"SERVO{out.servo} params not reported"
-            )
-            return
-        for m in mismatches:
-            self.stats["servo_mismatch"] += 1
-            self.log.warning("servo mapping mismatch", detail=m)
-        if mismatches:  # one text (chunked): the event budget stays for what follows
-            self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mapping: {'; '.join(mismatches)}")
-        if not mismatches:
-            self.log.info("servo mapping agrees with the flight controller", servo=out.servo)
-
-    def _start_surface_calibration(self) -> None:
-        """No GND_PRESS from the flight controller: average readings at the surface."""
-        tel = self.cfg.telemetry
-        self._fc_silent = True
-        if tel.surface_pa is not None:
-            return  # pinned: nothing to calibrate
-        grav = tel.spec_grav if tel.spec_grav is not None else 1.0
-        self._surface_cal = SurfaceCalibration(
-            tel.surface_cal_samples,
-            tel.surface_cal_spread_m * PA_PER_M_FRESH_WATER * grav,
-            *config_mod.SURFACE_PA_RANGE,
-        )
-        text = f"No BARO{self._baro}_GND_PRESS: surface calibration"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning(
-            "flight controller has no depth reference: surface calibration (vehicle at "
-            "the surface)", samples=tel.surface_cal_samples,
-        )  # fmt: skip
-
-    def _vehicle_trusted(self, msg: Any) -> bool:
-        """With signing on: vehicle messages must be signed (unsigned ones only with
-        ``link.accept_unsigned_telemetry``); the rest never reach telemetry, so the stale
-        data failsafe takes over. Counted ``refused_<unsigned|badsig>_telemetry``."""
-        state = signature_state(msg)
-        if state == "signed" or (state == "unsigned" and self.cfg.link.accept_unsigned_telemetry):
-            return True
-        key = f"refused_{state}_telemetry"
-        if not self.stats[key]:
-            self.log.warning("vehicle message without a valid signature dropped", state=state)
-        self.stats[key] += 1
-        return False
 
     # ----------------------------------------------------------------- tick
     def _stalled(self) -> bool:
@@ -636,8 +388,7 @@ class Service:
         if transition is not None:
             self._announce(transition)
         if self.target_depth_m is None and a.meas is not None:
-            g = self.cfg.gcs
-            self._adopt_target(min(g.target_max_m, max(g.target_min_m, a.meas.depth_m)), "hold")
+            self.live.hold(a.meas.depth_m)
         # What became of the last commands (ACK, servo echo): a fin that does not act is not
         # flown (docs/service.md "Command fate and no_actuation").
         fate = self.fate.verdict(tick.t_s, self._echo(now, tick))
@@ -646,12 +397,15 @@ class Service:
         status: ControlStatus | None = None
         stepped = False  # the controller stepped: its status snapshot is taken after the send
         cmd = self.failsafe.safe_elevator_rad
-        if not self.engaged:
-            mode, cmd = "off", 0.0
-        elif control and a.meas is not None and self.actuation.holds_safe:
-            mode = "no_actuation"
+        plan = cmdr.plan(self.engaged, control, a.meas is not None, self.actuation.holds_safe,
+                         self.target_depth_m is not None)  # fmt: skip
+        mode = cmdr.FAILSAFE
+        if plan == cmdr.OFF:
+            mode, cmd = cmdr.OFF, 0.0
+        elif plan == cmdr.HOLD_SAFE and a.meas is not None:
+            mode = cmdr.NO_ACTUATION
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
-        elif control and a.meas is not None and self.target_depth_m is not None:
+        elif plan == cmdr.STEP and a.meas is not None and self.target_depth_m is not None:
             target_m = self.failsafe.control_target(self.target_depth_m)
             try:
                 out = self.controller.step(a.meas, target_m, tick.dt_s)
@@ -661,23 +415,18 @@ class Service:
                 self.stats["controller_error"] += 1
                 self.log.error("controller step failed", error=repr(exc), exc_info=exc)
                 out, problem = math.nan, f"controller error {type(exc).__name__}"
-            if not problem:  # (a servo echo that contradicts: the law flies on, unbelieved)
-                mode = "no_actuation" if self.actuation.active else "control"
+            mode = cmdr.stepped_mode(problem, self.actuation.active)
+            if mode != cmdr.FAILSAFE:  # (a contradicting servo echo: flown on, unbelieved)
                 cmd, limited = self.failsafe.envelope_command(out, a.meas)
                 if limited:
                     self.stats["surface_no_climb"] += 1
             else:
-                t = self.failsafe.force("controller", problem)
-                if t is not None:
-                    self._announce(t)
-                mode = "failsafe"
-        else:
-            mode = "failsafe"
+                self._force("controller", problem)
         self.authority.update(
             self.actuation.authority_status(monitor_status(self.controller)), tick.t_s
         )
-        if mode == "control" and self.authority.lost:  # the fin does not act: hold it safe
-            mode = "authority_lost"
+        mode = cmdr.authority_mode(mode, self.authority.lost)
+        if mode == cmdr.AUTHORITY_LOST and a.meas is not None:  # the fin does not act: safe
             cmd, _ = self.failsafe.envelope_command(self.failsafe.safe_elevator_rad, a.meas)
         sent = self.output.command(cmd)
         t_sent = time.monotonic()
@@ -688,11 +437,9 @@ class Service:
         else:  # the record must not say "control" for a command that never left
             self.stats["command_not_sent"] += 1
             self._tx_problem = self.link.unable() or "the link failed to send it"
-            if mode in ("control", "authority_lost", "no_actuation"):
-                mode = "failsafe"
-                t = self.failsafe.force("link_tx", f"cannot send: {self._tx_problem}")
-                if t is not None:
-                    self._announce(t)
+        mode, forced = cmdr.sent_mode(mode, sent.sent)
+        if forced:
+            self._force("link_tx", f"cannot send: {self._tx_problem}")
         # Everything below waits for the command: in lockstep it overlaps the vehicle's step.
         if a.meas is not None:
             self._speed_changed()
@@ -702,24 +449,14 @@ class Service:
             except Exception as exc:  # the command left; the next tick is in failsafe
                 self.stats["controller_error"] += 1
                 self.log.error("controller status failed", error=repr(exc), exc_info=exc)
-                t = self.failsafe.force("controller", f"controller error {type(exc).__name__}")
-                if t is not None:
-                    self._announce(t)
+                self._force("controller", f"controller error {type(exc).__name__}")
         self.mode = mode
         self.ticks += 1
         id_change = ""  # the record's identifier_change: the tick the health changes
         if status is not None:
-            self.last_status = status
-            if status.fallback != self.fallback:
-                self.fallback = status.fallback
-                id_change = "fallback" if status.fallback else "reengaged"
-                text = (
-                    "Identifier fallback: nominal model"
-                    if status.fallback
-                    else ("Identifier estimates back in use")
-                )
-                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-                self.log.warning("identifier", fallback=status.fallback, t_s=tick.t_s)
+            self._status = (self.controller, status)
+            id_change, say = self.commander.identifier(status.fallback, tick.t_s)
+            self._say(say)
         self._align(tick)
         self._latency(tick, t_sent)
         if self.keep_latencies:
@@ -734,8 +471,7 @@ class Service:
                 self.record.write(row)
             except OSError as exc:  # disk full or gone: keep flying, say it once
                 if not self.stats["record_error"]:
-                    self.log.error("flight record write failed", error=str(exc))
-                    self.gcs.statustext(mavlink.MAV_SEVERITY_ERROR, "Flight record failing")
+                    self._say(cmdr.record_failing(str(exc), opened=True))
                 self.stats["record_error"] += 1
         if self.on_tick is not None:
             self.on_tick(tick, row)
@@ -746,22 +482,9 @@ class Service:
 
     def _align(self, tick: Tick) -> None:
         """Wall clock: slew the tick phase towards just after the ATTITUDE arrivals."""
-        if (
-            self.vehicle_clock
-            or not self.cfg.align_to_telemetry
-            or tick.deadline_s is None
-            or not isinstance(self.clock, WallClock)
-        ):
-            return
-        p = self.telemetry.pitch
-        if p is None:
-            return
-        age = tick.deadline_s - p.t_rx_s
-        period = self.cfg.period_s
-        if not 0.0 <= age < 1.5 * period:
-            return  # no periodic attitude stream to align to right now
-        step = align_step(age, period, self.cfg.align_margin_s, ALIGN_GAIN, ALIGN_MAX_STEP * period)
-        self.clock.slew(step)
+        if isinstance(self.clock, WallClock) and self.cfg.align_to_telemetry:
+            p = self.telemetry.pitch
+            self.clock.align(tick, p.t_rx_s if p is not None else None, self.cfg.align_margin_s)
 
     def _echo(self, now: float, tick: Tick) -> float | None:
         """The fresh servo echo (SERVO_OUTPUT_RAW) angle, else None."""
@@ -786,35 +509,12 @@ class Service:
         status: ControlStatus | None,
         mode: str,
     ) -> dict[str, Any]:
-        tel = self.telemetry
-        meas = a.meas
-        auth_health, auth_eff = self.authority.values()
-        return {
-            "t_s": tick.t_s,
-            "vehicle_time_s": tel.vehicle_ms / 1000.0 if tel.vehicle_ms is not None else math.nan,
-            "depth_m": meas.depth_m if meas else valid_value(tel.depth),
-            "pitch_rad": meas.pitch_rad if meas else valid_value(tel.pitch),
-            "pitch_rate_radps": meas.pitch_rate_radps if meas else valid_value(tel.pitch_rate),
-            "target_depth_m": self._target_or_nan(),
-            "elevator_cmd_rad": cmd_rad,
-            "elevator_applied_rad": meas.elevator_applied_rad
-            if meas
-            else valid_value(tel.elevator),
-            **status_values(status),
-            "controller": self.controller_name,
-            "mode": mode,
-            "failsafe_reason": self._mode_reason(mode),
-            "lateness_s": tick.lateness_s,
-            "fallback": bool(status.fallback) if status else False,
-            "identifier_change": "",
-            "speed_mps": meas.speed_mps if meas and meas.speed_mps is not None else math.nan,
-            "authority_health": auth_health,
-            "authority_effectiveness": auth_eff,
-            "missed": tick.missed,
-            "rejected": self.rejections(),
-            "command_fate": self.actuation.fate.fate,
-            "input_event": "",
-        }
+        return tick_row(
+            tick, self.telemetry, a.meas, cmd_rad, status, target_m=self.live.target_or_nan(),
+            controller=self.controller_name, mode=mode, reason=self._mode_reason(mode),
+            authority=self.authority.values(), rejected=self.rejections(),
+            fate=self.actuation.fate.fate,
+        )  # fmt: skip
 
     def _mode_reason(self, mode: str) -> str:
         """Why a tick is not ``control`` (the record's ``failsafe_reason``)."""
@@ -825,38 +525,39 @@ class Service:
         return self.authority.status.reason if mode == "authority_lost" else ""
 
     def _announce(self, t: Transition) -> None:
-        if t.kind == "resume":
-            self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, "Failsafe cleared: control resumed")
-            self.log.info("failsafe cleared")
-            if self.cfg.failsafe.reset_on_resume:
-                self.controller.reset()
+        self._say(cmdr.failsafe_announcement(t.kind, t.reason, self.failsafe.code))
+        if t.kind == "resume" and self.cfg.failsafe.reset_on_resume:
+            self.controller.reset()
+
+    def _force(self, code: str, reason: str) -> None:
+        """Force the failsafe (a controller error, a command that could not leave)."""
+        t = self.failsafe.force(code, reason)
+        if t is not None:
+            self._announce(t)
+
+    def _say(self, say: Announcement | None) -> None:
+        """Send one announcement: its STATUSTEXT and its log line (the one place the
+        service's own texts leave; the parts say theirs through ``gcs.statustext``)."""
+        if say is None:
             return
-        self.gcs.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Failsafe: {t.reason}")
-        self.log.warning("failsafe", reason=t.reason, code=self.failsafe.code)
+        self.gcs.statustext(say.severity, say.text)
+        if say.event:
+            getattr(self.log, say.level)(say.event, **say.fields)
+
+    @property
+    def fallback(self) -> bool:
+        """The identifier's estimates are not in use (as last announced)."""
+        return self.commander.fallback
 
     # ------------------------------------------------------ heartbeat, rates
     @property
     def controller_name(self) -> str:
-        return self.cfg.control.controller if self.engaged else "off"
+        return self.live.controller_name
 
     def system_status(self) -> int:
-        """Truthful MAV_STATE for our heartbeat."""
-        if self.stopping:
-            return mavlink.MAV_STATE_POWEROFF
-        if not self.engaged:
-            return mavlink.MAV_STATE_STANDBY
-        if (
-            self.ticks == 0
-            or self.failsafe.code in ("no_data",)
-            or (self.failsafe.code.startswith("missing_"))
-        ):
-            return mavlink.MAV_STATE_BOOT
-        if self.mode == "failsafe":
-            return mavlink.MAV_STATE_CRITICAL
-        if self.mode == "no_actuation":  # the fin does not act; past critical_s: emergency
-            escalated = self.actuation.escalated
-            return mavlink.MAV_STATE_EMERGENCY if escalated else mavlink.MAV_STATE_CRITICAL
-        return mavlink.MAV_STATE_ACTIVE
+        """Truthful MAV_STATE for our heartbeat (:func:`autopilot.commander.system_state`)."""
+        return cmdr.system_state(self.stopping, self.engaged, self.ticks, self.failsafe.code,
+                                 self.mode, self.actuation.escalated)  # fmt: skip
 
     def _send_heartbeat(self) -> None:
         self.gcs.heartbeat(self.system_status(), CONTROLLER_CHOICES.index(self.controller_name))
@@ -872,58 +573,19 @@ class Service:
             now = time.monotonic()
             if self.telemetry.heartbeat_rx_s is None and self._waiting_log.allow():
                 self.log.info("waiting for vehicle", url=self.cfg.link.connect)
-            if self._requests_pending and self._request_limit.ready():
-                self._request_rates(self._requests_pending)
+            if self.rates.send_pending():
                 continue
             if self.telemetry.check_heartbeat(now):
-                self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle heartbeat lost")
-                self.log.warning("vehicle heartbeat lost")
-            if now - self._last_request_s < REQUEST_RETRY_S:
-                continue
-            missing = self.telemetry.missing(self.requests, now, REQUEST_RETRY_S)
-            if missing:
-                self._request_rates("missing " + ",".join(missing))
-            elif self._interval_acks < len(self.requests) and self._unacked_batches < 5:
-                # A request may have been lost (a router not yet up): ask again until the
-                # vehicle has accepted every one (a vehicle that never acks: 5 tries).
-                self._unacked_batches += 1
-                self._request_rates(f"{self._interval_acks}/{len(self.requests)} acknowledged")
-
-    def _request_rates(self, why: str) -> None:
-        """MAV_CMD_SET_MESSAGE_INTERVAL for every message the tick needs.
-
-        At most ``REQUEST_BURST`` batches at once, then one every ``REQUEST_RETRY_S``: a
-        batch over the limit is remembered (``rate_requests_deferred``) and sent by the
-        heartbeat task as soon as the limit allows, so a storm of (forged) restarts costs a
-        bounded number of requests and a genuine one still gets its rates."""
-        if not self._request_limit.allow():
-            self.stats["rate_requests_deferred"] += 1
-            self._requests_pending = why
-            return
-        self._requests_pending = ""
-        self._last_request_s = time.monotonic()
-        self._interval_acks = 0
-        self.stats["rate_requests"] += 1
-        for req in self.requests:
-            self.link.send(
-                mavlink.MAVLink_command_long_message(
-                    self.vehicle[0], self.vehicle[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                    float(req.msg_id), float(req.interval_us), 0.0, 0.0, 0.0, 0.0, 0.0,
-                )
-            )  # fmt: skip
-        self.log.info("requested message rates", why=why, n=len(self.requests))
+                self._say(cmdr.heartbeat_lost())
+            self.rates.check(self.telemetry, now)
 
     def _vehicle_restarted(self, why: str) -> None:
-        self._unacked_batches = 0
-        self._baro_recal.set()  # ArduSub calibrates its barometers again at boot
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, "Vehicle restart: rates requested")
-        self.log.warning("vehicle restart", why=why)
-        self._request_rates("vehicle restart")
+        self.depth_ref.baro_recal.set()  # ArduSub calibrates its barometers again at boot
+        self._say(cmdr.vehicle_restart(why))
+        self.rates.renew("vehicle restart")
 
     def _period_mismatch(self, step_ms: int, period_ms: float) -> None:
-        text = f"Frame step {step_ms}ms != tick {period_ms:g}ms"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_WARNING, text)
-        self.log.warning("lockstep period mismatch", frame_step_ms=step_ms, tick_ms=period_ms)
+        self._say(cmdr.period_mismatch(step_ms, period_ms))
 
     # --------------------------------------------------------------- status
     def counters(self) -> dict[str, Any]:
@@ -974,114 +636,11 @@ class Service:
                 self.log.info("stats", **self.counters())
 
     def _publish_internals(self) -> None:
-        status = status_values(self.last_status)
-        values = {
-            "depth": valid_value(self.telemetry.depth),
-            "pitch": valid_value(self.telemetry.pitch),
-            **{name: status[f] for f, name in STATUS_FIELDS},
-            "elev_cmd": self.last_command_rad,
-            "target": self._target_or_nan(),
-            "failsafe": 1.0 if self.mode == "failsafe" else 0.0,
-            "no_act": float(self.actuation.active) + float(self.actuation.escalated),
-            "fallback": 1.0 if self.fallback else 0.0,
-            "rejected": float(self.rejections()),
-            **dict(zip(("auth", "auth_eff"), map(float, self.authority.values()), strict=True)),
-        }
+        values = internals(
+            self.telemetry, self.last_status, elev_cmd=self.last_command_rad,
+            target=self.live.target_or_nan(), failsafe=self.mode == "failsafe",
+            no_act=float(self.actuation.active) + float(self.actuation.escalated),
+            fallback=self.fallback, rejected=self.rejections(), authority=self.authority.values(),
+        )  # fmt: skip
         ms = int((time.monotonic() - self._t0) * 1000)
         self.gcs.named_values(ms, values)
-
-    # ------------------------------------------------------- targets, params
-    def _target_or_nan(self) -> float:
-        return math.nan if self.target_depth_m is None else self.target_depth_m
-
-    def _check_target(self, depth_m: float) -> str | None:
-        g = self.cfg.gcs
-        if not math.isfinite(depth_m):
-            return f"{depth_m} is not finite"
-        if not g.target_min_m <= depth_m <= g.target_max_m:
-            return f"{depth_m:g}m outside [{g.target_min_m:g}, {g.target_max_m:g}]m"
-        return None
-
-    def _adopt_target(self, depth_m: float, source: str) -> None:
-        self.target_depth_m = depth_m
-        ms = int((time.monotonic() - self._t0) * 1000)
-        self.gcs.position_target(ms, depth_m)
-        text = f"Depth target {depth_m:.2f} m ({source})"
-        held = self.failsafe.held_target(depth_m)
-        if held is not None:
-            text += f", held at {held:.2f} m (surface envelope)"
-        self.gcs.statustext(mavlink.MAV_SEVERITY_INFO, text)
-        self.log.info("depth target", depth_m=depth_m, source=source)
-
-    def _target_from_gcs(self, depth_m: float, source: str) -> str | None:
-        error = self._check_target(depth_m)
-        if error:
-            return error
-        self._adopt_target(depth_m, source)
-        self.gcs.send_param_named("AP_TARGET_M")
-        return None
-
-    def _param_set(self, d: ParamDef, value: Any) -> str | None:
-        """Apply one PARAM_SET (already decoded and bound-checked); an error text refuses it.
-
-        The two parameters that are actions rather than settings (the depth target, the
-        controller choice) have their handler in ``_param_actions``; every other one is a
-        live setting: the new configuration is built and checked like the file, then handed
-        to every part (:meth:`reconfigure`). No key is special-cased."""
-        action = self._param_actions.get(d.key)
-        if action is not None:
-            return action(value)
-        if d.index is not None:
-            items = list(get_path(self.cfg, d.key))  # tuples are set item by item
-            if d.index >= len(items):
-                return f"{d.key} has only {len(items)} items"
-            items[d.index] = value
-            value = tuple(items)
-        try:
-            new = replace_path(self.cfg, d.key, value, source="PARAM_SET")
-        except ConfigError as exc:
-            return "; ".join(f"{p.key}: {p.message}" for p in exc.problems)
-        problems = config_mod.check(new, "PARAM_SET")
-        if problems:
-            return "; ".join(f"{p.key}: {p.message}" for p in problems)
-        try:
-            self.reconfigure(new)
-        except ValueError as exc:
-            return str(exc)
-        self.log.info("parameter set", name=d.name, key=d.key, value=value)
-        return None
-
-    def reconfigure(self, new: ServiceConfig) -> None:
-        """Hand a new configuration to every part that has live settings. The controller
-        goes first: it may refuse (ValueError), and then nothing has changed."""
-        self.controller.reconfigure(new.control)
-        parts = (self.failsafe, self.output, self.gcs, self.authority, self.fate, self.actuation)
-        for part in parts:
-            part.reconfigure(new)
-        self.cfg = new
-
-    def _target_param(self, value: Any) -> str | None:
-        error = self._check_target(float(value))
-        if error is None:
-            self._adopt_target(float(value), "param")
-        return error
-
-    def _select_controller(self, name: str) -> str | None:
-        if name == "off":
-            if self.engaged:
-                self.engaged = False
-                self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, "Controller off: elevator trim")
-            return None
-        if name != self.cfg.control.controller or not self.engaged:
-            try:
-                new = dataclasses.replace(
-                    self.cfg, control=dataclasses.replace(self.cfg.control, controller=name)
-                )
-                controller = self.factory(new.control, name)
-            except (ValueError, ConfigError) as exc:
-                return str(exc)
-            self.cfg, self.controller, self.engaged = new, controller, True
-            self.last_status = None
-            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, f"Controller {name} engaged")
-            self.log.info("controller", name=name)
-        return None
