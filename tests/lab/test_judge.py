@@ -50,6 +50,7 @@ def test_each_shipped_scenario_declares_what_it_is_judged_by() -> None:
         "hold": "hold",
         "dropout": "hold",
         "fin-stuck": "authority",
+        "fin-stuck-dive": "authority",
     }
     for path in SCENARIOS.glob("*.yaml"):  # auto would choose the same
         sc = load_scenario(path)

@@ -82,6 +82,7 @@ def test_a_shipped_scenario_vehicle_or_campaign_is_found_by_name_from_any_folder
         resolve("sub/monte-carlo.yaml", "campaigns")  # a path is never taken as a name
 
 
+@pytest.mark.e2e
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize(
     ("module", "kind"),

@@ -44,7 +44,11 @@ pytestmark = pytest.mark.e2e
 
 N_DATAGRAMS = 100_000
 SEED = int(os.environ.get("FUZZ_SEED", "20261213"))
-QUEUE_MAX_BYTES = 48_000  # pause injecting while the service's socket holds this much
+# Pause injecting while the service's socket holds this much (kernel accounting, about 1 kB
+# a datagram; the lockstep traffic alone keeps 50-60 kB queued at times, the default buffer
+# is 208 kB): a batch of BATCH more stays inside the buffer.
+QUEUE_MAX_BYTES = 96_000
+BATCH = 32
 DRAIN_WAIT_S = 30.0  # a socket not drained below it for this long is a stalled service
 # At least one command on the wire per this many injected datagrams while the storm
 # lasts (measured: one per 6.5, 15,325 commands for 100k datagrams, load average 8).
@@ -323,9 +327,9 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
                 f"after {sent} datagrams:\n{svc.output()[-3000:]}"
             )
             time.sleep(0.001)
-        if len(tap.from_vehicle) and (sent % 64 == 0):
+        if len(tap.from_vehicle) and (sent % (2 * BATCH) == 0):
             fz.genuine = list(tap.from_vehicle)
-        for _ in range(64):
+        for _ in range(BATCH):
             data = fz.next()
             while not tap.inject(data):  # our send buffer full: the same datagram again
                 refused_by_kernel += 1
