@@ -174,6 +174,12 @@ def test_the_heartbeat_says_critical_then_emergency_while_commands_are_refused(
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: the SITL's servo 9 reads 0 until it is first driven, as ArduSub's does, so "
+    "an RC override the vehicle ignores leaves no echo at all; the fate tracker calls that "
+    "'unconfirmed' and the tick 'control' (docs/service.md, command fates)",
+)
 def test_rc_override_the_vehicle_ignores_is_contradicted_by_the_servo_echo(
     loop: Any, tools: Any
 ) -> None:
