@@ -425,6 +425,7 @@ vary:
     assert case.plant_spec.current_along_step_mps == draws[0]["current_vertical_mps"]
 
 
+@pytest.mark.e2e
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_a_campaign_that_cannot_start_leaves_nothing_that_blocks_the_next_run(

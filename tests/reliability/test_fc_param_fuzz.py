@@ -84,7 +84,9 @@ def test_lying_parameter_values_never_stop_the_service(
     for name in [*STARTUP, *BARO]:
         said = f"{name} {float(value):g}" if ptype == "own" else f"{name} "
         assert said in joined, (name, texts)
-    assert refused >= len(STARTUP) + len(BARO) + len(in_flight), texts
+    # (the servo parameters' refusals share one Mapping message, named above one by one;
+    # each baro value, at start and in flight, is refused in its own)
+    assert refused >= len(BARO) + len(in_flight), texts
     # the fallback the service says it flies: a surface calibration, then the dive
     assert "No BARO2_GND_PRESS: surface calibration" in texts, texts
     assert any(t.startswith("Depth ref") and "surface calibration" in t for t in texts), texts
