@@ -1,4 +1,5 @@
-"""The control core's module structure: no import circle, no module over 600 lines.
+"""The control core's module structure: its configuration imports no controller (import
+circles and file sizes are checked for every package in tests/unit/test_layers.py).
 
 Imports are read from the source (lazy ones included; those under ``if TYPE_CHECKING:``
 are for type checkers only and left out), so a circle hidden in a function body is found.
@@ -11,10 +12,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROL = ROOT / "autopilot" / "control"
-MAX_LINES = 600
-# Over the limit: the declarations of every config section (their names are
-# pinned), and the authority monitor (its response test, stop rule and speed check).
-LONGER_ALLOWED = {"config.py", "authority.py"}
 
 
 def _type_checking_only(node: ast.If) -> bool:
@@ -50,48 +47,7 @@ def import_graph() -> dict[str, set[str]]:
     return {m: control_imports(p) & modules.keys() - {m} for m, p in modules.items()}
 
 
-def find_circle(graph: dict[str, set[str]]) -> list[str]:
-    """One import circle of ``graph`` (module -> imported modules), or [] when none."""
-    state: dict[str, int] = {}  # 1 on the path, 2 done
-    path: list[str] = []
-
-    def visit(m: str) -> list[str]:
-        state[m] = 1
-        path.append(m)
-        for n in sorted(graph.get(m, ())):
-            if state.get(n) == 1:
-                return [*path[path.index(n) :], n]
-            if n not in state and (circle := visit(n)):
-                return circle
-        path.pop()
-        state[m] = 2
-        return []
-
-    for m in sorted(graph):
-        if m not in state and (circle := visit(m)):
-            return circle
-    return []
-
-
-def test_control_modules_import_each_other_without_a_circle() -> None:
+def test_configuration_imports_nothing_from_the_controllers() -> None:
     graph = import_graph()
     assert "controllers" in graph["factory"] and "config" in graph["controllers"]
-    assert find_circle(graph) == []
-
-
-def test_configuration_imports_nothing_from_the_controllers() -> None:
-    assert import_graph()["config"] <= {"authority", "types"}
-
-
-def test_the_circle_check_finds_a_circle_through_several_modules() -> None:
-    graph = {"config": {"types"}, "types": {"pid"}, "pid": {"config"}, "law": set()}
-    assert find_circle(graph) == ["config", "types", "pid", "config"]
-
-
-def test_no_control_module_is_over_600_lines() -> None:
-    long = {
-        p.name: n
-        for p in CONTROL.glob("*.py")
-        if (n := len(p.read_text(encoding="utf-8").splitlines())) > MAX_LINES
-    }
-    assert set(long) <= LONGER_ALLOWED, long
+    assert graph["config"] <= {"authority", "types"}
