@@ -13,7 +13,12 @@ least-squares fit of the same regression to the same samples. Here:
   mean rebuilt exactly as the controller does, :func:`autopilot.control.identifier.fin_mean_step`),
   reported as the paper's ``[a1, a2, b]``;
 * :func:`convergence_time`: the first time after a segment's start from which the
-  estimate stays within a relative tolerance (5 %) of a reference to the segment's end.
+  estimate stays within a relative tolerance (5 %) of a reference to the segment's end;
+* :func:`windowed_fit`: the same batch fit over the identifier's own memory window at
+  every tick, with its 95 % band; :func:`identified_band`: the identification fit
+  (``autopilot identify``'s report) as ``[a1, a2, b]`` with its 95 % band;
+* :func:`judge_estimates`: per segment, the share of ticks the estimate is inside each
+  band, when it first enters it and from when it stays inside (:func:`band_times`).
 """
 
 from __future__ import annotations
@@ -241,23 +246,129 @@ def windowed_fit(
     return WindowedFit(t, paper, half)
 
 
-def inside_band_time(
+@dataclass(frozen=True)
+class BandTimes:
+    """How an estimate sits in a band over one segment (times after the segment's start)."""
+
+    share_inside: float  # of the segment's ticks where the band is defined (NaN: none is)
+    first_inside_s: float  # first tick inside; inf: never inside
+    stays_inside_s: float  # inside on every tick from then to the end; inf: outside at the end
+
+
+def band_times(
     t_s: np.ndarray,
     est: np.ndarray,
-    centre: np.ndarray,
-    half: np.ndarray,
+    centre: np.ndarray | float,
+    half: np.ndarray | float,
     start_s: float,
     end_s: float,
-) -> float:
-    """Seconds after ``start_s`` from which ``|est - centre| <= half`` holds to ``end_s``
-    (``inf``: outside at the segment's last sample)."""  # fmt: skip
+) -> BandTimes:
+    """:class:`BandTimes` of ``est`` in ``[centre - half, centre + half]`` over
+    ``start_s <= t < end_s``.
+
+    ``centre`` and ``half`` are per tick or constant. A tick where the band is not defined
+    (NaN: a windowed fit still filling its window) or the estimate is not finite counts as
+    outside for the first-entry and stays-inside times, and is left out of the share.
+    """
     t = np.asarray(t_s, dtype=float)
+    e = np.asarray(est, dtype=float)
+    c = np.broadcast_to(np.asarray(centre, dtype=float), t.shape)
+    h = np.broadcast_to(np.asarray(half, dtype=float), t.shape)
+    if e.shape != t.shape:
+        raise ValueError(f"estimate has {e.shape} samples, t_s has {t.shape}")
     sel = (t >= start_s) & (t < end_s)
-    ok = np.abs(np.asarray(est)[sel] - centre[sel]) <= half[sel]
+    if not sel.any():
+        raise ValueError(f"no tick in the segment {start_s:g}-{end_s:g} s")
     ts = t[sel]
-    bad = np.nonzero(~ok)[0]
+    defined = np.isfinite(c[sel]) & np.isfinite(h[sel])
+    inside = np.zeros(len(ts), dtype=bool)
+    inside[defined] = np.abs(e[sel][defined] - c[sel][defined]) <= h[sel][defined]
+    share = float(inside[defined].mean()) if defined.any() else math.nan
+    first = float(ts[np.argmax(inside)] - start_s) if inside.any() else math.inf
+    bad = np.nonzero(~inside)[0]
     if not len(bad):
-        return 0.0
-    if bad[-1] == len(ts) - 1:
-        return math.inf
-    return float(ts[bad[-1] + 1] - start_s)
+        stays = 0.0
+    elif bad[-1] == len(ts) - 1:
+        stays = math.inf
+    else:
+        stays = float(ts[bad[-1] + 1] - start_s)
+    return BandTimes(share, first, stays)
+
+
+@dataclass(frozen=True)
+class IdentifiedBand:
+    """The identification fit (``autopilot identify``'s report) as the paper's
+    ``[a1, a2, b]`` at one speed and tick period, with 95 % half widths."""
+
+    speed_mps: float
+    paper: tuple[float, float, float]
+    half95: tuple[float, float, float]
+    structure: str
+
+
+def identified_band(
+    fit_report: Mapping[str, object], speed_mps: float, dt_s: float, structure: str = "paper"
+) -> IdentifiedBand:
+    """:class:`IdentifiedBand` of ``fit_report`` (the JSON ``autopilot identify`` writes).
+
+    The fit's model is ``alpha_q = c_q u``, ``alpha_th = c_th``, ``beta = c_d u^2``
+    (docs/identify.md), sampled as the identifier's row: ``a1 = -2 - T c_q u``,
+    ``a2 = 1 + T c_q u - T^2 c_th``, ``b = T^2 c_d u^2``. The report gives each
+    coefficient's 95 % half width but not their correlation, so ``a2``'s half width is the
+    sum ``T u h(c_q) + T^2 h(c_th)``, never narrower than the true one.
+    """
+    try:
+        params = fit_report["structures"][structure]["parameters"]  # type: ignore[index]
+        value = {n: float(params[n]["value"]) for n in ("c_q", "c_th", "c_d")}
+        ci = {n: float(params[n]["ci95"]) for n in ("c_q", "c_th", "c_d")}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"not an identify fit report with a '{structure}' structure's c_q, c_th, c_d "
+            f"(value, ci95): missing {exc}"
+        ) from None
+    u, dt = speed_mps, dt_s
+    paper = (
+        -2.0 - dt * value["c_q"] * u,
+        1.0 + dt * value["c_q"] * u - dt * dt * value["c_th"],
+        dt * dt * value["c_d"] * u * u,
+    )
+    half = (
+        dt * u * ci["c_q"],
+        dt * u * ci["c_q"] + dt * dt * ci["c_th"],
+        dt * dt * u * u * ci["c_d"],
+    )
+    return IdentifiedBand(u, paper, half, structure)
+
+
+@dataclass(frozen=True)
+class EstimateJudgement:
+    """One segment: each parameter's :class:`BandTimes` in the windowed fit's band and, when
+    an identification fit was given, in its band."""
+
+    start_s: float
+    end_s: float
+    windowed: dict[str, BandTimes]
+    identified: dict[str, BandTimes] | None
+
+
+def judge_estimates(
+    record: Mapping[str, np.ndarray],
+    fit: WindowedFit,
+    boundaries_s: Sequence[float],
+    identified: IdentifiedBand | None = None,
+) -> list[EstimateJudgement]:
+    """The online estimate (record columns ``a1, a2, b``) against ``fit``'s 95 % band and
+    ``identified``'s, per segment (the start to the first boundary, ..., the last to the
+    end, as :func:`effective_parameters` splits them)."""
+    t = np.asarray(record["t_s"], dtype=float)
+    edges = [float(t[0]), *sorted(b for b in boundaries_s if t[0] < b < t[-1]), math.inf]
+    out = []
+    for lo, hi in pairwise(edges):
+        win, ident = {}, None if identified is None else {}
+        for j, name in enumerate(PARAMS):
+            est = np.asarray(record[name], dtype=float)
+            win[name] = band_times(t, est, fit.paper[:, j], fit.half95[:, j], lo, hi)
+            if ident is not None and identified is not None:
+                ident[name] = band_times(t, est, identified.paper[j], identified.half95[j], lo, hi)
+        out.append(EstimateJudgement(lo, float(t[-1]) if math.isinf(hi) else hi, win, ident))
+    return out

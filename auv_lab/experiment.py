@@ -43,7 +43,7 @@ from auv_common.processes import (
 from auv_common.record import iter_rows, read_columns
 from auv_common.settings import ConfigError
 from auv_common.shipped import resolve, shipped
-from auv_lab import ardusub, judge, report
+from auv_lab import ardusub, estimate_report, estimation, judge, report
 from auv_lab.spec import Spec
 from sitl.scenario import Scenario, disturbance_times_s, load_scenario
 from sitl.vehicle_config import PlantConfig, load_vehicle
@@ -253,6 +253,21 @@ def load_run(paths: RunPaths, event_times_s: tuple[float, ...] = ()) -> report.R
     )
 
 
+def load_fit_report(path: Path) -> dict:
+    """An ``autopilot identify`` fit report (JSON), checked to hold the paper structure's
+    coefficients; ``ValueError`` names what is wrong."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"cannot read it: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError("not an identify fit report (a JSON object)")
+    estimation.identified_band(data, 1.0, 0.05)  # raises naming the missing part
+    return data
+
+
 def theta_max_rad(service: ServiceConfig) -> float:
     """The governor's pitch limit (rad): the step spec's bound and the pitch plot's limit."""
     return service.control.governor.theta_max_rad
@@ -279,6 +294,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=DEFAULT_SERVICE_CONFIG)
     parser.add_argument("--vehicle", type=Path, default=DEFAULT_VEHICLE_CONFIG)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--identified", type=Path, default=None,
+        help="an `autopilot identify` fit report (OUT.json): Fig. 5 judges the online "
+        "estimate against its 95 %% band too",
+    )  # fmt: skip
     ardusub.add_arguments(parser)
     args = parser.parse_args(argv)
     firmware = ardusub.from_arguments(parser, args)
@@ -292,6 +312,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         for problem in exc.problems:
             print(f"error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        fit_report = None if args.identified is None else load_fit_report(args.identified)
+    except ValueError as exc:
+        print(f"error: --identified {args.identified}: {exc}", file=sys.stderr)
         return 2
     try:
         judgement = judgement_for(scenario, plant, service)
@@ -335,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     title = scenario.name or args.scenario.stem
     plots = report.write_plots(
         runs, out_dir, title, judgement, theta_max_rad(service),
-        service.control.law.elevator_limit_rad,
+        service.control.law.elevator_limit_rad, fit_report,
     )  # fmt: skip
     notes = [
         f"**Scenario** `{args.scenario}` ({mode}, seed {args.seed}): "
@@ -349,6 +374,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     estimating = [r for r in runs if report.estimates(r)]
     if estimating:
         notes.append(report.estimation_text(estimating))
+        memory = service.control.identifier.memory_s
+        notes.append(estimate_report.band_text(estimating, memory, fit_report))
     page = report.write_markdown(
         out_dir, f"Scenario {title}: {', '.join(controllers)}", table, plots, notes
     )

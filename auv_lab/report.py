@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -29,40 +28,16 @@ import matplotlib.ticker
 import numpy as np
 
 from autopilot.control.config import IdentifierConfig
-from auv_lab import estimation, judge
+from auv_lab import estimate_report, estimation, judge
+from auv_lab.figures import COLORS as COLORS
+from auv_lab.figures import LINESTYLES as LINESTYLES
+from auv_lab.figures import RunData as RunData
+from auv_lab.figures import controller_color as controller_color
+from auv_lab.figures import linestyle, mark_events, scenario_title
+from auv_lab.figures import save_figure as save_figure
 from auv_lab.report_page import describe_scenario as describe_scenario
 from auv_lab.report_page import metrics_table as metrics_table
 from auv_lab.report_page import write_markdown as write_markdown
-
-COLORS = {"asmc": "tab:blue", "smc": "tab:orange", "pid": "tab:green"}
-LINESTYLES = {"asmc": "-", "smc": "--", "pid": "-."}
-
-
-@dataclass(frozen=True)
-class RunData:
-    """One controller's run: flight-record columns and ground-truth columns on the tick times."""
-
-    controller: str
-    record: Mapping[str, np.ndarray]
-    truth_depth_m: np.ndarray
-    true_params: np.ndarray  # shape (n, 3): the paper's [a1, a2, b] of the true 3-state model
-    event_times_s: tuple[float, ...] = field(default=())  # disturbance events, for the plots
-
-
-def controller_color(name: str) -> str:
-    """One colour per controller in every plot (the experiment's and the campaign's)."""
-    return COLORS.get(name, "tab:gray")
-
-
-def _ls(name: str) -> str:
-    return LINESTYLES.get(name, ":")
-
-
-def _mark_events(ax: plt.Axes, runs: Sequence[RunData]) -> None:
-    """A dotted vertical line at each disturbance event after the step, labelled once."""
-    times = sorted({t for run in runs for t in run.event_times_s if t > 0.0})
-    for i, t in enumerate(times):
-        ax.axvline(t, color="k", ls=":", lw=1.0, alpha=0.7, label="events" if i == 0 else None)
 
 
 def _figure(title: str, ylabel: str) -> tuple[plt.Figure, plt.Axes]:
@@ -72,20 +47,6 @@ def _figure(title: str, ylabel: str) -> tuple[plt.Figure, plt.Axes]:
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     return fig, ax
-
-
-def save_figure(fig: plt.Figure, path: Path) -> Path:
-    """Lay out, write and close a figure (every report plot ends here)."""
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
-
-
-def scenario_title(what: str, scenario: str, figure: str = "") -> str:
-    """A plot title naming the scenario (the paper's figure number on the paper's own)."""
-    title = f"{scenario}: {what}" if scenario else what
-    return title + (f" (the paper's {figure})" if figure and scenario == "paper" else "")
 
 
 def _plot_words(label: str) -> str:
@@ -144,7 +105,7 @@ def depth_figure(
         ax.grid(True, alpha=0.3)
         _depth_lines(near, runs, label=False)
         _draw_guides(near, plan)
-        _mark_events(near, runs)
+        mark_events(near, runs)
         near.set_ylim(zoom[1], zoom[0])  # depth down
         near.set_ylabel("near the target (m)")
         near.set_xlabel("time (s)")
@@ -152,7 +113,7 @@ def depth_figure(
     _depth_lines(ax, runs, label=True)
     ax.plot([], [], ":", color="0.3", lw=0.9, label="governor reference (dotted)")
     _draw_guides(ax, plan)
-    _mark_events(ax, runs)
+    mark_events(ax, runs)
     ax.invert_yaxis()
     ax.legend(loc="best", fontsize=7, ncol=2)
     return fig
@@ -166,7 +127,7 @@ def _depth_lines(ax: plt.Axes, runs: Sequence[RunData], *, label: bool) -> None:
         c = controller_color(run.controller)
         ax.plot(r["t_s"], r["ref_depth_m"], ":", color=c, lw=0.9, alpha=0.7)
         ax.plot(
-            r["t_s"], run.truth_depth_m, _ls(run.controller), color=c,
+            r["t_s"], run.truth_depth_m, linestyle(run.controller), color=c,
             label=run.controller if label else None,
         )  # fmt: skip
 
@@ -210,11 +171,12 @@ def pitch_figure(
             label=f"{run.controller} reference",
         )
         ax.plot(
-            r["t_s"], np.degrees(r["pitch_rad"]), _ls(run.controller), color=c, label=run.controller
-        )
+            r["t_s"], np.degrees(r["pitch_rad"]), linestyle(run.controller), color=c,
+            label=run.controller,
+        )  # fmt: skip
     if theta_max_rad is not None:
         _mark_limit(ax, theta_max_rad, "pitch limit")
-    _mark_events(ax, runs)
+    mark_events(ax, runs)
     ax.legend(loc="best", fontsize=7, ncol=2)
     return fig
 
@@ -251,14 +213,14 @@ def elevator_figure(
         ax.plot(
             r["t_s"],
             np.degrees(r["elevator_cmd_rad"]),
-            _ls(run.controller),
+            linestyle(run.controller),
             color=controller_color(run.controller),
             lw=0.8,
             label=run.controller,
         )
     if elevator_limit_rad is not None:
         _mark_limit(ax, elevator_limit_rad, "elevator limit")
-    _mark_events(ax, runs)
+    mark_events(ax, runs)
     ax.legend(loc="best", fontsize=8)
     return fig
 
@@ -318,7 +280,7 @@ def estimation_figure(runs: Sequence[RunData], scenario: str = "") -> plt.Figure
             ax.plot(
                 t,
                 100.0 * estimation.relative_error(est, eff),
-                _ls(run.controller),
+                linestyle(run.controller),
                 color=c,
                 lw=0.9,
                 label=f"{run.controller} vs effective; into 5 %: {', '.join(times)}",
@@ -341,41 +303,10 @@ def estimation_figure(runs: Sequence[RunData], scenario: str = "") -> plt.Figure
         ax.set_yscale("symlog", linthresh=2.0 * band, linscale=1.5)
         ax.set_yticks([-100.0, -2.0 * band, -band, band, 2.0 * band, 100.0])
         ax.yaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}"))
-        _mark_events(ax, runs)
+        mark_events(ax, runs)
         ax.legend(loc="best", fontsize=6)
     axes[-1].set_xlabel("time (s)")
     return fig
-
-
-def plot_estimate_band(runs: Sequence[RunData], path: Path, memory_s: float) -> Path:
-    """Fig. 5 with units: the online estimate of each of ``[a1, a2, b]``, the batch fit of
-    the identifier's regression over its own memory window
-    (:func:`auv_lab.estimation.windowed_fit`) and that fit's 95 % band (shaded)."""
-    fig, axes = plt.subplots(3, 1, figsize=(8.0, 6.6), dpi=110, sharex=True)
-    labels = ("a1 (1)", "a2 (1)", "b (rad pitch per rad fin)")
-    fig.suptitle(
-        f"Online estimate (line) against the batch fit over the identifier's {memory_s:g} s "
-        "memory window (thin) and its 95 % band (shaded)",
-        fontsize=9,
-    )
-    for run in runs:
-        wf = estimation.windowed_fit(run.record, memory_s)
-        t = np.asarray(run.record["t_s"], dtype=float)
-        c = controller_color(run.controller)
-        for j, (ax, name) in enumerate(zip(axes, estimation.PARAMS, strict=True)):
-            lo, hi = wf.paper[:, j] - wf.half95[:, j], wf.paper[:, j] + wf.half95[:, j]
-            ax.fill_between(t, lo, hi, color=c, alpha=0.18, lw=0.0)
-            ax.plot(t, wf.paper[:, j], color=c, lw=0.6, alpha=0.8,
-                    label=f"{run.controller} windowed fit")  # fmt: skip
-            ax.plot(t, np.asarray(run.record[name], dtype=float), _ls(run.controller),
-                    color=c, lw=1.0, label=f"{run.controller} online estimate")  # fmt: skip
-    for ax, label in zip(axes, labels, strict=True):
-        ax.grid(True, alpha=0.3)
-        ax.set_ylabel(label, fontsize=8)
-        _mark_events(ax, runs)
-        ax.legend(loc="best", fontsize=6)
-    axes[-1].set_xlabel("time (s)")
-    return save_figure(fig, path)
 
 
 def estimation_text(runs: Sequence[RunData]) -> str:
@@ -415,12 +346,12 @@ def plot_sliding(runs: Sequence[RunData], path: Path, scenario: str = "") -> Pat
             ax.plot(
                 run.record["t_s"],
                 s,
-                _ls(run.controller),
+                linestyle(run.controller),
                 color=controller_color(run.controller),
                 lw=0.8,
                 label=run.controller,
             )
-    _mark_events(ax, runs)
+    mark_events(ax, runs)
     ax.legend(loc="best", fontsize=8)
     return save_figure(fig, path)
 
@@ -438,7 +369,7 @@ def plot_authority(
     fig, axes = plt.subplots(4, 1, figsize=(8.0, 7.2), dpi=110, sharex=True)
     labels = ("depth (m, down)", "pitch (deg)", "stern plane (deg)", "authority")
     for run in runs:
-        r, c, ls = run.record, controller_color(run.controller), _ls(run.controller)
+        r, c, ls = run.record, controller_color(run.controller), linestyle(run.controller)
         t = r["t_s"]
         axes[0].plot(t, run.truth_depth_m, ls, color=c, label=run.controller)
         axes[1].plot(t, np.degrees(r["pitch_rad"]), ls, color=c)
@@ -453,7 +384,7 @@ def plot_authority(
     for ax, label in zip(axes, labels, strict=True):
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-        _mark_events(ax, runs)
+        mark_events(ax, runs)
     for section in plan.sections if plan is not None else ():
         for d in section.deadlines:
             if d.panel == "authority":  # the fault's verdict is due by then
@@ -484,13 +415,15 @@ def write_plots(
     plan: judge.Plan | None = None,
     theta_max_rad: float | None = None,
     elevator_limit_rad: float | None = None,
+    fit_report: Mapping[str, object] | None = None,
 ) -> list[tuple[Path, str]]:
     """Every report figure that applies into ``out_dir``: (path, caption) pairs.
 
     Titles name ``scenario``; the depth plot draws ``plan``'s bands and settling limits,
     the pitch plot the governor's pitch limit ``theta_max_rad``, the elevator plot the law's
-    ``elevator_limit_rad``. The estimation-error
-    figure is drawn only when some controller estimates.
+    ``elevator_limit_rad``. The estimation figures are drawn only when some controller
+    estimates; ``fit_report`` (an ``autopilot identify`` fit report) adds the
+    identification fit's band to Fig. 5 with units.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     events = "dotted verticals: the scenario's disturbance events"
@@ -547,14 +480,22 @@ def write_plots(
             )
         )
         memory = IdentifierConfig().memory_s
+        ident_words = (
+            " and the identification fit (`autopilot identify`, dashed) and its 95 % band "
+            "(hatched), of the vehicle as identified, before any event changed it"
+        )
         plots.append(
             (
-                plot_estimate_band(estimating, out_dir / "estimate_band.png", memory),
-                "The online estimate of [a1, a2, b] (thick) against the batch least-squares "
-                "fit of the identifier's regression over its own memory window "
-                f"({memory:g} s, the declared default; thin) and that fit's 95 % band "
-                "(shaded): where the estimate leaves the band it is the identifier's (prior, "
-                f"dead zone), not the data's; {events}.",
+                estimate_report.plot_estimate_band(
+                    estimating, out_dir / "estimate_band.png", memory, scenario, fit_report
+                ),
+                "Fig. 5 with units: the online estimate of [a1, a2, b] (thick) against the "
+                "batch least-squares fit of the identifier's regression over its own memory "
+                f"window ({memory:g} s, the declared default; thin) and that fit's 95 % band "
+                "(shaded)"
+                + ("" if fit_report is None else ident_words)
+                + ": where the estimate leaves the windowed band it is the identifier's "
+                f"(prior, dead zone), not the data's; {events}.",
             )
         )
     plots.append(

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from autopilot.control.identifier import RlsIdentifier
 from autopilot.control.model import paper_from_row
@@ -60,10 +61,29 @@ def test_the_band_holds_the_true_parameters_about_95_percent_of_the_time() -> No
     assert np.all(share > 0.85) and np.all(share <= 1.0), share
 
 
-def test_inside_band_time_is_when_the_estimate_stays_inside_for_good() -> None:
+def test_band_times_are_the_share_inside_the_first_entry_and_when_it_stays_inside() -> None:
     t = np.arange(10) * 1.0
     centre, half = np.zeros(10), np.ones(10)
     est = np.array([5, 5, 0, 5, 0, 0, 0, 0, 0, 0], dtype=float)
-    assert E.inside_band_time(t, est, centre, half, 0.0, 10.0) == 4.0
-    est[-1] = 5.0
-    assert E.inside_band_time(t, est, centre, half, 0.0, 10.0) == math.inf
+    bt = E.band_times(t, est, centre, half, 0.0, 10.0)
+    assert (bt.share_inside, bt.first_inside_s, bt.stays_inside_s) == (0.7, 2.0, 4.0)
+    # times are after the segment's start, and only its ticks count
+    bt = E.band_times(t, est, centre, half, 3.0, 10.0)
+    assert (bt.share_inside, bt.first_inside_s, bt.stays_inside_s) == (6 / 7, 1.0, 1.0)
+    est[-1] = 5.0  # outside at the end: it never stays inside
+    bt = E.band_times(t, est, 0.0, 1.0, 0.0, 10.0)  # a constant band, as the identification's
+    assert (bt.share_inside, bt.first_inside_s, bt.stays_inside_s) == (0.6, 2.0, math.inf)
+    assert E.band_times(t, np.full(10, 5.0), 0.0, 1.0, 0.0, 10.0).first_inside_s == math.inf
+
+
+def test_a_tick_without_a_band_is_not_inside_and_not_counted_in_the_share() -> None:
+    t = np.arange(6) * 0.5
+    half = np.array([np.nan, np.nan, 1.0, 1.0, 1.0, 1.0])  # a window still filling
+    est = np.array([0.0, 0.0, 0.0, 3.0, 0.0, np.nan])
+    bt = E.band_times(t, est, np.zeros(6), half, 0.0, 3.0)
+    assert bt.share_inside == 0.5  # 2 of the 4 ticks with a band (a NaN estimate is outside)
+    assert bt.first_inside_s == 1.0 and bt.stays_inside_s == math.inf
+    bt = E.band_times(t[:5], est[:5], np.zeros(5), half[:5], 0.0, 3.0)
+    assert bt.stays_inside_s == 2.0
+    with pytest.raises(ValueError, match="no tick in the segment 5-6 s"):
+        E.band_times(t, est, 0.0, 1.0, 5.0, 6.0)
