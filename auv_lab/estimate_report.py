@@ -79,12 +79,18 @@ def estimate_band_figure(
         " and the identification fit" if fit_report is not None else ""
     )
     fig.suptitle(scenario_title(what + ", 95 % bands", scenario, "Fig. 5"), fontsize=9)
+    shown: list[list[np.ndarray]] = [[], [], []]  # what each panel's range must hold
     for i, run in enumerate(runs):
         wf, ident, _ = judgements(run, memory_s, fit_report)
         t = np.asarray(run.record["t_s"], dtype=float)
         c = controller_color(run.controller)
         for j, (ax, name) in enumerate(zip(axes, estimation.PARAMS, strict=True)):
             lo, hi = wf.paper[:, j] - wf.half95[:, j], wf.paper[:, j] + wf.half95[:, j]
+            band = np.concatenate([lo, hi])
+            band = band[np.isfinite(band)]
+            if band.size:  # the band's first seconds (a window filling) may run off the panel
+                shown[j].append(np.percentile(band, [2.0, 98.0]))
+            shown[j].append(np.asarray(run.record[name], dtype=float))
             ax.fill_between(t, lo, hi, color=c, alpha=0.18, lw=0.0,
                             label=f"{run.controller} windowed fit, 95 %")  # fmt: skip
             ax.plot(t, wf.paper[:, j], color=c, lw=0.6, alpha=0.8)
@@ -95,9 +101,15 @@ def estimate_band_figure(
                                 edgecolor="0.3", hatch="///", lw=0.0,
                                 label=words if i == 0 else None)  # fmt: skip
                 ax.axhline(v, color="0.3", ls="--", lw=0.8)
+                shown[j].append(np.array([v - h, v + h]))
             ax.plot(t, np.asarray(run.record[name], dtype=float), linestyle(run.controller),
                     color=c, lw=1.2, label=f"{run.controller} online estimate")  # fmt: skip
-    for ax, label in zip(axes, AXIS_LABELS, strict=True):
+    for ax, label, values in zip(axes, AXIS_LABELS, shown, strict=True):
+        v = np.concatenate(values) if values else np.array([])
+        v = v[np.isfinite(v)]
+        if v.size and np.ptp(v) > 0.0:
+            pad = 0.08 * float(np.ptp(v))
+            ax.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
         ax.grid(True, alpha=0.3)
         ax.set_ylabel(label, fontsize=8)
         mark_events(ax, runs)

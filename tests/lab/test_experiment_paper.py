@@ -84,8 +84,12 @@ def test_report_holds_metrics_and_every_figure(paper_run: Path) -> None:
     assert step["limits"]["settling_time_s"] == pytest.approx(1.35 * 10.0 / 0.85)
     assert 0 < step["metrics"]["settling_time_s"] <= step["limits"]["settling_time_s"]
     assert all(step["pass"].values()) and len(step["pass"]) == 5
-    for name in ("depth", "pitch", "elevator", "estimation_error", "sliding"):
+    for name in ("depth", "pitch", "elevator", "estimation_error", "estimate_band", "sliding"):
         png = paper_run / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert f"({name}.png)" in (paper_run / "report.md").read_text()
-    assert "**Judged** (`judge: steps`; docs/campaigns.md)" in (paper_run / "report.md").read_text()
+    page = (paper_run / "report.md").read_text()
+    assert "**Judged** (`judge: steps`; docs/campaigns.md)" in page
+    # the estimate against the windowed fit's band, per segment, the change at 25 s
+    for segment in ("asmc, 0-25 s, windowed fit: a1 ", "asmc, 25-49.95 s, windowed fit: a1 "):
+        assert segment in page
