@@ -37,10 +37,15 @@ def run_speed_mps(run: RunData, fallback_mps: float) -> float:
 
 
 def identified_for(run: RunData, fit_report: Mapping[str, object]) -> estimation.IdentifiedBand:
-    """The identification fit's band at the run's speed and tick period."""
-    speeds = fit_report["structures"]["paper"]["speeds_mps"]  # type: ignore[index]
+    """The identification fit's band at the run's speed (the record's; without one, the
+    fit's first speed) and tick period."""
+    paper = fit_report.get("structures", {}).get("paper", {})  # type: ignore[attr-defined]
+    speeds = paper.get("speeds_mps") or [math.nan]
+    speed = run_speed_mps(run, float(speeds[0]))
+    if not math.isfinite(speed):
+        raise ValueError("no speed: the record has no speed_mps and the fit report no speeds_mps")
     dt = estimation.tick_period_s(np.asarray(run.record["t_s"], dtype=float))
-    return estimation.identified_band(fit_report, run_speed_mps(run, float(speeds[0])), dt)
+    return estimation.identified_band(fit_report, speed, dt)
 
 
 def judgements(

@@ -126,6 +126,9 @@ def test_a_report_without_the_paper_coefficients_is_refused_naming_what_is_missi
     assert err.startswith(f"error: --identified {bad}: not an identify fit report") and (
         err.count("\n") == 1
     ), err
+    bad.write_text("{not json", encoding="utf-8")
+    assert experiment.main(["paper", "--identified", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err.startswith(f"error: --identified {bad}: not JSON: ")
     assert not (tmp_path / "o").exists()  # refused before anything flew
 
 
