@@ -1,4 +1,4 @@
-"""The parameter table in docs/service.md is the one the service serves (no drift)."""
+"""The parameter table in docs/parameters.md is the one the service serves (no drift)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,6 @@ def test_documented_parameter_table_matches_autopilot_params() -> None:
         [sys.executable, "-m", "autopilot.cli", "params"],
         cwd=ROOT, capture_output=True, text=True, timeout=60, check=True,
     ).stdout.strip()  # fmt: skip
-    doc = (ROOT / "docs" / "service.md").read_text(encoding="utf-8")
+    doc = (ROOT / "docs" / "parameters.md").read_text(encoding="utf-8")
     assert table.startswith("| MAVLink name |")
-    assert table in doc, "docs/service.md parameter table is stale: paste `autopilot params`"
+    assert table in doc, "docs/parameters.md parameter table is stale: paste `autopilot params`"
