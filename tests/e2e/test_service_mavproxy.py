@@ -1,7 +1,7 @@
 """MAVProxy as the ground station, with its own `param show` / `param set` talking to the
 service's component (1/191) -- the way a field engineer tunes it.
 
-Two setups: README's hand run (MAVProxy on the vehicle's ``--out`` link; the SITL
+Two setups: the hand run of docs/usage.md (MAVProxy on the vehicle's ``--out`` link; the SITL
 routes between its links as an ArduSub does, so the service is reached through the
 vehicle), and MAVProxy as the router between service and vehicle (mavlink-router's
 place on a companion computer)."""
@@ -69,9 +69,9 @@ class MavProxy:
         self._log.close()
 
 
-def _readme_commands() -> list[list[str]]:
-    """The three commands of README's hand run, split into words (comments dropped)."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
+def _hand_run_commands() -> list[list[str]]:
+    """The three commands of the hand run of docs/usage.md, split into words (comments dropped)."""
+    text = (REPO / "docs" / "usage.md").read_text(encoding="utf-8")
     section = text.split("## Running the pieces by hand", 1)[1].split("```sh", 1)[1]
     lines = section.split("```", 1)[0].strip().splitlines()
     out = [shlex.split(line.split("#", 1)[0].rstrip(" &")) for line in lines]
@@ -79,7 +79,7 @@ def _readme_commands() -> list[list[str]]:
 
 
 def _with_ports(argv: list[str], ports: dict[int, int]) -> list[str]:
-    """``argv`` with README's well-known ports replaced by free ones."""
+    """``argv`` with the hand run's well-known ports replaced by free ones."""
     out = []
     for word in argv:
         for old, new in ports.items():
@@ -88,9 +88,9 @@ def _with_ports(argv: list[str], ports: dict[int, int]) -> list[str]:
     return out
 
 
-def _readme_mav_lines() -> list[tuple[str, str]]:
-    """The ``MAV>`` lines of README's hand-run section, in order: (command, comment)."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
+def _hand_run_mav_lines() -> list[tuple[str, str]]:
+    """The ``MAV>`` lines of the hand-run section of docs/usage.md, in order: (command, comment)."""
+    text = (REPO / "docs" / "usage.md").read_text(encoding="utf-8")
     section = text.split("## Running the pieces by hand", 1)[1].split("\n## ", 1)[0]
     out = []
     for line in section.splitlines():
@@ -101,7 +101,7 @@ def _readme_mav_lines() -> list[tuple[str, str]]:
 
 
 def _quoted(comment: str) -> re.Pattern[str] | None:
-    """What a README comment quotes as MAVProxy's output ("..."), as a pattern: runs of
+    """What a comment of the hand run quotes as MAVProxy's output ("..."), as a pattern: runs of
     spaces match any spacing, ``N`` any count."""
     m = re.search(r'"([^"]+)"', comment)
     if m is None:
@@ -116,23 +116,23 @@ def _nvf_names(text: str) -> list[str]:
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
+def test_the_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
     tmp_path: Path,
 ) -> None:
-    """README's three commands as written (free ports), then its MAV> lines typed once
+    """The hand run's three commands as written (free ports), then its MAV> lines typed once
     each, as a user does: MAVProxy reads the service's table by MAVFTP without a time-out,
-    shows and sets its parameters, watches its internals (every name README lists) and
+    shows and sets its parameters, watches its internals (every name the page lists) and
     stops, and a depth target it sends to 1/191 is flown. Each comment's quoted output is
     in MAVProxy's output."""
-    sitl_cmd, service_cmd, mavproxy_cmd = _readme_commands()
+    sitl_cmd, service_cmd, mavproxy_cmd = _hand_run_commands()
     assert sitl_cmd[:1] == ["auv-sitl"] and "udpout:127.0.0.1:14550" in sitl_cmd
     assert mavproxy_cmd == ["mavproxy.py", "--master", "udpin:127.0.0.1:14550"]
     ports = {14550: free_udp_port(), 14560: free_udp_port()}
     record = tmp_path / "runs" / "flight.jsonl"
-    record.parent.mkdir()  # README: `mkdir -p runs` once
+    record.parent.mkdir()  # docs/usage.md: `mkdir -p runs` once
     with children(tmp_path / "logs") as kids:
         sitl_argv = [*console_script("auv-sitl"), *_with_ports(sitl_cmd[1:], ports)]
-        if "--listen" not in sitl_argv:  # README relies on the default listen port
+        if "--listen" not in sitl_argv:  # the hand run relies on the default listen port
             sitl_argv += ["--listen", f"udpin:127.0.0.1:{ports[14560]}"]
         start(kids, "sitl", sitl_argv, tmp_path)
         svc_args = _with_ports(service_cmd[1:], ports)
@@ -146,7 +146,7 @@ def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
             assert wait_for(
                 lambda: "Detected vehicle 1:191" in out() and "Detected vehicle 1:1 " in out(), 20
             ), out()[-2000:]
-            lines = _readme_mav_lines()
+            lines = _hand_run_mav_lines()
             commands = [c for c, _ in lines]
             assert commands[0] == "set target_component 191", commands
             watched_from = stopped_at = 0
@@ -180,7 +180,7 @@ def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
                     want = f"Depth target {depth:.2f} m (local_ned)"
                     assert wait_for(lambda w=want, s=since: w in s(), 10), out()[-2000:]
                 else:
-                    raise AssertionError(f"README line not checked here: {command!r}")
+                    raise AssertionError(f"hand-run line not checked here: {command!r}")
                 quoted = _quoted(comment)
                 if quoted is not None:
                     assert wait_for(lambda q=quoted, s=since: q.search(s()), 10), (
@@ -213,8 +213,8 @@ def test_readme_hand_run_mavproxy_on_the_vehicles_out_link_reaches_the_service(
 
 
 def _tuning_recipe(tmp_path: Path, gcs_port: int) -> None:
-    """README's "Tuning live from a ground station" block, typed into a second MAVProxy."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
+    """docs/usage.md's "Tuning live from a ground station" block, typed into a second MAVProxy."""
+    text = (REPO / "docs" / "usage.md").read_text(encoding="utf-8")
     section = text.split("## Tuning live from a ground station", 1)[1].split("\n## ", 1)[0]
     block = section.split("```", 2)[1].strip().splitlines()
     argv = _with_ports(shlex.split(block[0]), {14550: gcs_port})
