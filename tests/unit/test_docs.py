@@ -194,3 +194,36 @@ def test_the_link_checker_flags_a_missing_file_and_a_missing_heading(tmp_path: P
         "page.md: link 'missing.md': no file missing.md",
         "page.md: link 'other.md#third': no heading #third",
     ]
+
+
+#: Line limits: the README is the front page (what it is, the two commands, the headline
+#: tables, links), every page under docs/ a reference of one subject.
+README_MAX_LINES = 300
+DOC_MAX_LINES = 800
+
+
+def oversized(pages: list[Path], limit: int, root: Path = ROOT) -> list[str]:
+    """The pages longer than ``limit`` lines, each named with its length."""
+    out = []
+    for page in pages:
+        n = len(page.read_text(encoding="utf-8").splitlines())
+        if n > limit:
+            out.append(f"{page.relative_to(root)}: {n} lines (limit {limit})")
+    return out
+
+
+def test_the_readme_and_every_doc_stay_within_their_line_limits() -> None:
+    docs = sorted((ROOT / "docs").glob("*.md"))
+    assert len(docs) >= 10, "is the scan reading docs/?"
+    problems = [
+        *oversized([ROOT / "README.md"], README_MAX_LINES),
+        *oversized(docs, DOC_MAX_LINES),
+    ]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_size_check_names_a_page_over_its_limit(tmp_path: Path) -> None:
+    short, long = tmp_path / "short.md", tmp_path / "long.md"
+    short.write_text("line\n" * 3)
+    long.write_text("line\n" * 4)
+    assert oversized([short, long], 3, root=tmp_path) == ["long.md: 4 lines (limit 3)"]
