@@ -1,7 +1,7 @@
 """False ``lost`` alarms of the authority monitor over healthy plants of the Monte Carlo family.
 
 Not a test (500 plants take a few minutes): it prints the count and each alarm (plant,
-speed, time), for docs/control.md section 11. The plants are the test's draw
+speed, time), for docs/authority.md. The plants are the test's draw
 (``draw_variation`` from ``random.Random(seed)``: coefficients +-40 %, net buoyancy +-5 N,
 speed 1-2 m/s) on the paper scenario, asmc (or ``--controller smc``) at 20 Hz, case ``i``
 with noise seed ``100 + i`` (the first 100 are ``tests/control/test_authority.py``'s).

@@ -74,7 +74,7 @@ def authority_plan(scenario: Scenario, limits: Limits) -> tuple[str, list[Sectio
         f"the stern-plane authority monitor on the fin fault ({fault.kind} at {fault.time_s:g} "
         f"s): no alarm before it, and {HEALTH_WORDS[expected]}"
         + (" or worse" if expected == 1 else "")
-        + f" within {limits.detection_max_s:g} s of it (docs/control.md section 11); a "
+        + f" within {limits.detection_max_s:g} s of it (docs/authority.md); a "
         "controller without a monitor (pid) is not judged"
     )
     return words, [section]

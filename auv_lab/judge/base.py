@@ -30,7 +30,7 @@ class Limits:
         lo=0.0,
         hi=600.0,
         unit="s",
-        doc="fin fault to the monitor's verdict (docs/control.md section 11: within 3 s)",
+        doc="fin fault to the monitor's verdict (docs/authority.md: within 3 s)",
     )
     failsafe_margin_ticks: int = param(
         2, lo=0, hi=100, unit="1", doc="ticks allowed beyond stale_s / resume_ticks"

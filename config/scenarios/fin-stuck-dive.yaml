@@ -2,8 +2,8 @@
 # its depth sensor there, so this one also runs through ArduSub firmware, auv-experiment
 # --ardusub): dive to 5 m at cruise speed; at 20 s the plane jams where it is (the servo
 # still echoes every command) and, at the same instant, a dive to 10 m is asked for. The
-# authority monitor should call the plane lost within about 1 s of the dive (docs/control.md
-# section 11); with `authority: {action: surface}` the service then asks for SURFACE mode.
+# authority monitor should call the plane lost within about 1 s of the dive
+# (docs/authority.md); with `authority: {action: surface}` the service then asks for SURFACE mode.
 name: fin-stuck-dive
 description: dive to 5 m, stern plane jams at 20 s as a dive to 10 m starts, noise on
 judge: authority

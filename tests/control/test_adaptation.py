@@ -1,6 +1,7 @@
 """Adaptation across the plant family: identifier health, speed scheduling, smc's observer.
 
-In-process on the SITL plant (no MAVLink). docs/control.md section 10 gives the reasons.
+In-process on the SITL plant (no MAVLink). docs/control.md section 2 gives the mechanisms,
+docs/history.md the figures.
 """
 
 from __future__ import annotations
@@ -185,10 +186,10 @@ def fin_x4(cfg: ControlConfig) -> tuple[list[tuple[float, bool]], list[float]]:
 def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None:
     """The 3-parameter regression's effective fin over the 5 s after the change is still
     within the 2.2 /s^2 bound (batch fit 6.5-12 s: alpha_q -2.0, beta -1.6 /s^2), so no
-    estimate of it can leave the bound within 5 s (docs/control.md section 10); the
-    restart removes the old information's drag: fallback 9.05 s after the change instead
-    of 26.45 s without it (in-process, seed 1), the restart itself 2.0-2.5 s after the
-    change."""
+    estimate of it can leave the bound within 5 s (docs/history.md, the robust-adaptation
+    rounds); the restart removes the old information's drag: fallback 9.05 s after the
+    change instead of 26.45 s without it (in-process, seed 1), the restart itself 2.0-2.5 s
+    after the change."""
     on = replace_path(CFG, "identifier.restart_correlation", 0.5)
     changes, restarts = fin_x4(on)
     print(f"\nrestart on: fallback transitions {changes}, restarts {restarts}")
@@ -211,7 +212,7 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
         lambda t, c: restarted.append(c.supervisor.status().restarts),
     )
     # on the paper scenario it fires once, at 6.1 s (the cruise at the full pitch limit,
-    # section 10, gives the first memory_s's estimate a correlated error), and costs
+    # docs/control.md section 5, gives the first memory_s's estimate a correlated error), and costs
     # nothing that the spec or the chatter bound sees
     assert max(restarted) <= 1
     m = spec.metrics(res.columns, res.event_times_s)

@@ -1,6 +1,6 @@
 """Stern-plane authority monitor: pure behaviour on synthetic data, then the closed loop.
 
-Closed-loop figures (in-process SITL, asmc, 20 Hz; docs/control.md section 11): a fin
+Closed-loop figures (in-process SITL, asmc, 20 Hz; docs/authority.md): a fin
 that jams or comes loose at the instant a depth change starts is declared ``lost`` in
 about 1 s at 1.5 and 2 m/s; none of 100 varied plants on the paper scenario raises it.
 """
@@ -300,7 +300,7 @@ def _figures(times: dict[tuple[float, int], float | None]) -> str:
 @pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
 def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_on_every_noise_seed(kind: str) -> None:
     """At 1.5 and 2.0 m/s, a dive and a climb, 10 noise seeds each: ``lost`` within 3 s of
-    the fault and the depth change, never before (docs/control.md section 11)."""
+    the fault and the depth change, never before (docs/authority.md)."""
     for speed in (1.5, 2.0):
         times = _detections(kind, speed)
         print(f"\n{kind} at {speed} m/s: {_figures(times)}")
@@ -312,7 +312,7 @@ def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_on_every_noise_seed(ki
 def test_at_1_25_m_s_most_dead_fins_are_found_and_none_early(kind: str) -> None:
     """At 1.25 m/s the fin's authority (beta ~ u0^2) is 0.69x that at 1.5 m/s, so the
     window needs more fin motion to be informative: most cases are found (the figures
-    are in docs/control.md section 11), some take longer than 3 s, and a few not within
+    are in docs/authority.md), some take longer than 3 s, and a few not within
     the 10 s the run allows; never before the fault."""
     times = _detections(kind, 1.25)
     print(f"\n{kind} at 1.25 m/s: {_figures(times)}")
@@ -327,7 +327,7 @@ def test_at_1_25_m_s_most_dead_fins_are_found_and_none_early(kind: str) -> None:
 def test_at_1_m_s_a_dead_fin_is_not_decided_and_never_early() -> None:
     """At 1.0 m/s (0.44x the fin authority of 1.5 m/s) the response estimate's std stays
     above max_std for most dead fins, and the horizons that would gather enough fin motion
-    make healthy slow planes read as weak as a dead one (docs/control.md section 11): the
+    make healthy slow planes read as weak as a dead one (docs/authority.md): the
     response test does not decide, the stop rule finds about half. The figure is printed;
     it is never a false early alarm."""
     for kind in ("fin_stuck", "fin_disconnected"):
@@ -441,7 +441,7 @@ def test_a_plane_at_30_percent_stays_in_control_with_the_law_rescaled(name: str)
 
     The step comes 25 s after the fault because the identifier needs 15-17 s of the hold to
     confirm the weak fin (degraded at 20-22 s): until then smc flies its nominal law on a
-    0.3 fin (docs/control.md section 11)."""
+    0.3 fin (docs/authority.md)."""
     f = _weak_fin_flight(name)
     _print_weak(f"fin_gain 0.3, {name}", f)
     assert f["lost_at_s"] is None
@@ -473,7 +473,7 @@ def test_with_a_slow_model_reference_a_plane_that_fails_mid_dive_is_found(kind: 
     identifier's A11, A12 (which learn a dead fin within seconds) enter the test low-passed,
     so a plane failing 2 s into a 10 m dive is found. With the defaults (0: as identified;
     gate 0.6 rad/s, no false alarm in the 500-case campaign) it is not found in 13 s; the
-    sensitive setting costs false alarms on healthy plants (docs/control.md section 11)."""
+    sensitive setting costs false alarms on healthy plants (docs/authority.md)."""
     slow = dataclasses.replace(
         CFG,
         authority=dataclasses.replace(CFG.authority, model_memory_s=5.0, lost_s_min_radps=0.35),

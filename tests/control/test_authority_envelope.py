@@ -3,7 +3,7 @@
 
 Synthetic samples first (the rule itself), then the closed loop in-process (the bundled
 plant, asmc at 20 Hz; the same cases over MAVLink are tests/e2e/test_authority_mavlink.py,
-the figures in docs/control.md section 11 and bench/authority_envelope.py).
+the figures in docs/authority.md and bench/authority_envelope.py).
 """
 
 from __future__ import annotations

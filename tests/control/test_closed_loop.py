@@ -149,7 +149,7 @@ def test_chatter_is_sensor_noise_through_the_law_and_the_observers_remove_most_o
     )
     assert clean.elevator_tv_radps < 0.1
     assert tv[20.0] > 1.0 and tv[50.0] > 2.0 * tv[20.0]
-    # 0.39 against 1.12: the 5 s identifier memory (docs/control.md section 10) added 10 %
+    # 0.39 against 1.12: the 5 s identifier memory (docs/control.md section 2) adds 10 %
     assert now.elevator_tv_radps < tv[20.0] / 2.5 and now.elevator_tv_radps < 0.4
 
 
@@ -167,10 +167,11 @@ def test_offset_from_buoyancy_and_current_is_removed_by_the_integral() -> None:
         f"steady RMS with {with_integral.steady_rms_final_m:.3f} m"
     )
     # the 0.1 m/s current and +2 N leave an offset: +0.17 m with the small-angle reference,
-    # +0.10 m now that the drift estimate sets the reference pitch (section 10)
+    # +0.10 m now that the drift estimate sets the reference pitch (docs/control.md section 5)
     assert abs(tail.mean()) > 0.08
     assert without.steady_rms_final_m > 0.1
-    # the drift learnt in the dive's cruise (section 10) takes most of it, not all: +0.03 m
+    # the drift learnt in the dive's cruise (docs/control.md section 5) takes most of it,
+    # not all: +0.03 m
     assert 0.01 < abs(tail_learnt.mean()) < abs(tail.mean()) / 2
     assert with_integral.steady_rms_final_m <= 0.05
 
@@ -224,7 +225,7 @@ def test_monte_carlo_share_of_plants_meeting_the_spec() -> None:
 
 
 def test_a_displacement_toward_the_target_in_the_cruise_is_not_learnt_as_drift() -> None:
-    """The cruise drift learning (docs/control.md section 10) takes the vehicle's lead over
+    """The cruise drift learning (docs/control.md section 5) takes the vehicle's lead over
     its reference as drift; a 0.5 m displacement toward the target in the cruise of a 20 m
     dive was read as 0.54 m/s of drift (the learnt drift is otherwise 0.06-0.08 m/s here).
     The observer's jump gate now stops the learning on that tick, and a lead is learnt only

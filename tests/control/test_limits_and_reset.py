@@ -1,14 +1,15 @@
 """Pitch and fin limits in closed loop: a reset mid-water, the initial dive, a lowered fin limit.
 
 In-process on the SITL plant (no MAVLink), with the paper's disturbances (+2 N net
-buoyancy, 0.1 m/s downward current, sensor noise). Three defects found elsewhere
-(docs/control.md section 8b), each reproduced here first:
+buoyancy, 0.1 m/s downward current, sensor noise); the mechanisms are docs/control.md
+sections 3 and 5:
 
 1. a controller reset mid-water (the service resets on a failsafe resume) with the
-   vehicle off its target: the surface traded the depth error for pitch far beyond the
-   governor's limit (38 deg against 30);
-2. the paper dive peaked at 35 deg (asmc) / 36 deg (smc) against theta_max = 30 deg;
-3. with a 5 deg fin limit a 6 m step never settled (+-1.2 m, fin banging at +-5 deg).
+   vehicle off its target does not trade the depth error for pitch beyond the governor's
+   limit (without the pitch-demand bound: 38 deg against 30);
+2. the paper dive's peak pitch stays near theta_max = 30 deg;
+3. with a 5 deg fin limit a 6 m step settles (without the pole scaling: +-1.2 m, the fin
+   banging at +-5 deg).
 """
 
 from __future__ import annotations
@@ -173,7 +174,7 @@ def test_paper_dive_peak_pitch_is_within_theta_max_plus_four_degrees(tick_hz: fl
         peaks[name] = peak_pitch_deg(res)
     print(f"\n{tick_hz:.0f} Hz peak pitch: " + ", ".join(f"{k} {v:.2f}" for k, v in peaks.items()))
     # the reference cruises at theta_max itself (margin 0, sine kinematics: docs/control.md
-    # section 10) with its pitch acceleration at 0.7 of the fin authority: peaks 33.7 (asmc)
+    # section 5) with its pitch acceleration at 0.7 of the fin authority: peaks 33.7 (asmc)
     # and 34.2 deg (smc) at 20 Hz
     assert peaks["asmc"] <= theta_max + 4.5
     assert peaks["smc"] <= theta_max + 4.5

@@ -1,4 +1,4 @@
-"""What each robustness change of docs/control.md section 10 buys, on the plants it was for.
+"""What each robustness default (docs/control.md sections 5 and 6) buys, on its plants.
 
 Each test runs a case of the shipped Monte Carlo campaign (config/campaigns/monte-carlo.yaml,
 seed 7, its fair per-plant spec) through the campaign's own case code in-process, with the

@@ -110,7 +110,7 @@ def test_jammed_fin_through_the_firmware_ends_in_surface_mode(tmp_path: Path) ->
     assert lost, "the authority monitor never said lost"
     # never before the jam; found before the scenario's end (usually 1-2 s after the jam; up
     # to 7 s seen when the plane jammed where the heave's moment pitched the vehicle the way
-    # the dive's command would have: an apparent response, docs/control.md section 11)
+    # the dive's command would have: an apparent response, docs/authority.md)
     print(f"\nthrough ArduSub firmware: lost {lost[0] - 20.0:.2f} s after the jam")
     assert 20.0 <= lost[0] < 30.0, lost[0]
     events = _service_events(run)

@@ -100,7 +100,7 @@ def test_a_dead_fin_is_found_over_mavlink_at_three_speeds(loop: Any, tools: Any,
     """One lockstep flight per speed: ``lost`` never before the fault; within 3 s of the
     fault and the dive at 1.5 and 2.0 m/s, within 5 s at 1.25 m/s (0.69x the fin authority:
     the window needs more fin motion); at 1.0 m/s the monitor mostly does not decide
-    (docs/control.md section 11), so that figure is reported, only never early."""
+    (docs/authority.md), so that figure is reported, only never early."""
     found: dict[float, float | None] = {}
     for speed in (1.0, 1.25, 1.5, 2.0):
         run = _fly(loop, tools, _fault_scenario(loop.tmp, kind, speed), {})

@@ -175,7 +175,7 @@ events:
         "target_depth_m": 5.0,
         "control": {
             "controller": "asmc",
-            # the covariance restart (docs/control.md section 10): fallback ~10 s after the
+            # the covariance restart (docs/control.md section 2): fallback ~10 s after the
             # change instead of ~27 s; the 3-parameter regression cannot see the change
             # beyond the bound within 5 s (its effective fin stays under 2.2 /s^2 that long)
             "identifier": {"alpha_abs_max_per_s2": 2.2, "restart_correlation": 0.5},
