@@ -1,36 +1,15 @@
 """Run a scenario through real ArduSub firmware: ``auv-experiment SCENARIO --ardusub PATH``.
 
-Three processes and one ground-station connection, all on loopback:
-
-- the firmware, an ArduSub SITL binary (built with ``./waf configure --board sitl && ./waf
-  sub``; GPL, run as it is from its own path) in its own scratch folder (it writes
-  ``eeprom.bin`` and logs), instance ``-I N`` with N chosen so that its ports are free
-  (every port shifts by 10 N), ``--model JSON`` so that its physics is
-- ``auv-sitl --ardupilot-json`` (:mod:`sitl.ardupilot_json`): the bundled REMUS 100, held at
-  the surface until this runner starts the dive with SIGUSR1;
-- the service, ``autopilot run --connect tcp:127.0.0.1:5762+10N``: the firmware's SERIAL1,
-  its only connection;
-- :class:`GroundStation`: a pymavlink connection on SERIAL0 (TCP 5760 + 10 N: the firmware
-  waits for it before it runs) as system 255: it reads the firmware's version
-  (STATUSTEXT), waits until the firmware is ready, sets it up and sends the scenario's depth
-  targets, as a pilot at a ground station would.
-
-The firmware is ready when its EKF has set its origin and reports a healthy vertical
-solution, and its ground pressures (``BARO1/2_GND_PRESS``, calibrated at boot while
-disarmed) have stopped moving. Then: ``BARO_SPEC_GRAV`` 1.024 (the simulated water is sea
-water, 10,041 Pa per metre), ``SERVO9_FUNCTION`` checked (DO_SET_SERVO is refused on an
-output that has a function), MANUAL mode, armed, thrusters neutral (MANUAL_CONTROL at
-rest, also the pilot-input heartbeat). The service starts after that, disengaged (the
-elevator at trim), so it reads the settled ground pressure; once it reports a depth, the
-first depth targets are sent, the dive starts (SIGUSR1 to the physics) and the controller
-is engaged (``AP_CONTROLLER``), all at once. Later targets go out on the firmware's clock.
-
-The scenario's clock is the firmware's, counted from the dive's start (the firmware's
-newest time the runner had heard when it signalled the physics: at or just before it).
-The service's whole record is kept as ``service-flight.jsonl``; ``flight.jsonl`` holds the
-dive only, from the tick the controller was engaged, with its vehicle clock counted from
-the dive's start (:func:`dive_record`), so that the judges and plots read it as they read
-a bundled-SITL run.
+Three processes and one ground-station connection, all on loopback, on ports shifted by
+the firmware's instance ``-I N`` so that they are free: the firmware (an ArduSub SITL
+binary, run as it is in its own scratch folder, ``--model JSON``); ``auv-sitl
+--ardupilot-json`` as its physics (the bundled REMUS 100, held at the surface until
+SIGUSR1 starts the dive); the service on the firmware's SERIAL1, its only connection; and
+:class:`GroundStation` on SERIAL0, which sets the firmware up and sends the scenario's
+depth targets as a pilot would. The scenario's clock is the firmware's, counted from the
+dive's start; ``flight.jsonl`` holds the dive only (:func:`dive_record`), so the judges
+and plots read it as a bundled-SITL run. The readiness checks and the set-up sequence:
+docs/sitl-ardusub.md.
 """
 
 from __future__ import annotations

@@ -1,17 +1,14 @@
 """What the online identifier's estimates mean, offline.
 
-The identifier (``autopilot.control.identifier``) regresses the pitch-rate row
-``q(k+1) = A11 q(k) + A12 theta(k) + B1 u_eff(k)`` on closed-loop data from a plant with
-heave, the Munk moment and a fin lag. Its estimate therefore cannot converge to the
-3-state "truth" (``alpha_q, alpha_th, beta`` of the plant with the heave left out): the
-best that regression can do on the data is the *effective parameters*, the batch
-least-squares fit of the same regression to the same samples. Here:
+The identifier regresses the pitch-rate row ``q(k+1) = A11 q(k) + A12 theta(k) + B1
+u_eff(k)`` on closed-loop data from a plant with heave, the Munk moment and a fin lag, so
+its estimate cannot converge to the 3-state "truth": the best that regression can do on
+the data is the *effective parameters*, the batch least-squares fit of the same
+regression to the same samples (docs/control.md section 2). Here:
 
-* :func:`effective_parameters`: that batch fit per segment of a run (the start to the
-  first model-changing event, the event to the end), from a flight record's columns
-  (``t_s``, ``pitch_rate_radps``, ``pitch_rad``, ``elevator_applied_rad``; the lagged fin
-  mean rebuilt exactly as the controller does, :func:`autopilot.control.identifier.fin_mean_step`),
-  reported as the paper's ``[a1, a2, b]``;
+* :func:`effective_parameters`: that fit per segment of a run (the start to the first
+  model-changing event, the event to the end), from a flight record's columns, the lagged
+  fin rebuilt as the controller does, reported as the paper's ``[a1, a2, b]``;
 * :func:`convergence_time`: the first time after a segment's start from which the
   estimate stays within a relative tolerance (5 %) of a reference to the segment's end;
 * :func:`windowed_fit`: the same batch fit over the identifier's own memory window at

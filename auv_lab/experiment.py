@@ -1,11 +1,9 @@
 """``auv-experiment``: run a scenario end to end over real MAVLink and write the report.
 
-For each controller it starts ``auv-sitl`` and ``autopilot`` as separate
-processes talking MAVLink over loopback UDP (lockstep by default, so the run is
-deterministic and faster than real time), waits for the scenario to end, stops
-both cleanly, then computes the metrics of design §7 from the flight
-record (the one implementation in :mod:`auv_lab.metrics`) and draws the
-paper's figures from the records.
+For each controller it starts ``auv-sitl`` and ``autopilot`` as separate processes talking
+MAVLink over loopback UDP (lockstep by default: deterministic and faster than real time),
+waits for the scenario to end, stops both cleanly, then computes the metrics of design §7
+from the flight record (:mod:`auv_lab.metrics`) and draws the paper's figures.
 
 Output directory layout::
 

@@ -6,24 +6,11 @@ docs/contracts.md section 5 (``t_s``, ``depth_m``, ``target_depth_m``, ``pitch_r
 of the scenario's events. It works the same on an in-process loop
 (``auv_lab.closed_loop``) and on a service flight record (JSON Lines, ``null`` -> NaN).
 
-Definitions (all times relative to the step, depths in metres):
-
-* step: the first tick with a finite target; ``from`` is the depth there, ``to`` the
-  target. The *step window* runs from there to the first event after it (or the end).
-* settling time: first time after which depth stays within ``+-settle_fraction`` of
-  the step size around the target for the rest of the step window (NaN if never).
-* overshoot: largest excursion beyond the target in the step's direction, within the
-  step window (0 if none).
-* steady-state error: RMS of ``depth - target`` over the last ``steady_window_s``
-  seconds before the first event (``steady_rms_before_m``) and before the end of the
-  record (``steady_rms_final_m``).
-* IAE: integral of ``|depth - target|`` dt from the step to the end.
-* recovery time: after the disturbance (default: the first event after the step),
-  first time after which depth stays within ``+-recovery_band_m`` of the target to the
-  end of the record (NaN if never).
-* elevator total variation per second: ``sum |u(k+1) - u(k)|`` / duration (chatter).
-* peaks: max ``|elevator|`` and max ``|pitch|``.
-* identifier prediction error: RMS of the finite ``pred_error`` samples (NaN if none).
+The step is the first tick with a finite target; the *step window* runs from there to
+the first event after it (or the end). Settling, overshoot and the steady RMS before the
+event are measured in that window; recovery after the disturbance (default: the first
+event after the step) and the final steady RMS to the end of the record. Each
+definition: design §7 and :func:`compute_metrics`; NaN where a metric is never reached.
 """
 
 from __future__ import annotations

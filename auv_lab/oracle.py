@@ -1,19 +1,16 @@
 """An oracle controller: what a controller that knows the plant can do at all.
 
-The fair spec (:mod:`auv_lab.spec`) says which plants no pitch-limited controller can
-settle in time (:func:`auv_lab.spec.pitch_limited_settling_s`); that check is a good way
-in, not a proof. This oracle is the other side of the comparison: a model-predictive
-controller that reads the simulation's *true* state and model each tick and plans the
-fin over the next ``blocks x block_s`` seconds, by a cross-entropy search over
-piecewise-constant fin sequences rolled out on the true nonlinear 4-state model (heave,
-Munk moment, restoring moment, fin lag). It does not know the scenario's future events
-(the displacement, a coefficient change): it meets them as they come, as a controller
-does. The cost is the depth error (quadratic within 2 m of the target, linear beyond),
-a steep penalty on pitch beyond ``theta_max`` (so the pitch limit holds within about a
-degree), and the depth error and depth rate at the end of the horizon.
+The other side of the fair spec's check of which plants cannot settle in time
+(:func:`auv_lab.spec.pitch_limited_settling_s`): a model-predictive controller that reads
+the simulation's *true* state and model each tick and plans the fin over the next
+``blocks x block_s`` seconds, by a cross-entropy search over piecewise-constant fin
+sequences rolled out on the true nonlinear 4-state model (heave, Munk moment, restoring
+moment, fin lag). It meets the scenario's events as they come. The cost is the depth
+error, a steep penalty on pitch beyond ``theta_max`` (so the limit holds within about a
+degree), and the depth error and rate at the end of the horizon.
 
-A lab tool only: it needs the truth (:func:`auv_lab.closed_loop.run_closed_loop`'s
-``observe`` hook binds it) and about 30 s of CPU per campaign case.
+A lab tool only: it needs the truth (the ``observe`` hook of
+:func:`auv_lab.closed_loop.run_closed_loop`) and about 30 s of CPU per campaign case.
 ``python -m auv_lab.oracle config/campaigns/monte-carlo.yaml 55 68`` flies the named
 cases of a campaign and prints each one's verdict under the fair spec.
 """

@@ -1,27 +1,18 @@
 """The fair per-plant spec: one definition of what "meets the spec" means for a depth step.
 
-A fixed spec (settle within 1.35 x 10 m / (u0 sin theta_max), events at 25 s) is unfair to
-slow plants: the dive rate a pitch-limited vehicle can reach is ``u sin(theta_max)`` plus
-the vertical current along the step, so below ~1.25 m/s the vehicle cannot even reach
-the target before the 25 s events and fails whatever the controller does. Here every
-quantity is stated for *that* plant (docs/campaigns.md gives the reasoning):
+Every quantity is stated for *that* plant, so a slow plant is not failed for physics no
+controller can beat (docs/campaigns.md, "The fair per-plant spec", gives the reasoning):
 
-* **settling bound** ``T = dz / (u sin(theta_max) + w_c)``: ``dz`` the step size,
-  ``u`` the plant's own surge speed, ``theta_max`` the governor's pitch limit, ``w_c`` the
-  vertical current counted positive in the direction of the step. Settling (within
-  ``settle_fraction`` of the step) must take at most ``settle_factor x T``.
-* **events shifted**: the scenario's disturbance events after the step are moved so the
-  first one fires at ``t_step + settle_factor x T + settled_window_s`` (their spacing
-  kept), and the run ends ``tail_s`` after that first event.
-* **windows relative to the event** ``t_e``: overshoot is measured in ``[t_step, t_e)``;
-  the steady RMS before the event over ``[t_e - steady_window_s, t_e)``; recovery (back
-  within ``recovery_band_m`` for good) must take at most ``recovery_max_s`` after ``t_e``;
-  the final steady RMS over the last ``steady_window_s`` of the run, i.e.
-  ``[t_e + tail_s - steady_window_s, t_e + tail_s)``.
+* **settling bound** ``T = dz / (u sin(theta_max) + w_c)`` at the plant's own surge speed
+  and the vertical current along the step; settling must take at most
+  ``settle_factor x T``;
+* **events shifted** to ``t_step + settle_factor x T + settled_window_s`` (their spacing
+  kept), the run ending ``tail_s`` after the first;
+* **windows relative to the event** ``t_e``: overshoot before it, the steady RMS just
+  before it, recovery within ``recovery_max_s`` after it, the final steady RMS at the end.
 
-Each criterion is a separate pass/fail (:data:`CRITERIA`), so a campaign can say which
-one a plant failed. The metrics themselves are :func:`auv_lab.metrics.compute_metrics`,
-called with this spec's windows (:meth:`Spec.metrics`).
+Each criterion is a separate pass/fail (:data:`CRITERIA`). The metrics themselves are
+:func:`auv_lab.metrics.compute_metrics`, called with this spec's windows (:meth:`Spec.metrics`).
 """
 
 from __future__ import annotations
@@ -243,24 +234,16 @@ def pitch_limited_settling_s(
 ) -> float:
     """How soon this plant can reach its settling band within the pitch limit (s).
 
-    The bound ``T`` leaves net buoyancy (and the angle of attack it costs) out, so on some
-    slow, heavy plants no controller that keeps the pitch within ``theta_max`` can settle
-    by ``settle_factor x T``. To tell those plants apart, the plant is flown (noise-free,
-    the scenario's events) from the step on with a pitch reference that turns smoothly
-    (critically damped, :data:`WAY_IN_BANDWIDTH_RADPS`) to ``-/+theta_max`` toward the
-    target and stays there, with no pull-out, until the depth is within
-    ``settle_fraction`` of the step of the target. The fin follows that reference by
-    inverting the *true* 4-state model (heave, Munk moment and restoring moment included;
-    :attr:`sitl.simulation.Simulation.coefficients`), so the pitch is held at the limit
-    wherever the stern plane can hold it at all.
-
-    It is not a proof that nothing is faster: it is a good way in, checked against an
-    oracle (docs/campaigns.md): on the shipped Monte Carlo the plants it says cannot make
-    their limit are exactly those an MPC that knows the plant's true state and model does
-    not settle in time either. A tight PD on the pitch would not do as the way in: it
-    loses the pitch on heavy slow plants: its fin saturates, the heave it builds up makes
-    a Munk moment the fin cannot hold, and the pitch falls back to -15 deg.
-    Returns ``inf`` if the band is not reached within three times the limit.
+    The bound ``T`` leaves net buoyancy out, so on some slow, heavy plants no controller that
+    keeps the pitch within ``theta_max`` can settle by ``settle_factor x T``. To tell them
+    apart the plant is flown (noise-free, the scenario's events) with a pitch reference that
+    turns smoothly (:data:`WAY_IN_BANDWIDTH_RADPS`) to ``-/+theta_max`` toward the target and
+    stays there, with no pull-out, until the depth is within ``settle_fraction`` of the step;
+    the fin follows it by inverting the *true* 4-state model
+    (:attr:`sitl.simulation.Simulation.coefficients`), so the pitch is held at the limit
+    wherever the stern plane can hold it. Not a proof: it is checked against the oracle MPC
+    (docs/campaigns.md), and a PD on the pitch would not do (it loses the pitch on heavy slow
+    plants). Returns ``inf`` if the band is not reached within three times the limit.
     """
     ps = plant_spec(scenario, plant, theta_max_rad, spec)
     quiet = dataclasses.replace(scenario, noise=False)

@@ -1,24 +1,16 @@
 """Campaign throughput: cases per second in-process on 1 and 2 Dask workers, and seconds per
 case over MAVLink.
 
-The campaign is the shipped Monte Carlo (config/campaigns/monte-carlo.yaml: the paper
-scenario, three controllers a case, so one case is three ~50 s closed-loop runs). Each
-cluster is a ``distributed.LocalCluster`` of single-threaded worker processes, as
-``auv-campaign`` makes; it is started and warmed (modules imported on every worker)
-before the clock starts, so the figure is the steady throughput of the task function
-``auv_lab.campaign.case.run_case``, not process start-up. Both clusters stay up side by
-side (idle workers cost nothing) and batches of 40 cases alternate between them, 1 worker
-then 2, several times (a batch must be long against one case: at its end one worker idles
-while the other finishes the last case, about 5 % of a 16-case batch on 2 workers); the
-speed-up is the median of the adjacent pairs' ratios, so a
-burst of load from elsewhere on a shared machine hits both sides of a pair instead of
-one whole measurement. Scaling efficiency = speed-up / 2; target >= 1.8x from 1 to 2
-workers on a 2-core machine. The worker CPU seconds per case, on 1 and on 2 workers,
-tell the two causes of a low speed-up apart: equal figures mean the parallel run does
-no extra work per case and the wall-clock gap is other load on the cores (with k other
-busy processes on 2 cores, two workers can get at most 2(k+1)/(k+2) times one's share). MAVLink: the
-same cases run serially as the real two processes (auv-sitl --lockstep and autopilot
-run --clock vehicle). Figures are printed, never asserted.
+The shipped Monte Carlo (three ~50 s closed-loop runs a case) on two
+``distributed.LocalCluster``s of single-threaded workers, as ``auv-campaign`` makes them,
+started and warmed before the clock starts, so the figure is the steady throughput of
+``auv_lab.campaign.case.run_case``. Batches of 40 cases alternate between 1 and 2 workers;
+the speed-up is the median of the adjacent pairs' ratios, so a burst of other load hits
+both sides of a pair (target >= 1.8x on 2 cores). The worker CPU seconds per case on 1 and
+on 2 workers tell a low speed-up's causes apart: equal figures mean no extra work per case,
+the gap is other load. MAVLink: the same cases serially as the real two processes.
+Figures are printed, never asserted.
+
 Run: ``python bench/campaign.py [--quick]``.
 """
 

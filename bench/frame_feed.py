@@ -1,20 +1,15 @@
 """The service's frame-to-command path alone: synthetic lockstep frames, no SITL process.
 
 An in-process :class:`autopilot.service.Service` (config/autopilot.yaml as deployed, clock
-``vehicle``, flight record on, JSON logs at info to a discarded stream, the depth
-reference pinned) gets each frame straight into ``Link.feed_datagram``, as the datagram
-callback hands it over: the COMMAND_ACK of the last command, ATTITUDE, SCALED_PRESSURE2,
-SERVO_OUTPUT_RAW and the SYSTEM_TIME terminator (a HEARTBEAT every 20 frames), with
-values that move so nothing looks frozen. Its DO_SET_SERVO goes to a loopback socket
-that is drained. Every frame is followed by one event-loop pass (``asyncio.sleep(0)``).
-
-Printed (microseconds): the frame to command time (callback entry to the command's
-``sendto`` returning) and the whole callback, p10 / p50 / p90, and the thread CPU per
-frame. With no second process to wake and no SITL to share a core with, these move
-far less with the machine's load than the lockstep loop does, so they show a few
-microseconds' change; ``--baseline TREE`` (another revision's source tree, e.g. a
-``git archive`` of main) runs the same frames through that tree's service in a child
-process, alternated with this tree's, for before/after side by side.
+``vehicle``, flight record on, JSON logs to a discarded stream, the depth reference
+pinned) gets each frame (COMMAND_ACK, ATTITUDE, SCALED_PRESSURE2, SERVO_OUTPUT_RAW,
+SYSTEM_TIME; a HEARTBEAT every 20 frames; values that move) straight into
+``Link.feed_datagram``, then one event-loop pass. Printed (microseconds): frame to
+command (callback entry to the command's ``sendto`` returning) and the whole callback,
+p10 / p50 / p90, and the thread CPU per frame. With no second process to wake these move
+far less with the load than the lockstep loop does. ``--baseline TREE`` (another
+revision's source tree) runs the same frames through that tree's service in a child
+process, alternated with this tree's.
 
 Run: ``python bench/frame_feed.py [--quick] [--baseline TREE]``.
 """

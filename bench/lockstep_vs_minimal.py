@@ -1,32 +1,18 @@
 """The service's tick path against a minimal client, on the same ``auv-sitl --lockstep``.
 
 Lockstep (300 s of the ``hold`` scenario, 20 Hz frames; quick: 60 s): pairs of runs,
-alternately ``autopilot run --clock vehicle`` (config/autopilot.yaml as deployed: flight
-record on, NAMED_VALUE_FLOAT at ``gcs.status_hz``, heartbeat, JSON logs) and the minimal
-pymavlink client of :mod:`bench.minimal_client` (heartbeat at the same rate, the same
-SET_MESSAGE_INTERVAL requests as the service, decodes every message, one DO_SET_SERVO per
-SYSTEM_TIME), each pair on a fresh SITL with the same vehicle config. The two runs of a
-pair follow each other, so a machine shared with other work loads both about equally;
-the ratio is the median of the pairs (each pair printed too).
+alternately ``autopilot run --clock vehicle`` (config/autopilot.yaml as deployed) and
+:mod:`bench.minimal_client`, each on a fresh SITL, timed by the SITL from its first client
+message to its exit; the ratio is the median of the pairs (target <= 1.5). Printed with
+it: the extra wall per tick, real-time factors, lockstep timeouts, the CPU per tick of
+each process (which load disturbs much less than the wall ratio), and that nothing was
+dropped to get there (record rows against ticks, status and heartbeat messages per
+second). Real time (50 Hz, 25 s after 5 s of warm-up): the service's and the SITL's CPU
+share of one core. docs/bench.md has the figures.
 
-Both loops are timed the same way, by the SITL: from its "scenario clock started" log
-line (the client's first message) to the SITL's exit after the last frame, so the
-clients' interpreter start-up is not counted, and the SITL's own per-frame work is in
-both. Printed: both wall times, the ratio (target <= 1.5), the extra wall per tick, the
-real-time factor of each, lockstep timeouts (0), the CPU time per tick of each process
-over the loop (``/proc/PID/stat`` from the scenario start; the SITL's end from its
-rusage) and the loop's CPU ratio, which a loaded machine disturbs much less than the
-wall ratio (waiting for a core is not CPU time), and what shows that nothing was dropped
-to get there: flight-record rows against ticks, and the service's status and heartbeat
-messages per wall second (every message it sent that is not an elevator command).
-
-Real time (50 Hz ticks and telemetry, 25 s measured after 5 s of warm-up; quick: 8 s):
-the service's CPU share of one core, its process CPU time (user + system, from
-``/proc/PID/stat``) over the wall time of the window; the SITL's share beside it.
-
-Run: ``python bench/lockstep_vs_minimal.py [--quick] [--baseline TREE]``; ``--baseline`` puts
-the service of another revision's source tree (``git archive REV | tar -x -C TREE``) first in
-every pair, for before/after on the same load. Figures are printed, never asserted.
+Run: ``python bench/lockstep_vs_minimal.py [--quick] [--baseline TREE]``; ``--baseline``
+puts another revision's service (``git archive REV | tar -x -C TREE``) first in every
+pair. Figures are printed, never asserted.
 """
 
 from __future__ import annotations

@@ -2,16 +2,12 @@
 
 It does the lockstep job of the service and nothing else: a HEARTBEAT (once, or every
 ``--heartbeat-s`` wall seconds), the given MAV_CMD_SET_MESSAGE_INTERVAL requests, and one
-MAV_CMD_DO_SET_SERVO per SYSTEM_TIME (the frame terminator, docs/contracts.md section 4),
-with a PWM that changes every frame. No validation, control, record or status streams:
-what it costs is the floor a full client is compared against
-(``bench/lockstep_vs_minimal.py``, ``bench/sitl_lockstep.py``).
-
-By default it decodes (pymavlink, CRC checked) only the SYSTEM_TIME of each datagram;
-``--full-parse`` decodes every message with ``parse_buffer``, as a service does. It runs
-as its own process and, once the SITL has gone quiet for ``IDLE_END_S``, prints one
-``client-result {json}`` line: frames, datagrams, simulated and wall seconds between the
-first and the last frame it saw.
+MAV_CMD_DO_SET_SERVO per SYSTEM_TIME (docs/contracts.md section 4), with a PWM that
+changes every frame: the floor a full client is compared against. By default it decodes
+only the SYSTEM_TIME of each datagram; ``--full-parse`` decodes every message with
+``parse_buffer``, as a service does. Once the SITL has gone quiet for ``IDLE_END_S`` it
+prints one ``client-result {json}`` line: frames, datagrams, simulated and wall seconds
+between the first and the last frame it saw.
 
 Run: ``python bench/minimal_client.py PORT [--rate MSG_ID:INTERVAL_US ...] [--full-parse]``.
 """

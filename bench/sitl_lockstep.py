@@ -1,23 +1,14 @@
 """Lockstep speed of the whole SITL MAVLink loop: ``auv-sitl --lockstep`` against a responder.
 
-The SITL runs as its own process (the installed ``auv-sitl``) and a trivial
-responder (:mod:`bench.minimal_client`) runs in ANOTHER process: it answers every
-SYSTEM_TIME (the frame terminator, docs/contracts.md section 4) with one
-MAV_CMD_DO_SET_SERVO. The
-real-time factor is simulated time over wall time between the first and the
-last frame the responder saw, so process start-up is not counted. The
-responder decodes (pymavlink, CRC checked) only the SYSTEM_TIME of each
-datagram, so the figure is the SITL's; three runs:
+The SITL (the installed ``auv-sitl``) and :mod:`bench.minimal_client` in another process,
+which answers every SYSTEM_TIME with one MAV_CMD_DO_SET_SERVO; the real-time factor is
+simulated over wall time between the first and the last frame the responder saw. Three
+runs: ArduSub's default telemetry rates; the service's rates (ATTITUDE and
+SCALED_PRESSURE2 at 20 Hz); the same with the responder decoding every message. The
+breakdown splits a frame's wall time into the simulation alone (measured in-process
+here) and the rest (MAVLink, UDP, the other process). Target: >= 300x real time at 20 Hz
+frames. Figures are printed, never asserted.
 
-- ``default rates``: ArduSub's default telemetry rates (a few messages a frame);
-- ``service rates``: the responder first asks for ATTITUDE and SCALED_PRESSURE2
-  at 20 Hz, as the service does, so every frame carries them;
-- ``responder parses all``: the same, but the responder decodes every message
-  with ``parse_buffer`` as a service would (its cost is then in the figure).
-
-The breakdown splits a frame's wall time into the simulation alone (measured
-in-process here) and the rest (MAVLink encode/parse, UDP, the other process).
-Target: >= 300x real time at 20 Hz frames. Figures are printed, never asserted.
 Run: ``python bench/sitl_lockstep.py [--quick]``.
 """
 

@@ -1,28 +1,16 @@
 """Where the service's lockstep tick path spends its CPU: microseconds per tick, by stage.
 
-The service runs in this process (config/autopilot.yaml as deployed: record on, status
-streams on, logging at info to a discarded stream) against ``auv-sitl --lockstep`` on
-the ``hold`` scenario (60 s, 1200 frames; quick: 20 s). Each stage's methods are wrapped
-with a ``time.perf_counter_ns`` accumulator (vDSO, tens of nanoseconds; these sections
-are short enough that a loaded machine rarely preempts them); the tick, the command and
-the status streams, which send datagrams, in thread CPU time (``time.thread_time_ns``, a
-system call of about a microsecond: sending wakes the SITL, which may take this core
-before the send returns). The whole run is
-measured in thread CPU time (``time.thread_time_ns``) once with the wrappers and once
-without. Stages (nested ones are printed indented and are included in their parent):
-
-- receive: ``Link.feed_datagram`` (receive budget, decode, link counters);
-  parse = receive minus the dispatch done inside it
-- dispatch: routing, telemetry validation and the lockstep clock's frame handling (inside
-  receive since the inline dispatch; in a receive task before, so this also measures an
-  older revision)
-- tick: assess (failsafe), control (the control core: step + status), command (encode
-  and send the DO_SET_SERVO), row (the record row), record write (json_line + write),
-  systemd notify
-- status: NAMED_VALUE_FLOAT batch and heartbeat (wall-clock timers)
-- asyncio and the rest: the thread's CPU time over the run minus all of the above (the
-  event loop, ``select()``, task switches, the wrappers' own small cost)
-- total: thread CPU time per tick with and without the wrappers.
+The service runs in this process (config/autopilot.yaml as deployed, logging to a
+discarded stream) against ``auv-sitl --lockstep`` on the ``hold`` scenario (60 s, 1200
+frames; quick: 20 s). Each stage's methods are wrapped with a ``time.perf_counter_ns``
+accumulator; the stages that send datagrams (the tick, the command, the status streams)
+in thread CPU time, since sending wakes the SITL, which may take this core. The whole run
+is measured in thread CPU time once with the wrappers and once without. Stages (nested
+ones printed indented, included in their parent): receive (``Link.feed_datagram``; parse =
+receive minus the dispatch inside it), dispatch (routing, telemetry, the lockstep clock),
+tick (assess, control, command, row, record write, notify), status, and "asyncio and the
+rest" (the thread's CPU over the run minus all of the above); total with and without the
+wrappers.
 
 Run: ``python bench/tick_stages.py [--quick]``.
 """

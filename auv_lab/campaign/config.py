@@ -1,30 +1,16 @@
 """Campaign files: which scenario, which controllers, what varies and how, and the spec.
 
-A campaign file is YAML (paths relative to the file)::
-
-    name: monte-carlo
-    scenario: ../scenarios/paper.yaml
-    vehicle: ../vehicles/remus100.yaml
-    service_config: ../autopilot.yaml   # its control: section is the base control config
-    controllers: [asmc, smc, pid]
-    cases: 50
-    seed: 7
-    tick_hz: 20.0
-    control: {law.boundary_layer_radps: 0.05}     # fixed changes, by dotted config key
-    vary:
-      coefficient_factor: {uniform: [0.6, 1.4]}   # each hydrodynamic coefficient on its own
-      net_buoyancy_n: {uniform: [-5.0, 5.0]}
-      speed_mps: {uniform: [1.0, 2.0]}
-    spec: {settled_window_s: 5.0}                 # auv_lab.spec.Spec fields
-
-A varied quantity is a constant, or one of ``{uniform: [lo, hi]}``, ``{normal: [mean,
-std]}`` (clipped to the quantity's declared bounds), ``{choice: [a, b, ...]}`` (drawn)
-or ``{grid: [a, b, ...]}`` (swept: the grid quantities form a Cartesian product, case
+A campaign file is YAML (paths relative to the file): ``name``, ``scenario``, ``vehicle``,
+``service_config`` (its ``control:`` section is the base control config), ``controllers``,
+``cases``, ``seed``, ``tick_hz``, fixed ``control`` changes by dotted key, ``vary`` and
+``spec`` (:class:`auv_lab.spec.Spec` fields); docs/campaigns.md "Campaign files" has the
+shipped example. A varied quantity is a constant, or one of ``{uniform: [lo, hi]}``,
+``{normal: [mean, std]}`` (clipped to the quantity's declared bounds), ``{choice: [...]}``
+(drawn) or ``{grid: [...]}`` (swept: the grid quantities form a Cartesian product, case
 ``i`` takes point ``i mod size``, and ``cases`` defaults to the product's size). The
-quantities (:data:`QUANTITIES`) and ``control.<key>`` for any control-core parameter
-are checked against their own declarations (bounds, type, choices); a ``_rad`` quantity
-may be written ``_deg``. Every problem of the file is reported at once, each naming the
-file, the key and the bound, as for every other config file (auv_common.settings).
+quantities (:data:`QUANTITIES`) and ``control.<key>`` are checked against their own
+declarations (bounds, type, choices); a ``_rad`` quantity may be written ``_deg``. Every
+problem of the file is reported at once, each naming the file, the key and the bound.
 """
 
 from __future__ import annotations

@@ -4,28 +4,15 @@ A scenario's ``judge:`` field (:data:`sitl.scenario.JUDGEMENTS`) says what the s
 for, and :func:`plan` turns it into one or more *sections*, each with its own metrics and
 criteria (a criterion passes when its metric is finite and at most its limit):
 
-* ``steps``: each depth change (a ``depth_target`` that moves the target) is a section,
-  judged with the fair step spec of :mod:`auv_lab.spec` at the conditions *that step* sees:
-  the settling bound ``T`` is the time to cover ``|dz|`` at ``u(t) sin(theta_max) + w_c(t)``
-  with the surge speed and the vertical current following the scenario's ``set_speed`` and
-  ``current`` events (:func:`pitch_limited_bound_s`; one speed and one current give the
-  spec's ``dz / (u sin(theta_max) + w_c)``). The step's window runs to the next step, or to
-  the first *upset* before it (any event that is not a depth target, a speed, a current or
-  a buoyancy: a displacement, new coefficients, a sensor or link fault); with an upset the
-  window after it is judged for recovery and final steady RMS, exactly the paper's spec.
-* ``hold``: the depth held at its target: the largest error and its RMS outside each
-  upset's allowance (from the upset to ``recovery_max_s`` after its end), and per sensor
-  dropout the failsafe's entry (at most the service's ``stale_s`` plus two ticks after the
-  data stop), its exit (at most ``resume_ticks`` plus two ticks after they return) and the
-  recovery back within ``recovery_band_m`` for good (at most ``recovery_max_s``).
-* ``authority``: the stern-plane monitor on a fin fault: no alarm before the fault, and
-  the expected verdict (``lost`` for a stuck or disconnected plane, ``degraded`` or worse
-  for a weak one) within :attr:`Limits.detection_max_s` of it. A controller without a
-  monitor (the PID baseline) is not judged.
+* ``steps``: each depth change, with the fair step spec of :mod:`auv_lab.spec` at the
+  speed and current *that step* sees (:func:`pitch_limited_bound_s`);
+* ``hold``: the depth held at its target outside each upset's allowance, and per sensor
+  dropout the failsafe's entry, exit and recovery;
+* ``authority``: no alarm before a fin fault, the expected verdict within
+  :attr:`Limits.detection_max_s` of it (a controller without a monitor is not judged);
 * ``none``: the metrics of :mod:`auv_lab.metrics`, no criteria.
 
-Times are the vehicle's: ``auv_lab.experiment.load_run`` puts a real-time record on the
-SITL's clock, so events and windows line up whatever the two processes' start times.
+Windows and limits: docs/campaigns.md, "The single-run report" (vehicle time throughout).
 """
 
 from __future__ import annotations

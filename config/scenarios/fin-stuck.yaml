@@ -1,4 +1,4 @@
-# A jammed stern plane (issue 12): hold 5 m at cruise speed; at 15 s the plane jams where
+# A jammed stern plane: hold 5 m at cruise speed; at 15 s the plane jams where
 # it is (the servo still echoes every command, as a broken linkage behind a healthy servo)
 # and, at the same instant, a dive to 10 m is asked for. The authority monitor should call
 # the plane lost within about 1 s of the dive (docs/authority.md); the report

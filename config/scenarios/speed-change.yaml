@@ -1,4 +1,4 @@
-# Speed changes during depth changes (issue 13.2): the surge speed steps 1.5 -> 1.0 -> 2.0
+# Speed changes during depth changes: the surge speed steps 1.5 -> 1.0 -> 2.0
 # m/s while the vehicle dives or climbs, so the controller must take the new speed from
 # telemetry (VFR_HUD groundspeed) in the middle of a depth change. Sensor noise on, still
 # water. Each step leaves room for the pitch-limited time at the speeds it sees plus 9 s

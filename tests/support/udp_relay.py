@@ -1,35 +1,18 @@
 """A loopback UDP relay for tests: the one helper that sits between MAVLink endpoints.
 
-The tests need something in the middle of a UDP link for three jobs: a **router** (a
-ground station beside the service, as mavlink-router sits on a vehicle computer), a
-**tap** (keep what the service sent, with arrival times, and inject datagrams it cannot
-tell from the vehicle's) and a **filter** (re-sign, drop or rewrite what passes). One
-:class:`UdpRelay` does all three:
-
-- *upstream* is the endpoint that listens (``auv-sitl --listen udpin:...``, or any
-  port); the relay sends to it from one connected socket;
-- *peers* are the endpoints that send to :attr:`UdpRelay.port` first (the service's
-  ``udpout:``, pymavlink ground stations, MAVProxy). A peer is known by the address of
-  its first datagram; a restarted process is a new peer.
-
-Routing: by default a peer's datagram goes upstream and the upstream's go back to the
-latest peer (a tap in front of one client that may restart on a new port). With
-``broadcast=True`` the relay is a router: a peer's datagram goes upstream and to every
-other peer, and the upstream's go to every peer.
-
-Hooks (``on_peer``, ``on_upstream``) see each datagram before it is forwarded and return
-the bytes to forward, or ``None`` to drop it; they run on the relay's thread. Every
-datagram from a peer is kept in :attr:`UdpRelay.from_peers` (time, address, bytes), the
-upstream's last ``keep_upstream`` in :attr:`UdpRelay.from_upstream`, and
-:attr:`UdpRelay.stats` counts what was received, forwarded, dropped and injected.
-:func:`per_frame` turns a function of one decoded MAVLink message (returning the bytes to
-forward in its place, ``b""`` to drop it) into such a hook: forge, re-sign or drop the
-vehicle's frames one by one. :meth:`UdpRelay.inject_paced` injects a datagram at a fixed
-rate (storms and floods "from the vehicle").
-
-One thread waits on a selector with a wake-up socket, so :meth:`UdpRelay.close` returns
-at once; the sockets are non-blocking (an ICMP error can make a socket readable with
-nothing to read, and a blocking read would then hang the relay). Loopback only.
+One :class:`UdpRelay` is a **router** (a ground station beside the service, as
+mavlink-router sits on a vehicle computer), a **tap** (keep what the service sent, inject
+datagrams it cannot tell from the vehicle's) and a **filter** (re-sign, drop or rewrite
+what passes). *upstream* is the endpoint that listens; *peers* send to
+:attr:`UdpRelay.port` first, each known by its first datagram's address. By default a
+peer's datagram goes upstream and the upstream's to the latest peer; ``broadcast=True``
+also sends to every other peer. Hooks (``on_peer``, ``on_upstream``; :func:`per_frame`
+for one decoded message at a time) return the bytes to forward or ``None`` to drop;
+:meth:`UdpRelay.inject_paced` injects at a fixed rate (storms "from the vehicle");
+:attr:`UdpRelay.from_peers`, :attr:`UdpRelay.from_upstream` and :attr:`UdpRelay.stats`
+keep what passed. One thread waits on a selector with a wake-up socket, so
+:meth:`UdpRelay.close` returns at once; the sockets are non-blocking (an ICMP error can
+make one readable with nothing to read). Loopback only.
 """
 
 from __future__ import annotations
