@@ -222,7 +222,7 @@ def test_a_covariance_restart_cuts_the_fin_x4_fallback_from_27_to_10_s() -> None
     print(f"restart off: fallback transitions {changes_off}")
     assert not restarts_off  # off by default
     assert changes_off and changes_off[0][0] - 6.0 >= 20.0
-    assert len(changes_off) == 1  # was 33.2 on / 33.3 off / 33.35 on before the hysteresis
+    assert len(changes_off) == 1  # without the hysteresis: on / off / on at 33.2 / 33.3 / 33.35 s
 
 
 def test_the_alpha_guard_reengages_only_after_the_estimate_stayed_inside_with_margin() -> None:

@@ -142,8 +142,8 @@ def test_resume_with_reset_mid_dive_keeps_pitch_within_the_limit_and_settles(nam
 @pytest.mark.parametrize(
     ("depth_m", "pitch_deg", "theta_max_deg"),
     [
-        (11.5, -28.0, 30.0),  # 1.5 m past the target, still diving: was 38.5 deg nose-up
-        (8.5, 28.0, 30.0),  # 1.5 m short, climbing away: was 34.0 deg nose-down
+        (11.5, -28.0, 30.0),  # 1.5 m past, still diving (38.5 deg nose-up without the bound)
+        (8.5, 28.0, 30.0),  # 1.5 m short, climbing away (34.0 deg nose-down without the bound)
         (8.8, 25.0, 15.0),  # the service's max-pitch test: 25 deg up, 15 deg governor limit
     ],
 )

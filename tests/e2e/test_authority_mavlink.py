@@ -167,6 +167,7 @@ def test_no_alarm_on_the_nominal_scenarios_over_mavlink(loop: Any, tools: Any) -
         print(f"\n{scenario.stem}: {len(run['rows'])} ticks, health ok in all, auth {auth}")
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_surface_action_puts_the_vehicle_in_surface_mode_and_it_rises(
     loop: Any, tools: Any

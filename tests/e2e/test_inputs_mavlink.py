@@ -117,7 +117,8 @@ def test_an_implausible_depth_reference_in_flight_is_refused_and_the_dive_goes_o
     assert all(r["mode"] == "control" for r in after), {r["mode"] for r in after}
     assert any(text in r["input_event"] for r in after)
     z = _true_depth(run, LIE_S)
-    # before: SG 2 took the vehicle to 20 m, 1e9 to 37 m, 1 Pa to the surface
+    # taken as they came, SG 2 would take the vehicle to 20 m, 1e9 to 37 m, 1 Pa to the
+    # surface
     assert abs(z[-1] - TARGET_M) < 0.2 and z.max() < TARGET_M + 0.5, _summary(run)
 
 
@@ -135,7 +136,7 @@ def test_a_plausible_but_large_reference_change_in_flight_is_held_until_the_surf
     assert any(r["input_event"].startswith("depth_ref_held") for r in rows)
     assert all(r["mode"] == "control" for r in rows)
     z = _true_depth(run, LIE_S)
-    # before: applied silently, the vehicle held 8.78 m for a 10 m target
+    # applied silently, it would hold 8.78 m for a 10 m target
     assert abs(z[-1] - TARGET_M) < 0.2 and z.min() > TARGET_M - 0.5, _summary(run)
 
 
@@ -165,8 +166,8 @@ def test_a_speed_the_vehicle_cannot_have_is_not_flown(
     rows = [r for r in run["rows"] if r["t_s"] >= LIE_S + 0.2]
     assert all(r["speed_mps"] == 1.5 and r["mode"] == "control" for r in rows)
     assert any(r["input_event"].startswith("speed_fallback") for r in run["rows"])
-    # true depth error over the last 15 s (before: RMS 0.81 m at 0 m/s, 0.29 m alternating,
-    # with the fin swinging between its limits)
+    # true depth error over the last 15 s (the readings taken as they came: RMS 0.81 m at
+    # 0 m/s, 0.29 m alternating, with the fin swinging between its limits)
     z = _true_depth(run, 25.0)
     rms = float(np.sqrt(np.mean((z - TARGET_M) ** 2)))
     cmd = np.array([r["elevator_cmd_rad"] for r in rows])
@@ -224,6 +225,7 @@ def test_a_live_parameter_that_would_overshoot_is_refused_over_mavlink(
     z = np.array([r["depth_m"] for r in read(truth)])
     rows = loop.rows()
     assert all(r["mode"] == "control" for r in rows[40:])
-    # before: GOV_PIT_ACC_MAX 0.01 gave a growing oscillation (12.6 -> 7.5 -> 15.0 m), 0.05
-    # (then accepted without a braking curve that knew of it) 10.58 m
+    # GOV_PIT_ACC_MAX 0.01 (below the declared floor 0.05, refused) would give a growing
+    # oscillation (12.6 -> 7.5 -> 15.0 m); 0.05 without a braking curve that knows of it,
+    # 10.58 m
     assert z.max() < TARGET_M + 0.5 and abs(z[-1] - TARGET_M) < 0.2, (z.max(), z[-1])

@@ -29,7 +29,7 @@ from auv_lab.spec import Spec
 from sitl.scenario import load_scenario
 from sitl.vehicle_config import load_vehicle
 
-pytestmark = [pytest.mark.e2e, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.timeout(180)]
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "config" / "scenarios" / "speed-change.yaml"

@@ -58,7 +58,7 @@ def test_a_restart_after_a_full_disk_never_appends_to_the_cut_row(rig) -> None:
     cut = [ev for ev in rig.service_log(again) if "cut last row" in ev.get("event", "")]
     assert len(cut) == 1 and 0 < cut[0]["bytes"] < 1000, cut
     assert path.read_bytes().endswith(b"\n")
-    rows = read(path)  # before: raised for the whole file (0 rows readable)
+    rows = read(path)  # a cut last line does not make the whole file unreadable
     assert rows.cut_lines == []
     # every complete row of the first run, then one row per frame of the second
     assert len(rows) == data.count(b"\n") + stats1["frames"], (len(rows), stats1["frames"])

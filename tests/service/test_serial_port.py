@@ -123,5 +123,5 @@ def test_device_gone_is_one_event_no_busy_loop_and_it_is_reopened_by_its_path(
             os.close(master)
 
     asyncio.run(main())
-    assert cpu["share"] < 0.03, cpu  # a few % of a core at most (was ~97 %: a busy loop)
+    assert cpu["share"] < 0.03, cpu  # a few % of a core at most (a busy loop takes ~97 %)
     print(f"CPU share while the device was gone: {cpu['share'] * 100:.2f} % of a core")
