@@ -296,6 +296,7 @@ def _figures(times: dict[tuple[float, int], float | None]) -> str:
     return f"found {n}, max {max(found):.2f} s, median {np.median(found):.2f} s"
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("kind", ["fin_stuck", "fin_disconnected"])
 def test_a_dead_fin_is_found_within_3_s_of_a_depth_change_on_every_noise_seed(kind: str) -> None:

@@ -143,6 +143,7 @@ def test_estimation_panels_keep_the_5_percent_band_readable_beside_large_errors(
     plt.close("all")
 
 
+@pytest.mark.slow
 def test_estimation_plot_only_for_estimating_controllers_and_every_plot_captioned(
     runs: list[report.RunData], tmp_path: Path
 ) -> None:
