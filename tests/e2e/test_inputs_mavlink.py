@@ -2,7 +2,7 @@
 --lockstep`` whose flight controller lies (scenario events ``fc_param`` and
 ``speed_reading``), or a GCS on a router. Each test asserts what the vehicle did (the SITL's
 ground truth), the mode in the flight record and the STATUSTEXT on the wire (the service's
-tlog). Figures in docs/service.md ("Values from outside").
+tlog). Figures in docs/inputs.md.
 """
 
 from __future__ import annotations
