@@ -4,18 +4,14 @@ The identifier regresses the pitch-rate row ``q(k+1) = A11 q(k) + A12 theta(k) +
 u_eff(k)`` on closed-loop data from a plant with heave, the Munk moment and a fin lag, so
 its estimate cannot converge to the 3-state "truth": the best that regression can do on
 the data is the *effective parameters*, the batch least-squares fit of the same
-regression to the same samples (docs/control.md section 2). Here:
-
-* :func:`effective_parameters`: that fit per segment of a run (the start to the first
-  model-changing event, the event to the end), from a flight record's columns, the lagged
-  fin rebuilt as the controller does, reported as the paper's ``[a1, a2, b]``;
-* :func:`convergence_time`: the first time after a segment's start from which the
-  estimate stays within a relative tolerance (5 %) of a reference to the segment's end;
-* :func:`windowed_fit`: the same batch fit over the identifier's own memory window at
-  every tick, with its 95 % band; :func:`identified_band`: the identification fit
-  (``autopilot identify``'s report) as ``[a1, a2, b]`` with its 95 % band;
-* :func:`judge_estimates`: per segment, the share of ticks the estimate is inside each
-  band, when it first enters it and from when it stays inside (:func:`band_times`).
+regression to the same samples (docs/control.md section 2). Here, as the paper's
+``[a1, a2, b]``: :func:`effective_parameters` (that fit per segment of a run, the lagged
+fin rebuilt as the controller does); :func:`convergence_time` (from when the estimate
+stays within 5 % of a reference); :func:`windowed_fit` (the same fit over the
+identifier's own memory window at every tick, with its 95 % band);
+:func:`identified_band` (``autopilot identify``'s fit with its band); and
+:func:`judge_estimates` (per segment, the share of ticks inside each band, first entry
+and from when it stays inside, :func:`band_times`).
 """
 
 from __future__ import annotations
