@@ -15,7 +15,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 DESIGN = ROOT / "docs" / "design.md"
 
-#: Where "design §N" may be cited (the brief's list) and the kinds of file read there.
+#: Where "design §N" may be cited and the kinds of file read there.
 CITING_DIRS = ("autopilot", "auv_common", "sitl", "auv_lab", "docs", "config")
 CITING_SUFFIXES = (".py", ".md", ".yaml")
 #: Everything in the repository that could point outside it.
