@@ -227,3 +227,41 @@ def test_the_size_check_names_a_page_over_its_limit(tmp_path: Path) -> None:
     short.write_text("line\n" * 3)
     long.write_text("line\n" * 4)
     assert oversized([short, long], 3, root=tmp_path) == ["long.md: 4 lines (limit 3)"]
+
+
+#: An issue named by its number (the word, an optional "#", digits), or a test module named
+#: after one.
+ISSUE_NUMBER = re.compile(r"\bissues?\s*#?\d+|test_" + r"issue\d", re.IGNORECASE)
+#: Code, tests, configs and the reference docs (docs/history.md is where history goes).
+NO_ISSUE_DIRS = ("autopilot", "auv_common", "sitl", "auv_lab", "tests", "bench", "config")
+
+
+def issue_numbers(path: Path, root: Path = ROOT) -> list[str]:
+    """Each line of ``path`` that names an issue by its number."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    return [
+        f"{path.relative_to(root)}:{n}: {line.strip()}"
+        for n, line in enumerate(text.splitlines(), 1)
+        if ISSUE_NUMBER.search(line)
+    ]
+
+
+def test_code_tests_and_reference_docs_name_no_issue_numbers() -> None:
+    paths = [
+        *_files(NO_ISSUE_DIRS, (".py", ".yaml", ".md")),
+        ROOT / "README.md",
+        *(p for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "history.md"),
+    ]
+    assert len(paths) > 100, "is the scan reading the tree?"
+    problems = [p for path in paths for p in issue_numbers(path)]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_issue_number_check_flags_a_number_and_not_a_word(tmp_path: Path) -> None:
+    page = tmp_path / "page.py"
+    word = "iss" + "ue"  # split, so that this file does not match itself
+    page.write_text(f"# see {word} 12\n# an {word} of units\n# {word.title()}s #6 and 7\n")
+    assert issue_numbers(page, root=tmp_path) == [
+        f"page.py:1: # see {word} 12",
+        f"page.py:3: # {word.title()}s #6 and 7",
+    ]
