@@ -3,14 +3,14 @@
 The service runs in this process (config/autopilot.yaml as deployed, logging to a
 discarded stream) against ``auv-sitl --lockstep`` on the ``hold`` scenario (60 s, 1200
 frames; quick: 20 s). Each stage's methods are wrapped with a ``time.perf_counter_ns``
-accumulator; the stages that send datagrams (the tick, the command, the status streams)
-in thread CPU time, since sending wakes the SITL, which may take this core. The whole run
+accumulator; the stages that send datagrams (receive, dispatch and clock, inside which the
+lockstep tick runs; the tick, the command, the status streams) in thread CPU time, since
+sending wakes the SITL, which may take this core. The whole run
 is measured in thread CPU time once with the wrappers and once without. Stages (nested
-ones printed indented, included in their parent): receive (``Link.feed_datagram``; parse =
-receive minus the dispatch inside it), dispatch (routing, telemetry, the lockstep clock),
-tick (assess, control, command, row, record write, notify), status, and "asyncio and the
-rest" (the thread's CPU over the run minus all of the above); total with and without the
-wrappers.
+ones printed indented, included in their parent): receive (parse = receive minus its
+dispatch), dispatch (telemetry, the lockstep clock with the tick it runs), tick (assess,
+control, command, row, record write, notify), status, "asyncio and the rest" (the thread's
+CPU minus the top-level stages); totals with and without the wrappers.
 
 Run: ``python bench/tick_stages.py [--quick]``.
 """
@@ -100,12 +100,14 @@ class Meter:
 def instrument(svc: Service, meter: Meter) -> None:
     """Wrap the service's stage methods (instance attributes, so only this service)."""
     link = svc.link
-    meter.wrap(link, "feed_datagram", "receive")
-    meter.wrap(svc, "dispatch", "dispatch")  # in the link's callback, or a receive task
+    # in lockstep the tick runs inside the frame's callback, so receive, dispatch and clock
+    # contain its send: thread CPU time, as for the other stages that send
+    meter.wrap(link, "feed_datagram", "receive", cpu=True)
+    meter.wrap(svc, "dispatch", "dispatch", cpu=True)  # in the link's callback
     # the dispatch calls handle_vehicle (handle, in revisions before it existed)
     tel_entry = "handle_vehicle" if hasattr(svc.telemetry, "handle_vehicle") else "handle"
     meter.wrap(svc.telemetry, tel_entry, "telemetry")
-    meter.wrap(svc.clock, "on_frame", "clock")
+    meter.wrap(svc.clock, "on_frame", "clock", cpu=True)
     meter.wrap(svc, "tick", "tick", cpu=True)
     meter.wrap(svc.failsafe, "assess", "assess")
     meter.wrap(svc.failsafe, "update", "assess")
@@ -172,6 +174,9 @@ def run(quick: bool = False) -> list[Row]:
         depth[stage] = depth[parent] + 1
         rows.append(Row("  " * depth[stage] + stage, ns * per, "us/tick"))
         if stage == "clock":
+            inline_ns = meter.nested["clock", "tick"]  # the tick run inside the frame's callback
+            if inline_ns:
+                rows.append(Row("      of which the tick", inline_ns * per, "us/tick"))
             parse_ns = meter.ns["receive"] - meter.nested["receive", "dispatch"]
             rows.append(Row("  parse (receive - dispatch)", parse_ns * per, "us/tick"))
     rows.append(Row("asyncio and the rest", (total_ns - meter.top_ns) * per, "us/tick"))
