@@ -17,7 +17,10 @@ This part turns a bad fate into the service's state and what the operator sees
   :class:`autopilot.authority_action.AuthorityAction` (:meth:`authority_status`), which
   runs the configured ``authority.action`` (alert, or SURFACE mode asked for and confirmed);
 - when a command takes effect again: STATUSTEXT NOTICE ``Actuation back: ...`` and
-  ``control`` from that tick on.
+  ``control`` from that tick on;
+- an output with no evidence at all (RC override with no servo echo stream) stays
+  ``control`` (nothing says the commands fail), and is said once when it has lasted
+  ``critical_s``: STATUSTEXT NOTICE ``Commands unconfirmed: <reason>``.
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ class ActuationWatch:
         self._last = self.fate  # the last fate other than not_sent (entry and recovery)
         self.since_s = math.nan  # tick time no_actuation began (NaN: commands act)
         self.escalated = False
+        self._unconfirmed_s = math.nan  # tick time the fate became unconfirmed
+        self._said_unconfirmed = False
 
     def reconfigure(self, cfg: ActuationConfig) -> None:
         self.cfg = cfg
@@ -76,6 +81,7 @@ class ActuationWatch:
         caller resets the controller)."""
         self.fate = fate
         self.stats[f"fate_{fate.fate}"] += 1
+        self._unconfirmed(fate, t_s)
         if fate.fate == "not_sent":  # the failsafe's: the no_actuation state stays as it was
             return False
         old, self._last = self._last, fate
@@ -107,6 +113,22 @@ class ActuationWatch:
         )
         self.log.warning("actuation back", fate=fate.fate, after_s=held)
         return True
+
+    def _unconfirmed(self, fate: Fate, t_s: float) -> None:
+        """Say once that nothing confirms the commands (after ``critical_s`` of it)."""
+        if fate.fate != "unconfirmed":
+            self._unconfirmed_s = math.nan
+            if fate.fate == "echoed":  # evidence came: a later loss of it is said again
+                self._said_unconfirmed = False
+            return
+        if math.isnan(self._unconfirmed_s):
+            self._unconfirmed_s = t_s
+        held = t_s - self._unconfirmed_s
+        if not self._said_unconfirmed and held + 1e-9 >= self.cfg.critical_s:
+            self._said_unconfirmed = True
+            self.stats["unconfirmed_said"] += 1
+            self.gcs.statustext(mavlink.MAV_SEVERITY_NOTICE, f"Commands unconfirmed: {fate.reason}")
+            self.log.warning("commands unconfirmed", reason=fate.reason, held_s=held)
 
     def authority_status(self, monitor: AuthorityStatus) -> AuthorityStatus:
         """The verdict the authority action acts on: the monitor's, or ``lost`` once the

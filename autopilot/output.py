@@ -237,11 +237,16 @@ class CommandFate:
     - **contradicted**: the servo echo (a fresh SERVO_OUTPUT_RAW angle) has been further
       than ``echo_tolerance_rad`` from every command sent in the last ``echo_latency_s``
       for ``echo_contradict_s``. It ends only when the echo agrees again *away from* where
-      it was stuck: commands that happen to pass the stuck angle prove nothing.
+      it was stuck: commands that happen to pass the stuck angle prove nothing. An echo
+      stream that is flowing but shows the output *not driven* (0, as ArduSub reports an
+      output until it is first driven, or a value outside its PWM range) contradicts every
+      command the same way, held ``echo_contradict_s`` while commands are going out: the
+      vehicle's first tick or two before it applies the first command is far shorter.
 
     Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
     agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
-    at all: RC override without an echo). Bad ones take precedence in the order above.
+    at all: RC override with no echo stream; the reason says so). Bad ones take precedence
+    in the order above.
     """
 
     def __init__(self, form: str, cfg: ActuationConfig) -> None:
@@ -293,8 +298,10 @@ class CommandFate:
         self._result = int(result)
         return True
 
-    def _echo(self, t_s: float, echo_rad: float | None) -> str:
+    def _echo(self, t_s: float, echo_rad: float | None, undriven: str) -> str:
         """ "" or why the echo contradicts the commands (held long enough: contradicted)."""
+        if undriven and self._history:  # the stream flows, the output shows no command
+            return self._held(t_s, f"servo echo {undriven}")
         if echo_rad is None or not math.isfinite(echo_rad) or not self._history:
             self._contra_since = None
             return ""
@@ -306,27 +313,36 @@ class CommandFate:
         if off <= tol and (stuck is None or abs(echo_rad - stuck) > tol):
             self._contra_since = self._stuck_rad = None
             return ""
+        seen = f"servo echo {math.degrees(echo_rad):+.1f}deg"
         if off <= tol:  # agreeing where it was stuck proves nothing: still contradicted
-            return self._contra_text(echo_rad, lo, hi, t_s)
+            return self._contra_text(seen, t_s)
+        text = self._held(t_s, seen)
+        if text and self._stuck_rad is None:
+            self._stuck_rad = echo_rad
+        return text
+
+    def _held(self, t_s: float, seen: str) -> str:
+        """The contradiction text once the echo has disagreed for ``echo_contradict_s``."""
         if self._contra_since is None:
             self._contra_since = t_s
         if t_s - self._contra_since + 1e-9 < self.cfg.echo_contradict_s:
             return ""
-        if self._stuck_rad is None:
-            self._stuck_rad = echo_rad
-        return self._contra_text(echo_rad, lo, hi, t_s)
+        return self._contra_text(seen, t_s)
 
-    def _contra_text(self, echo_rad: float, lo: float, hi: float, t_s: float) -> str:
+    def _contra_text(self, seen: str, t_s: float) -> str:
+        lo = min(a for _, a in self._history)
+        hi = max(a for _, a in self._history)
         held = t_s - (self._contra_since if self._contra_since is not None else t_s)
         return (
-            f"servo echo {math.degrees(echo_rad):+.1f}deg, commanded "
+            f"{seen}, commanded "
             f"{math.degrees(lo):+.1f}..{math.degrees(hi):+.1f}deg for {held:.1f}s"
         )
 
-    def verdict(self, t_s: float, echo_rad: float | None) -> Fate:
+    def verdict(self, t_s: float, echo_rad: float | None, undriven: str = "") -> Fate:
         """The fate at tick time ``t_s`` from the evidence so far; ``echo_rad`` is the fresh
-        servo echo (None: no fresh one)."""
-        contra = self._echo(t_s, echo_rad)
+        servo echo (None: no fresh one); ``undriven`` says how a fresh echo shows the output
+        not driven (e.g. ``servo9 reads 0 (not driven)``; "" when it does not)."""
+        contra = self._echo(t_s, echo_rad, undriven)
         if self._not_sent:
             return Fate("not_sent", f"command not sent: {self._not_sent}")
         if self.uses_ack:
@@ -340,4 +356,6 @@ class CommandFate:
             return Fate("contradicted", contra)
         if self.uses_ack:
             return Fate("accepted" if self._result is not None else "pending")
-        return Fate("echoed" if echo_rad is not None and math.isfinite(echo_rad) else "unconfirmed")
+        if echo_rad is not None and math.isfinite(echo_rad):
+            return Fate("echoed")
+        return Fate("unconfirmed", "no fresh servo echo (SERVO_OUTPUT_RAW): nothing confirms")

@@ -391,7 +391,7 @@ class Service:
             self.live.hold(a.meas.depth_m)
         # What became of the last commands (ACK, servo echo): a fin that does not act is not
         # flown (docs/service.md "Command fate and no_actuation").
-        fate = self.fate.verdict(tick.t_s, self._echo(now, tick))
+        fate = self.fate.verdict(tick.t_s, *self._echo(now, tick))
         if self.actuation.update(fate, tick.t_s) and self.cfg.failsafe.reset_on_resume:
             self.controller.reset()
         status: ControlStatus | None = None
@@ -486,13 +486,13 @@ class Service:
             p = self.telemetry.pitch
             self.clock.align(tick, p.t_rx_s if p is not None else None, self.cfg.align_margin_s)
 
-    def _echo(self, now: float, tick: Tick) -> float | None:
-        """The fresh servo echo (SERVO_OUTPUT_RAW) angle, else None."""
-        el = self.telemetry.elevator
-        if el is None or not el.valid:
-            return None
-        age = self.telemetry.age_s(el, now, tick.vehicle_ms, self.vehicle_clock)
-        return el.value if age <= self.cfg.failsafe.stale_s else None
+    def _echo(self, now: float, tick: Tick) -> tuple[float | None, str]:
+        """The fresh servo echo's angle, or (None, why it shows no command / "": none)."""
+        tm, stale_s = self.telemetry, self.cfg.failsafe.stale_s
+        for s in (tm.servo_undriven, tm.elevator):
+            if s is not None and tm.age_s(s, now, tick.vehicle_ms, self.vehicle_clock) <= stale_s:
+                return (s.value, "") if s.valid else (None, s.reason)
+        return None, ""
 
     def _latency(self, tick: Tick, t_sent: float) -> None:
         if not self.keep_latencies or tick.timed_out:

@@ -159,6 +159,10 @@ class Telemetry:
         self.pitch: Sample | None = None
         self.pitch_rate: Sample | None = None
         self.elevator: Sample | None = None
+        # The newest SERVO_OUTPUT_RAW showing the elevator's output not driven (0, 65535 or
+        # outside its PWM range; its reason says which), None once it shows an angle again:
+        # the echo stream flows but carries no command (the command fate's evidence).
+        self.servo_undriven: Sample | None = None
         self.speed: Sample | None = None
         # The latest raw SCALED_PRESSURE2 (hPa) and VFR_HUD depth (m, the flight controller's
         # own), each with the frames received before it: a new depth reference is checked
@@ -393,13 +397,20 @@ class Telemetry:
         pwm = getattr(msg, f"servo{index}_raw", 0)
         if pwm in (0, 65535) or pwm is None:
             self.rejected["servo_unset"] += 1
+            self._undriven(pwm, f"servo{n} reads {pwm} (not driven)", t_rx, stamp)
             return
         lo, hi = self.pwm.min_us - SERVO_SLACK_US, self.pwm.max_us + SERVO_SLACK_US
         if not lo <= pwm <= hi:  # no servo reports that: not an elevator angle to regress on
             self.rejected["servo_out_of_range"] += 1
+            self._undriven(pwm, f"servo{n} reads {pwm} (outside {lo}..{hi} us)", t_rx, stamp)
             return
+        self.servo_undriven = None
         angle = self.pwm.pwm_to_angle(float(pwm))
         self.elevator = Sample(angle, t_rx, stamp, frame=self.frames, boot=self.boot)
+
+    def _undriven(self, pwm: Any, why: str, t_rx: float, stamp: int) -> None:
+        raw = float(pwm) if pwm is not None else 0.0
+        self.servo_undriven = Sample(raw, t_rx, stamp, False, why, self.frames, self.boot)
 
     def _check_boot_time(self, kind: str, boot_ms: int) -> None:
         last = self._last_boot_ms.get(kind)

@@ -179,23 +179,16 @@ def test_the_heartbeat_says_critical_then_emergency_while_commands_are_refused(
 
 
 @pytest.mark.timeout(180)
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: the SITL's servo 9 reads 0 until it is first driven, as ArduSub's does, so "
-    "an RC override the vehicle ignores leaves no echo at all; the fate tracker calls that "
-    "'unconfirmed' and the tick 'control' (docs/service.md, command fates)",
-)
-def test_rc_override_the_vehicle_ignores_is_contradicted_by_the_servo_echo(
+def test_rc_override_the_vehicle_ignores_from_the_start_is_contradicted_by_the_servo_echo(
     loop: Any, tools: Any
 ) -> None:
     """Real time. RC override sent as a system id the vehicle does not take as its GCS
-    (SYSID_MYGCS 255, the service configured 254): the vehicle ignores every override, and
-    RC override has no ACK, so the servo echo is the only evidence. Holding 5 m then diving
-    to 8 m at 5 s, the commands move away from the echo (trim): ``contradicted`` after
-    ``echo_contradict_s`` (0.5 s), every tick after it ``no_actuation`` (the law flies on,
-    unbelieved, so the echo following it again would be seen); one WARNING, one CRITICAL."""
-    scen = _scenario(loop.tmp, "rc-ignored", 14.0,
-                     [{"time_s": 5.0, "kind": "depth_target", "depth_m": 8.0}])  # fmt: skip
+    (SYSID_MYGCS 255, the service configured 254): the vehicle ignores every override from
+    the first, and RC override has no ACK, so the servo echo is the only evidence. It flows
+    but reads servo9 0 (not driven, as ArduSub's until the output is first driven):
+    ``contradicted`` ``echo_contradict_s`` (0.5 s) after the commands start, every tick after
+    it ``no_actuation`` (the law flies on, unbelieved); one WARNING, one CRITICAL."""
+    scen = _scenario(loop.tmp, "rc-ignored", 8.0, [])
     tlog = loop.tmp / "rc.tlog"
     sitl = loop.sitl(scen, lockstep=False)  # (an ignored override would hold every frame)
     cfg = {"target_depth_m": 5.0, "record": {"tlog": str(tlog)},
@@ -208,17 +201,21 @@ def test_rc_override_the_vehicle_ignores_is_contradicted_by_the_servo_echo(
     first = next((r for r in rows if r["mode"] == "no_actuation"), None)
     assert first is not None, {(r["mode"], r["command_fate"]) for r in rows}
     assert first["command_fate"] == "contradicted"
-    assert first["failsafe_reason"].startswith("servo echo +0.0deg, commanded")
-    # before it the commands stayed within the tolerance of the echo (trim), or for less
-    # than 0.5 s beyond it: echoed; from it on, no_actuation while they keep differing
-    before = [r for r in rows if r["t_s"] < first["t_s"] and r["mode"] == "control"]
-    assert before and {r["command_fate"] for r in before} == {"echoed"}
-    # no flapping: the stuck echo agreeing with a command that passes trim proves nothing
+    assert first["failsafe_reason"].startswith(
+        "servo echo servo9 reads 0 (not driven), commanded "), first["failsafe_reason"]
+    # before it nothing confirmed the commands (never echoed) for less than the hold
+    before = [r for r in rows if r["t_s"] < first["t_s"]]
+    assert {r["command_fate"] for r in before} == {"unconfirmed"}, before
+    detection_s = first["t_s"] - rows[0]["t_s"]  # from the first tick (its command)
+    assert detection_s >= 0.5  # the hold: the vehicle's first ticks are no evidence
+    # no flapping: every tick after it no_actuation while the override stays ignored
     after = [r for r in rows if r["t_s"] >= first["t_s"] and r["mode"] != "failsafe"]
     assert {r["mode"] for r in after} == {"no_actuation"}, {r["mode"] for r in after}
+    assert {r["command_fate"] for r in after} == {"contradicted"}
     texts = [(s, t) for s, t in statustexts(tlog_messages(tlog))
              if t.startswith(("No actuation", "Actuation back"))]  # fmt: skip
     assert [s for s, _ in texts] == [MAV.MAV_SEVERITY_WARNING, MAV.MAV_SEVERITY_CRITICAL], texts
-    assert texts[0][1].startswith("No actuation: servo echo +0.0deg")
-    print(f"\nRC override ignored: no_actuation from {first['t_s']:.2f} s, "
-          f"{sum(r['mode'] == 'no_actuation' for r in rows)} ticks")  # fmt: skip
+    assert texts[0][1].startswith("No actuation: servo echo servo9 reads 0 (not driven)")
+    print(f"\nRC override ignored from the start: no_actuation {detection_s:.2f} s after the "
+          f"first command, {sum(r['mode'] == 'no_actuation' for r in rows)} of {len(rows)} "
+          "ticks")  # fmt: skip

@@ -21,12 +21,12 @@ CFG = ActuationConfig()  # 10 ticks, 2 deg (0.035 rad), 0.3 s latency, 0.5 s, 3 
 
 
 def _fly(fate: CommandFate, n: int, t0: float, angle: float = 0.1, ack: int | None = ACCEPTED,
-         echo: float | None = None, left: bool = True) -> list[str]:  # fmt: skip
+         echo: float | None = None, left: bool = True, undriven: str = "") -> list[str]:  # fmt: skip
     """``n`` ticks: verdict (before the command, as the service asks), command, answer."""
     out = []
     for k in range(n):
         t = t0 + k * T
-        out.append(fate.verdict(t, echo).fate)
+        out.append(fate.verdict(t, echo, undriven).fate)
         fate.sent(t, angle, left, "" if left else "serial: write blocked 1.0s")
         if ack is not None:
             fate.on_ack(SERVO if fate.command is not None else 0, ack)
@@ -103,6 +103,42 @@ def test_rc_override_has_the_echo_only() -> None:
     assert got[-1] == "contradicted" and "unanswered" not in got
 
 
+NOT_DRIVEN = "servo9 reads 0 (not driven)"
+
+
+def test_an_echo_that_shows_the_output_not_driven_contradicts_commands_after_the_hold() -> None:
+    """RC override the vehicle ignores from the start: its servo echo reads 0 all along."""
+    fate = CommandFate("rc_override", CFG)
+    got = _fly(fate, 30, 0.0, ack=None, angle=-0.1, undriven=NOT_DRIVEN)
+    # the first verdict with a command out is at T; held echo_contradict_s (10 ticks) from it
+    assert got[:11] == ["unconfirmed"] * 11 and set(got[11:]) == {"contradicted"}, got
+    v = fate.verdict(30 * T, None, NOT_DRIVEN)
+    assert v.reason == "servo echo servo9 reads 0 (not driven), commanded -5.7..-5.7deg for 1.4s"
+    # the vehicle takes the commands: the first echo that agrees ends it
+    assert _fly(fate, 3, 2.0, ack=None, angle=-0.1, echo=-0.1) == ["echoed"] * 3
+
+
+def test_the_first_ticks_before_the_vehicle_applies_the_first_command_are_not_a_fault() -> None:
+    """ArduSub's servo reads 0 until the first command is applied (1-2 of its main-loop
+    ticks); the stream keeps flowing; nothing before the first command is evidence."""
+    for form in ("rc_override", "servo"):
+        fate = CommandFate(form, CFG)
+        ack = None if form == "rc_override" else ACCEPTED
+        assert fate.verdict(0.0, None, NOT_DRIVEN).fate in ("unconfirmed", "pending")
+        got = _fly(fate, 3, 0.0, ack=ack, undriven=NOT_DRIVEN)
+        got += _fly(fate, 100, 3 * T, ack=ack, echo=0.1)
+        assert not set(got) & {"contradicted", "refused", "unanswered"}, (form, got)
+    # no command out at all: an undriven output contradicts nothing
+    idle = CommandFate("rc_override", CFG)
+    assert {idle.verdict(k * T, None, NOT_DRIVEN).fate for k in range(40)} == {"unconfirmed"}
+
+
+def test_an_acknowledged_command_whose_output_reads_not_driven_is_contradicted() -> None:
+    fate = CommandFate("servo", CFG)
+    got = _fly(fate, 20, 0.0, undriven="servo9 reads 2400 (outside 1050..1950 us)")
+    assert got[1:11] == ["accepted"] * 10 and got[-1] == "contradicted", got
+
+
 def test_the_actuator_form_waits_for_its_own_ack() -> None:
     fate = CommandFate("actuator", CFG)
     fate.sent(0.0, 0.1, True)
@@ -176,3 +212,23 @@ def test_a_command_not_sent_is_the_failsafes_and_leaves_the_no_actuation_state_a
             assert watch.fate.fate == "not_sent" and not watch.active
     assert watch.active and watch.fate.fate == "unanswered"
     assert [t for _, t in gcs.texts] == ["No actuation: no COMMAND_ACK for 10 commands"]
+
+
+def test_commands_nothing_confirms_are_said_once_after_critical_s_and_again_after_evidence() -> None:
+    gcs = _Gcs()
+    watch = ActuationWatch(CFG, gcs, _Log())
+    fate = CommandFate("rc_override", CFG)
+    said_at = []
+    for k in range(200):  # no echo stream for 5 s, echoes 5-6 s, none after
+        t = k * T
+        echo = 0.1 if 100 <= k < 120 else None
+        n = len(gcs.texts)
+        watch.update(fate.verdict(t, echo), t)
+        fate.sent(t, 0.1, True)
+        assert not watch.active
+        if len(gcs.texts) > n:
+            said_at.append(k)
+    notice = "Commands unconfirmed: no fresh servo echo (SERVO_OUTPUT_RAW): nothing confirms"
+    assert gcs.texts == [(mavlink.MAV_SEVERITY_NOTICE, notice)] * 2, gcs.texts
+    assert said_at == [60, 180]  # critical_s (3 s) after each start of it
+    assert watch.stats["unconfirmed_said"] == 2 and watch.stats["fate_echoed"] == 20
