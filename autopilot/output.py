@@ -240,8 +240,9 @@ class CommandFate:
       it was stuck: commands that happen to pass the stuck angle prove nothing. An echo
       stream that is flowing but shows the output *not driven* (0, as ArduSub reports an
       output until it is first driven, or a value outside its PWM range) contradicts every
-      command the same way, held ``echo_contradict_s`` while commands are going out: the
-      vehicle's first tick or two before it applies the first command is far shorter.
+      command once they have been going out for ``echo_latency_s`` (the echo may lag them
+      that long) plus ``echo_contradict_s``, 0.8 s: longer than the vehicle takes to show
+      its first command (ArduSub: 2.5-5 ms for DO_SET_SERVO, 0.52 s for RC override).
 
     Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
     agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
@@ -301,7 +302,8 @@ class CommandFate:
     def _echo(self, t_s: float, echo_rad: float | None, undriven: str) -> str:
         """ "" or why the echo contradicts the commands (held long enough: contradicted)."""
         if undriven and self._history:  # the stream flows, the output shows no command
-            return self._held(t_s, f"servo echo {undriven}")
+            hold_s = self.cfg.echo_latency_s + self.cfg.echo_contradict_s
+            return self._held(t_s, f"servo echo {undriven}", hold_s)
         if echo_rad is None or not math.isfinite(echo_rad) or not self._history:
             self._contra_since = None
             return ""
@@ -316,16 +318,16 @@ class CommandFate:
         seen = f"servo echo {math.degrees(echo_rad):+.1f}deg"
         if off <= tol:  # agreeing where it was stuck proves nothing: still contradicted
             return self._contra_text(seen, t_s)
-        text = self._held(t_s, seen)
+        text = self._held(t_s, seen, self.cfg.echo_contradict_s)
         if text and self._stuck_rad is None:
             self._stuck_rad = echo_rad
         return text
 
-    def _held(self, t_s: float, seen: str) -> str:
-        """The contradiction text once the echo has disagreed for ``echo_contradict_s``."""
+    def _held(self, t_s: float, seen: str, hold_s: float) -> str:
+        """The contradiction text once the echo has disagreed for ``hold_s``."""
         if self._contra_since is None:
             self._contra_since = t_s
-        if t_s - self._contra_since + 1e-9 < self.cfg.echo_contradict_s:
+        if t_s - self._contra_since + 1e-9 < hold_s:
             return ""
         return self._contra_text(seen, t_s)
 
@@ -333,10 +335,8 @@ class CommandFate:
         lo = min(a for _, a in self._history)
         hi = max(a for _, a in self._history)
         held = t_s - (self._contra_since if self._contra_since is not None else t_s)
-        return (
-            f"{seen}, commanded "
-            f"{math.degrees(lo):+.1f}..{math.degrees(hi):+.1f}deg for {held:.1f}s"
-        )
+        span = f"{math.degrees(lo):+.1f}..{math.degrees(hi):+.1f}deg"
+        return f"{seen}, commanded {span} for {held:.1f}s"
 
     def verdict(self, t_s: float, echo_rad: float | None, undriven: str = "") -> Fate:
         """The fate at tick time ``t_s`` from the evidence so far; ``echo_rad`` is the fresh

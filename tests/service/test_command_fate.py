@@ -21,7 +21,8 @@ CFG = ActuationConfig()  # 10 ticks, 2 deg (0.035 rad), 0.3 s latency, 0.5 s, 3 
 
 
 def _fly(fate: CommandFate, n: int, t0: float, angle: float = 0.1, ack: int | None = ACCEPTED,
-         echo: float | None = None, left: bool = True, undriven: str = "") -> list[str]:  # fmt: skip
+         echo: float | None = None, left: bool = True,
+         undriven: str = "") -> list[str]:  # fmt: skip
     """``n`` ticks: verdict (before the command, as the service asks), command, answer."""
     out = []
     for k in range(n):
@@ -109,24 +110,26 @@ NOT_DRIVEN = "servo9 reads 0 (not driven)"
 def test_an_echo_that_shows_the_output_not_driven_contradicts_commands_after_the_hold() -> None:
     """RC override the vehicle ignores from the start: its servo echo reads 0 all along."""
     fate = CommandFate("rc_override", CFG)
-    got = _fly(fate, 30, 0.0, ack=None, angle=-0.1, undriven=NOT_DRIVEN)
-    # the first verdict with a command out is at T; held echo_contradict_s (10 ticks) from it
-    assert got[:11] == ["unconfirmed"] * 11 and set(got[11:]) == {"contradicted"}, got
-    v = fate.verdict(30 * T, None, NOT_DRIVEN)
-    assert v.reason == "servo echo servo9 reads 0 (not driven), commanded -5.7..-5.7deg for 1.4s"
+    got = _fly(fate, 40, 0.0, ack=None, angle=-0.1, undriven=NOT_DRIVEN)
+    # the first verdict with a command out is at T; held echo_latency_s + echo_contradict_s
+    # (0.8 s, 16 ticks) from it
+    assert got[:17] == ["unconfirmed"] * 17 and set(got[17:]) == {"contradicted"}, got
+    v = fate.verdict(40 * T, None, NOT_DRIVEN)
+    assert v.reason == "servo echo servo9 reads 0 (not driven), commanded -5.7..-5.7deg for 1.9s"
     # the vehicle takes the commands: the first echo that agrees ends it
     assert _fly(fate, 3, 2.0, ack=None, angle=-0.1, echo=-0.1) == ["echoed"] * 3
 
 
 def test_the_first_ticks_before_the_vehicle_applies_the_first_command_are_not_a_fault() -> None:
-    """ArduSub's servo reads 0 until the first command is applied (1-2 of its main-loop
-    ticks); the stream keeps flowing; nothing before the first command is evidence."""
+    """ArduSub's servo reads 0 until the first command shows (DO_SET_SERVO: 1-2 of its
+    main-loop ticks; RC override: 0.52 s measured, 10 ticks at 20 Hz); the stream keeps
+    flowing; nothing before the first command is evidence."""
     for form in ("rc_override", "servo"):
         fate = CommandFate(form, CFG)
         ack = None if form == "rc_override" else ACCEPTED
         assert fate.verdict(0.0, None, NOT_DRIVEN).fate in ("unconfirmed", "pending")
-        got = _fly(fate, 3, 0.0, ack=ack, undriven=NOT_DRIVEN)
-        got += _fly(fate, 100, 3 * T, ack=ack, echo=0.1)
+        got = _fly(fate, 11, 0.0, ack=ack, undriven=NOT_DRIVEN)
+        got += _fly(fate, 100, 11 * T, ack=ack, echo=0.1)
         assert not set(got) & {"contradicted", "refused", "unanswered"}, (form, got)
     # no command out at all: an undriven output contradicts nothing
     idle = CommandFate("rc_override", CFG)
@@ -135,8 +138,8 @@ def test_the_first_ticks_before_the_vehicle_applies_the_first_command_are_not_a_
 
 def test_an_acknowledged_command_whose_output_reads_not_driven_is_contradicted() -> None:
     fate = CommandFate("servo", CFG)
-    got = _fly(fate, 20, 0.0, undriven="servo9 reads 2400 (outside 1050..1950 us)")
-    assert got[1:11] == ["accepted"] * 10 and got[-1] == "contradicted", got
+    got = _fly(fate, 30, 0.0, undriven="servo9 reads 2400 (outside 1050..1950 us)")
+    assert got[1:17] == ["accepted"] * 16 and set(got[17:]) == {"contradicted"}, got
 
 
 def test_the_actuator_form_waits_for_its_own_ack() -> None:
@@ -214,7 +217,7 @@ def test_a_command_not_sent_is_the_failsafes_and_leaves_the_no_actuation_state_a
     assert [t for _, t in gcs.texts] == ["No actuation: no COMMAND_ACK for 10 commands"]
 
 
-def test_commands_nothing_confirms_are_said_once_after_critical_s_and_again_after_evidence() -> None:
+def test_commands_nothing_confirms_are_said_once_after_critical_s_and_after_new_evidence() -> None:
     gcs = _Gcs()
     watch = ActuationWatch(CFG, gcs, _Log())
     fate = CommandFate("rc_override", CFG)
