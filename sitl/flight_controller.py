@@ -89,6 +89,7 @@ STAT_KINDS: tuple[str, ...] = (
     "ftp_requests",
     "cmd_rc_override",
     "cmd_set_actuator",
+    "cmd_set_actuator_refused",
     "cmd_set_message_interval",
     "rc_override_released",
     "cmd_unsupported",

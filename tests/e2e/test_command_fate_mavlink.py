@@ -186,8 +186,9 @@ def test_rc_override_the_vehicle_ignores_from_the_start_is_contradicted_by_the_s
     (SYSID_MYGCS 255, the service configured 254): the vehicle ignores every override from
     the first, and RC override has no ACK, so the servo echo is the only evidence. It flows
     but reads servo9 0 (not driven, as ArduSub's until the output is first driven):
-    ``contradicted`` ``echo_contradict_s`` (0.5 s) after the commands start, every tick after
-    it ``no_actuation`` (the law flies on, unbelieved); one WARNING, one CRITICAL."""
+    ``contradicted`` ``echo_latency_s`` + ``echo_contradict_s`` (0.8 s) after the commands
+    start, every tick after it ``no_actuation`` (the law flies on, unbelieved); one WARNING,
+    one CRITICAL."""
     scen = _scenario(loop.tmp, "rc-ignored", 8.0, [])
     tlog = loop.tmp / "rc.tlog"
     sitl = loop.sitl(scen, lockstep=False)  # (an ignored override would hold every frame)
@@ -202,12 +203,13 @@ def test_rc_override_the_vehicle_ignores_from_the_start_is_contradicted_by_the_s
     assert first is not None, {(r["mode"], r["command_fate"]) for r in rows}
     assert first["command_fate"] == "contradicted"
     assert first["failsafe_reason"].startswith(
-        "servo echo servo9 reads 0 (not driven), commanded "), first["failsafe_reason"]
+        "servo echo servo9 reads 0 (not driven), commanded "
+    ), first["failsafe_reason"]
     # before it nothing confirmed the commands (never echoed) for less than the hold
     before = [r for r in rows if r["t_s"] < first["t_s"]]
     assert {r["command_fate"] for r in before} == {"unconfirmed"}, before
     detection_s = first["t_s"] - rows[0]["t_s"]  # from the first tick (its command)
-    assert detection_s >= 0.5  # the hold: the vehicle's first ticks are no evidence
+    assert detection_s >= 0.8  # the hold: the vehicle's first ticks are no evidence
     # no flapping: every tick after it no_actuation while the override stays ignored
     after = [r for r in rows if r["t_s"] >= first["t_s"] and r["mode"] != "failsafe"]
     assert {r["mode"] for r in after} == {"no_actuation"}, {r["mode"] for r in after}
@@ -219,3 +221,51 @@ def test_rc_override_the_vehicle_ignores_from_the_start_is_contradicted_by_the_s
     print(f"\nRC override ignored from the start: no_actuation {detection_s:.2f} s after the "
           f"first command, {sum(r['mode'] == 'no_actuation' for r in rows)} of {len(rows)} "
           "ticks")  # fmt: skip
+
+
+@pytest.mark.timeout(180)
+def test_do_set_actuator_refused_by_the_vehicle_is_no_actuation_until_it_is_accepted_again(
+    loop: Any, tools: Any
+) -> None:
+    """Output form ``actuator``: a ground station assigns the elevator's output to a motor
+    at 4 s (the SITL then answers each DO_SET_ACTUATOR with MAV_RESULT_FAILED, as ArduSub
+    when no output carries the actuator function) and disables it again at 8 s. Every tick
+    from the first refusal's ACK (one frame later) to the first accepted one is
+    ``no_actuation`` with the reason; one WARNING, one CRITICAL after 3 s, the way back."""
+    refuse_s, restore_s = 4.0, 8.0
+    events = [
+        {"time_s": refuse_s, "kind": "servo_function", "servo": 9, "function": 33},
+        {"time_s": restore_s, "kind": "servo_function", "servo": 9, "function": 0},
+    ]
+    scen = _scenario(loop.tmp, "actuator-refused", 12.0, events)
+    tlog = loop.tmp / "actuator.tlog"
+    sitl = loop.sitl(scen)
+    cfg = {"target_depth_m": 5.0, "record": {"tlog": str(tlog)}, "output": {"form": "actuator"}}
+    svc = loop.service(config=cfg)
+    assert tools.finish(sitl, svc, 120) == 0, svc.output()[-3000:]
+    rows = loop.rows()
+    stats = tools.sitl_stats(sitl)
+    assert stats["cmd_set_actuator_refused"] == round((restore_s - refuse_s) / FRAME_S), stats
+    before = _window(rows, 2.0, refuse_s)
+    assert before and {(r["mode"], r["command_fate"]) for r in before} == {("control", "accepted")}
+    refused = _window(rows, refuse_s + FRAME_S - 1e-6, restore_s + FRAME_S - 1e-6)
+    assert len(refused) == round((restore_s - refuse_s) / FRAME_S), len(refused)
+    assert {(r["mode"], r["command_fate"], r["failsafe_reason"]) for r in refused} == {
+        ("no_actuation", "refused", "command refused by the vehicle (failed)")}  # fmt: skip
+    assert all(r["elevator_cmd_rad"] == 0.0 for r in refused)  # the safe position (trim)
+    after = _window(rows, restore_s + FRAME_S - 1e-6, 30.0)
+    assert after and {(r["mode"], r["command_fate"]) for r in after} == {("control", "accepted")}
+    first_bad = next(r["t_s"] for r in rows if r["mode"] == "no_actuation")
+    texts = [(s, t) for s, t in statustexts(tlog_messages(tlog))
+             if t.startswith(("No actuation", "Actuation back"))]  # fmt: skip
+    assert texts == [
+        (MAV.MAV_SEVERITY_WARNING, "No actuation: command refused by the vehicle (failed)"),
+        (MAV.MAV_SEVERITY_CRITICAL,
+         "No actuation for 3.0s: command refused by the vehicle (failed)"),
+        (MAV.MAV_SEVERITY_NOTICE, "Actuation back: commands accepted (none for 4.0s)"),
+    ], texts  # fmt: skip
+    print(
+        f"\nDO_SET_ACTUATOR refused from {refuse_s} s: no_actuation from {first_bad:.2f} s "
+        f"(+{first_bad - refuse_s:.2f} s), {len(refused)} ticks, back at {after[0]['t_s']:.2f} s"
+    )
+    assert first_bad - refuse_s == pytest.approx(FRAME_S)
