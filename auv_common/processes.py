@@ -29,6 +29,13 @@ def free_udp_port(host: str = LOOPBACK) -> int:
         return int(s.getsockname()[1])
 
 
+def free_tcp_port(host: str = LOOPBACK) -> int:
+    """A TCP port on ``host`` that was free a moment ago (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
 def console_script(name: str) -> list[str]:
     """argv prefix that runs the installed console script ``name`` of this environment."""
     candidate = Path(sys.executable).with_name(name)

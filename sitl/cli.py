@@ -31,7 +31,7 @@ from auv_common.shipped import resolve
 from sitl import ardupilot_json
 from sitl.config import DEFAULT_CONFIG_PATH, EndpointConfig, SitlConfig, load_sitl_config
 from sitl.endpoint import Endpoint, Options
-from sitl.links import Link, LinkInUseError, LinkUrlError, PtyLink, UdpLink, parse_url
+from sitl.links import Link, LinkInUseError, LinkUrlError, PtyLink, TcpLink, UdpLink, parse_url
 from sitl.record import TruthRecorder
 from sitl.scenario import MAX_TIME_S, Scenario, load_scenario
 from sitl.simulation import Simulation
@@ -130,6 +130,8 @@ def _open_link(text: str, primary: bool, args: argparse.Namespace, cfg: Endpoint
         where = f" (link {link.symlink})" if link.symlink else ""
         print(f"auv-sitl: serial pty {link.device}{where}", flush=True)
         return link
+    if url.mode == "tcp":
+        return TcpLink(url, primary, cfg.sysid, cfg.compid, cfg.max_datagram_bytes)
     return UdpLink(url, cfg.max_peers, primary=primary, max_datagram_bytes=cfg.max_datagram_bytes)
 
 

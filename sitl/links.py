@@ -15,6 +15,9 @@ Forms accepted (as pymavlink spells them):
 - ``serial:pty``: a pseudo-terminal pair the SITL creates (:class:`PtyLink`); the
   service opens the other end as a serial device (``--connect /dev/pts/N,921600``),
   as it would open a flight controller's UART. A byte stream, not datagrams.
+- ``tcpin:HOST:PORT``: listen on HOST:PORT for one TCP client at a time (:class:`TcpLink`),
+  as ArduPilot's SITL serves its SERIALn ports (the service: ``--connect tcp:HOST:PORT``).
+  A byte stream; a new client replaces the old one.
 """
 
 from __future__ import annotations
@@ -58,15 +61,17 @@ class LinkUrl:
 
 
 def parse_url(text: str) -> LinkUrl:
-    """Parse ``udpin:HOST:PORT`` / ``udp:HOST:PORT`` / ``udpout:HOST:PORT`` / ``serial:pty``."""
+    """Parse ``udpin:`` / ``udp:`` / ``udpout:`` / ``tcpin:HOST:PORT`` or ``serial:pty``."""
     scheme, sep, rest = text.partition(":")
     if scheme == "serial":
         if rest != "pty":
             raise LinkUrlError(f"{text!r}: the SITL serves serial only as serial:pty")
         return LinkUrl(mode="pty", host="", port=0, text=text)
-    modes = {"udpin": "in", "udp": "in", "udpout": "out"}
+    modes = {"udpin": "in", "udp": "in", "udpout": "out", "tcpin": "tcp"}
     if not sep or scheme not in modes:
-        raise LinkUrlError(f"{text!r}: expected udpin:HOST:PORT, udpout:HOST:PORT or serial:pty")
+        raise LinkUrlError(
+            f"{text!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT or serial:pty"
+        )
     host, sep, port_text = rest.rpartition(":")
     if not sep or not host:
         raise LinkUrlError(f"{text!r}: expected {scheme}:HOST:PORT")
@@ -267,5 +272,113 @@ class PtyLink(_Batching):
                 os.close(fd)
 
 
+class TcpLink(_Batching):
+    """A TCP server for one client at a time (ArduPilot SITL's SERIALn over TCP).
+
+    :meth:`fileno` is the listening socket until a client connects, then the client's
+    (a client that goes away: listening again). Bytes are a stream, reassembled by the
+    link's own parser, new for each client. What the client does not read waits in a
+    bounded buffer (``max_buffered_bytes``); beyond it telemetry is lost, whole writes at
+    a time (counted ``send_errors``), never a partial frame.
+    """
+
+    stream = True
+    max_peers = 1
+    max_buffered_bytes = 262_144
+
+    def __init__(
+        self, url: LinkUrl, primary: bool, sysid: int, compid: int, max_datagram_bytes: int = 1
+    ) -> None:
+        self.url = url
+        self.primary = primary
+        self.max_datagram_bytes = max_datagram_bytes
+        self._ids = (sysid, compid)
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.server.bind((url.host, url.port))
+            self.server.listen(1)
+        except OSError as exc:
+            self.server.close()
+            raise LinkInUseError(
+                f"cannot listen on {url.host}:{url.port} ({url.text}): {exc.strerror}"
+            ) from exc
+        self.server.setblocking(False)
+        self.client: socket.socket | None = None
+        self.peers: list[Address] = []
+        self.clients = 0  # clients accepted
+        self.send_errors = 0
+        self.datagrams_sent = 0
+        self._queue: list[bytes] = []
+        self._queued_bytes = 0
+        self._out = bytearray()  # written but not yet taken by the client's socket
+        self.parser: Any = None
+
+    def fileno(self) -> int:
+        return (self.client or self.server).fileno()
+
+    def learn(self, _addr: Address) -> None:
+        """A TCP link has one peer, its client."""
+
+    def _accept(self) -> None:
+        try:
+            sock, addr = self.server.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        if self.client is not None:
+            self._drop()
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client, self.peers = sock, [addr]
+        self.clients += 1
+        self.parser = mavlink.MAVLink(None, *self._ids)
+        self.parser.robust_parsing = True
+
+    def _drop(self) -> None:
+        if self.client is not None:
+            with contextlib.suppress(OSError):
+                self.client.close()
+        self.client, self.peers = None, []
+        self._out.clear()
+
+    def send(self, data: bytes) -> None:
+        """Write ``data`` to the client (none: dropped, as a serial port nobody reads)."""
+        if self.client is None:
+            return
+        self.datagrams_sent += 1
+        if len(self._out) + len(data) > self.max_buffered_bytes:
+            self.send_errors += 1  # the client has not read for a while: lose this write
+        else:
+            self._out += data
+        try:
+            n = self.client.send(self._out)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self._drop()
+            return
+        del self._out[:n]
+
+    def recv(self) -> tuple[bytes, Address] | None:
+        """The bytes the client sent, or None (a new client accepted, nothing waiting)."""
+        if self.client is None:
+            self._accept()
+            return None
+        try:
+            data = self.client.recv(_RECV_BYTES)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            data = b""
+        if not data:  # the client went away: listen for the next one
+            self._drop()
+            return None
+        return data, self.peers[0]
+
+    def close(self) -> None:
+        self._drop()
+        self.server.close()
+
+
 # What the endpoint needs of a link.
-Link = UdpLink | PtyLink
+Link = UdpLink | PtyLink | TcpLink

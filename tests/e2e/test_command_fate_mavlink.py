@@ -269,3 +269,48 @@ def test_do_set_actuator_refused_by_the_vehicle_is_no_actuation_until_it_is_acce
         f"(+{first_bad - refuse_s:.2f} s), {len(refused)} ticks, back at {after[0]['t_s']:.2f} s"
     )
     assert first_bad - refuse_s == pytest.approx(FRAME_S)
+
+
+@pytest.mark.timeout(180)
+def test_a_flight_controller_on_tcp_that_stops_reading_is_no_actuation_within_a_second(
+    loop: Any, tools: Any
+) -> None:
+    """The service connected over TCP (``--connect tcp:...``, as to ArduSub's SERIAL1), the
+    SITL serving ``tcpin:``; it stops reading for 5 s from 6 s on (``read_stall``) while its
+    telemetry keeps flowing, in lockstep at 20 Hz: the DO_SET_SERVO ACKs stop, and after
+    ``actuation.ack_timeout_ticks`` (10 ticks, 0.5 s) every tick is ``no_actuation``
+    (unanswered) until the SITL reads its backlog and answers; one WARNING, one CRITICAL
+    after 3 s, back to control announced."""
+    from auv_common.processes import LOOPBACK, free_tcp_port
+
+    stall_s, length_s = 6.0, 5.0
+    port = free_tcp_port()
+    stall = {"time_s": stall_s, "kind": "read_stall", "duration_s": length_s}
+    scen = _scenario(loop.tmp, "tcp-stall", 16.0, [stall])
+    tlog = loop.tmp / "tcp.tlog"
+    sitl = loop.sitl(scen, "--listen", f"tcpin:{LOOPBACK}:{port}")  # (the last --listen wins)
+    svc = loop.service(config={"target_depth_m": 5.0, "record": {"tlog": str(tlog)}},
+                       connect=f"tcp:{LOOPBACK}:{port}")  # fmt: skip
+    assert tools.finish(sitl, svc, 120) == 0, svc.output()[-3000:]
+    stats = tools.sitl_stats(sitl)
+    assert stats["frames_read_stalled"] == round(length_s / FRAME_S), stats
+    rows = loop.rows()
+    before = _window(rows, 2.0, stall_s)
+    assert before and {(r["mode"], r["command_fate"]) for r in before} == {("control", "accepted")}
+    first = next(r["t_s"] for r in rows if r["mode"] == "no_actuation")
+    detection_s = first - stall_s
+    stalled = _window(rows, first, stall_s + length_s)
+    assert stalled and {(r["mode"], r["command_fate"]) for r in stalled} == {
+        ("no_actuation", "unanswered")}  # fmt: skip
+    assert all(r["failsafe_reason"].startswith("no COMMAND_ACK for") for r in stalled)
+    after = _window(rows, stall_s + length_s + 2 * FRAME_S, 30.0)
+    assert after and {r["mode"] for r in after} == {"control"}, {r["mode"] for r in after}
+    texts = [(s, t) for s, t in statustexts(tlog_messages(tlog))
+             if t.startswith(("No actuation", "Actuation back"))]  # fmt: skip
+    assert [s for s, _ in texts] == [MAV.MAV_SEVERITY_WARNING, MAV.MAV_SEVERITY_CRITICAL,
+                                     MAV.MAV_SEVERITY_NOTICE], texts  # fmt: skip
+    assert texts[0][1] == "No actuation: no COMMAND_ACK for 10 commands"
+    print(f"\nread stall {stall_s}-{stall_s + length_s} s over TCP: no_actuation from "
+          f"{first:.2f} s (+{detection_s:.2f} s), {len(stalled)} ticks")  # fmt: skip
+    # the command of the tick at stall_s is the first one left unread: ten ticks later
+    assert detection_s == pytest.approx(10 * FRAME_S, abs=1e-6)

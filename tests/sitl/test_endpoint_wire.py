@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from sitl.links import LinkUrlError, parse_url
+from sitl.links import LinkUrlError, TcpLink, parse_url
 from sitl.wire import Encoder, decode_datagram
 from tests.support.sitl_harness import mavlink
 
@@ -107,9 +107,12 @@ def test_decode_datagram_single_frame_fast_path_and_multi_frame_fallback() -> No
         ("udpin:127.0.0.1:14560", "in", "127.0.0.1", 14560),
         ("udp:0.0.0.0:14550", "in", "0.0.0.0", 14550),
         ("udpout:localhost:14550", "out", "127.0.0.1", 14550),
+        ("tcpin:127.0.0.1:5760", "tcp", "127.0.0.1", 5760),
     ],
 )
-def test_parse_url_accepts_pymavlink_udp_forms(text: str, mode: str, host: str, port: int) -> None:
+def test_parse_url_accepts_pymavlink_udp_and_tcp_forms(
+    text: str, mode: str, host: str, port: int
+) -> None:
     url = parse_url(text)
     assert (url.mode, url.host, url.port) == (mode, host, port)
 
@@ -128,3 +131,52 @@ def test_crc_without_fastcrc_gives_the_same_checksum() -> None:
 
     data = bytes(range(200))
     assert _crc_slow(data, 0xFFFF) == _crc(data, 0xFFFF) == mavlink.x25crc(data).crc
+
+
+def test_a_tcp_client_that_stops_reading_loses_whole_writes_past_the_bound_not_frames() -> None:
+    """The SITL's TCP server with a client that reads nothing: what waits is bounded
+    (``max_buffered_bytes``), the writes beyond it are lost and counted, and what the client
+    reads afterwards is whole frames only."""
+    import contextlib
+    import socket
+    import time
+
+    from auv_common.processes import free_tcp_port
+
+    port = free_tcp_port()
+    link = TcpLink(parse_url(f"tcpin:127.0.0.1:{port}"), True, 1, 1)
+    client = socket.create_connection(("127.0.0.1", port), timeout=5)
+    try:
+        for _ in range(100):  # accept (the server's socket is non-blocking)
+            link.recv()
+            if link.client is not None:
+                break
+        assert link.client is not None and link.clients == 1
+        for sock, opt in ((client, socket.SO_RCVBUF), (link.client, socket.SO_SNDBUF)):
+            sock.setsockopt(socket.SOL_SOCKET, opt, 8192)  # small kernel buffers: fills soon
+        enc = Encoder(1, 1)
+        frame = enc.pack(mavlink.MAVLink_heartbeat_message, 12, 3, 0, 0, 4, 3)
+        writes = 0
+        while link.send_errors == 0 and writes < 100_000:
+            link.send(frame * 20)
+            writes += 1
+            assert len(link._out) <= link.max_buffered_bytes
+        assert link.send_errors == 1 and writes > 10  # the socket's buffers took some first
+        link.send(frame * 20)
+        assert link.send_errors == 2
+        kept = (writes + 1 - link.send_errors) * len(frame * 20)  # every write not lost
+        client.settimeout(0.5)
+        got = bytearray()
+        deadline = time.monotonic() + 60.0
+        while len(got) < kept and time.monotonic() < deadline:  # now the client reads
+            link.send(b"")  # (the link writes what waits whenever it sends)
+            with contextlib.suppress(TimeoutError):
+                got += client.recv(65536)
+        assert len(got) == kept  # whole writes, in order: every frame whole
+        parser = mavlink.MAVLink(None)
+        msgs = parser.parse_buffer(bytes(got)) or []
+        assert len(msgs) == kept // len(frame)
+        assert {m.get_type() for m in msgs} == {"HEARTBEAT"}
+    finally:
+        client.close()
+        link.close()
