@@ -314,3 +314,26 @@ def test_a_flight_controller_on_tcp_that_stops_reading_is_no_actuation_within_a_
           f"{first:.2f} s (+{detection_s:.2f} s), {len(stalled)} ticks")  # fmt: skip
     # the command of the tick at stall_s is the first one left unread: ten ticks later
     assert detection_s == pytest.approx(10 * FRAME_S, abs=1e-6)
+
+
+@pytest.mark.timeout(120)
+def test_rc_override_with_no_servo_echo_is_control_unconfirmed_and_said_so(
+    loop: Any, tools: Any
+) -> None:
+    """RC override obeyed, but the service reads no servo echo (``telemetry.feedback_servo``
+    0): nothing confirms or contradicts the commands, so every tick flies (``control``) with
+    the fate ``unconfirmed``, and after ``critical_s`` (3 s) one NOTICE says so."""
+    scen = _scenario(loop.tmp, "rc-no-echo", 8.0, [])
+    tlog = loop.tmp / "rc-no-echo.tlog"
+    sitl = loop.sitl(scen)
+    cfg = {"target_depth_m": 5.0, "record": {"tlog": str(tlog)},
+           "output": {"form": "rc_override"}, "telemetry": {"feedback_servo": 0}}  # fmt: skip
+    svc = loop.service(config=cfg)
+    assert tools.finish(sitl, svc, 120) == 0, svc.output()[-3000:]
+    assert tools.sitl_stats(sitl)["cmd_rc_override"] > 100
+    rows = [r for r in loop.rows() if r["t_s"] >= 1.0]
+    assert rows and {(r["mode"], r["command_fate"]) for r in rows} == {("control", "unconfirmed")}
+    texts = [(s, t) for s, t in statustexts(tlog_messages(tlog))
+             if t.startswith(("Commands unconfirmed", "No actuation"))]  # fmt: skip
+    assert texts == [(MAV.MAV_SEVERITY_NOTICE, "Commands unconfirmed: no fresh servo echo "
+                      "(SERVO_OUTPUT_RAW): nothing confirms")], texts  # fmt: skip
