@@ -87,11 +87,46 @@ def test_paper_scenario_through_the_firmware_meets_the_spec(tmp_path: Path) -> N
     rec = read_columns(run / "flight.jsonl")
     assert len(rec["t_s"]) >= 0.98 * 50 * 20
     assert rec["t_s"][-1] == pytest.approx(50.0, abs=0.2)
+    # every DO_SET_SERVO the firmware acknowledged: every tick of the dive `control`
+    dive = read(run / "flight.jsonl")
+    assert {(r["mode"], r["command_fate"]) for r in dive} == {("control", "accepted")}
+    raw = read(run / "service-flight.jsonl")  # from the service's start
+    assert "no_actuation" not in {r["mode"] for r in raw}, {r["command_fate"] for r in raw}
     # the truth agrees with what the service measured through the firmware's baro
     truth = [r for r in read(run / "truth.jsonl") if "depth_m" in r]
     assert truth[-1]["t_s"] == pytest.approx(50.0)
     assert abs(truth[-1]["depth_m"] - rec["depth_m"][-1]) < 0.1
     assert max(abs(r["fin_cmd_rad"]) for r in truth) > math.radians(5.0)  # servo 9 moved it
+
+
+@pytest.mark.timeout(450)
+def test_rc_override_through_the_firmware_is_echoed_from_the_start(tmp_path: Path) -> None:
+    """``output.form: rc_override`` (SERVO9_FUNCTION 59, RCIN9: channel 9 passes the
+    override through), a 3 m dive: the firmware's servo echo reads 0 until it shows the
+    first override (0.52 s of firmware time measured), which is no evidence against it;
+    every tick of the dive is ``control`` with the commands ``echoed``, none from the
+    service's start ``no_actuation``."""
+    config = yaml.safe_load((ROOT / "config" / "autopilot.yaml").read_text())
+    config.setdefault("output", {})["form"] = "rc_override"
+    cfg = tmp_path / "rc.yaml"
+    cfg.write_text(yaml.safe_dump(config))
+    scenario = tmp_path / "rc-dive.yaml"
+    scenario.write_text(yaml.safe_dump({
+        "name": "rc-dive", "judge": "steps", "duration_s": 20.0, "noise": True,
+        "initial": {"speed_mps": 1.5},
+        "events": [{"time_s": 0.0, "kind": "depth_target", "depth_m": 3.0}],
+    }))  # fmt: skip
+    _experiment(scenario, tmp_path / "out", "--config", str(cfg))
+    run = tmp_path / "out" / "asmc"
+    dive = read(run / "flight.jsonl")
+    assert len(dive) >= 0.98 * 20 * 20
+    assert {(r["mode"], r["command_fate"]) for r in dive} == {("control", "echoed")}
+    raw = read(run / "service-flight.jsonl")  # from the service's start
+    assert "no_actuation" not in {r["mode"] for r in raw}, {r["command_fate"] for r in raw}
+    unconfirmed = sum(r["command_fate"] == "unconfirmed" for r in raw)
+    print(f"\nRC override through ArduSub firmware: {unconfirmed} ticks unconfirmed at the start")
+    truth = [r for r in read(run / "truth.jsonl") if "fin_cmd_rad" in r]
+    assert max(abs(r["fin_cmd_rad"]) for r in truth) > math.radians(5.0)  # channel 9 moved it
 
 
 @pytest.mark.timeout(450)
