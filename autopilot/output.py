@@ -243,6 +243,8 @@ class CommandFate:
       command once they have been going out for ``echo_latency_s`` (the echo may lag them
       that long) plus ``echo_contradict_s``, 0.8 s: longer than the vehicle takes to show
       its first command (ArduSub: 2.5-5 ms for DO_SET_SERVO, 0.52 s for RC override).
+      Once contradicted, a gap in the echo (no fresh one) keeps it so: only an echo that
+      agrees is evidence that the commands act again.
 
     Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
     agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
@@ -265,6 +267,7 @@ class CommandFate:
         self._not_sent = ""  # why the last command did not leave ("" = it left)
         self._contra_since: float | None = None
         self._stuck_rad: float | None = None  # the echo when it was found contradicting
+        self._seen = ""  # what the echo showed once found contradicting ("" = it is not)
 
     def reconfigure(self, cfg: ActuationConfig) -> None:
         self.cfg = cfg
@@ -305,6 +308,8 @@ class CommandFate:
             hold_s = self.cfg.echo_latency_s + self.cfg.echo_contradict_s
             return self._held(t_s, f"servo echo {undriven}", hold_s)
         if echo_rad is None or not math.isfinite(echo_rad) or not self._history:
+            if self._seen and self._history:  # contradicted: a gap in the echo proves nothing
+                return self._contra_text(self._seen, t_s)
             self._contra_since = None
             return ""
         lo = min(a for _, a in self._history)
@@ -314,6 +319,7 @@ class CommandFate:
         stuck = self._stuck_rad
         if off <= tol and (stuck is None or abs(echo_rad - stuck) > tol):
             self._contra_since = self._stuck_rad = None
+            self._seen = ""
             return ""
         seen = f"servo echo {math.degrees(echo_rad):+.1f}deg"
         if off <= tol:  # agreeing where it was stuck proves nothing: still contradicted
@@ -329,6 +335,7 @@ class CommandFate:
             self._contra_since = t_s
         if t_s - self._contra_since + 1e-9 < hold_s:
             return ""
+        self._seen = seen
         return self._contra_text(seen, t_s)
 
     def _contra_text(self, seen: str, t_s: float) -> str:

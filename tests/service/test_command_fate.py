@@ -116,8 +116,15 @@ def test_an_echo_that_shows_the_output_not_driven_contradicts_commands_after_the
     assert got[:17] == ["unconfirmed"] * 17 and set(got[17:]) == {"contradicted"}, got
     v = fate.verdict(40 * T, None, NOT_DRIVEN)
     assert v.reason == "servo echo servo9 reads 0 (not driven), commanded -5.7..-5.7deg for 1.9s"
+    # the echo stream pauses (a busy link): no evidence either way, still contradicted
+    assert set(_fly(fate, 10, 2.0, ack=None, angle=-0.1)) == {"contradicted"}
     # the vehicle takes the commands: the first echo that agrees ends it
-    assert _fly(fate, 3, 2.0, ack=None, angle=-0.1, echo=-0.1) == ["echoed"] * 3
+    assert _fly(fate, 3, 2.5, ack=None, angle=-0.1, echo=-0.1) == ["echoed"] * 3
+    # before the hold is over a gap ends the count: it starts again with the next one
+    got = _fly(fate, 10, 3.0, ack=None, angle=-0.1, undriven=NOT_DRIVEN)
+    got += _fly(fate, 2, 3.5, ack=None, angle=-0.1)
+    got += _fly(fate, 10, 3.6, ack=None, angle=-0.1, undriven=NOT_DRIVEN)
+    assert "contradicted" not in got, got
 
 
 def test_the_first_ticks_before_the_vehicle_applies_the_first_command_are_not_a_fault() -> None:
