@@ -820,6 +820,14 @@ class ControlConfig:
     authority: AuthorityConfig = section(
         AuthorityConfig, doc="stern-plane authority monitor", mavlink="AUTH"
     )
+    gains: str = param(
+        "model",
+        mavlink="AP_GAINS",
+        choices=("model", "declared"),
+        doc="model: the sliding poles are the declared ones (tuned on REMUS) times "
+        "min(1, r)^(1/4), r the vehicle's fin authority |M_uu_delta|/(Iyy - M_qdot) over "
+        "REMUS's (autopilot/control/design.py); declared: the declared poles as they are",
+    )
 
     def __post_init__(self) -> None:
         if self.surface.design == "poles":

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from autopilot.control.authority import AuthorityMonitor
 from autopilot.control.config import ControlConfig, ObserverConfig
+from autopilot.control.design import design_gains
 from autopilot.control.fin_authority import FinAuthority
 from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
@@ -94,6 +95,7 @@ class SlidingModeController:
     """
 
     def __init__(self, cfg: ControlConfig, adaptive: bool = True) -> None:
+        cfg = design_gains(cfg)  # gains: model -> scaled to the vehicle's fin authority
         self.adaptive = adaptive
         self.name = "asmc" if adaptive else "smc"
         self.cfg = cfg
@@ -144,6 +146,7 @@ class SlidingModeController:
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """Apply new gains and limits live; estimates, covariance and integral are kept."""
+        cfg = design_gains(cfg)
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
         self.reference.reconfigure(cfg.governor, cfg.law.elevator_limit_rad)

@@ -149,6 +149,7 @@ NAME_TABLE = [
     ("AUTH_CON_VAR_FRA", "control.authority.confident_variance_fraction", "1", 0.0, 1.0),
     ("AUTH_SCALE_MIN", "control.authority.scale_min", "1", 0.01, 1.0),
     ("AUTH_RESCALE_LAW", "control.authority.rescale_law", "", 0.0, 1.0),
+    ("AP_GAINS", "control.gains", "", 0.0, 1.0),
 ]  # fmt: skip
 
 
