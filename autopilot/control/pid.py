@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 
 from autopilot.control.config import ControlConfig
-from autopilot.control.design import design_gains
 from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.model import model_speed, nominal_params
 from autopilot.control.types import ControlStatus, Measurement, clamp, finite_inputs
@@ -54,7 +53,6 @@ class CascadedPid:
     name = "pid"
 
     def __init__(self, cfg: ControlConfig) -> None:
-        cfg = design_gains(cfg)  # the governor's limits scaled to the vehicle (gains: model)
         self.cfg = cfg
         self.governor = ReferenceGovernor(cfg.governor)
         self.reset()
@@ -68,7 +66,6 @@ class CascadedPid:
 
     def reconfigure(self, cfg: ControlConfig) -> None:
         """New gains and limits live; integrators kept (re-clamped to the new limits)."""
-        cfg = design_gains(cfg)
         self.cfg = cfg
         self.governor.reconfigure(cfg.governor)
         self._iz = clamp(self._iz, cfg.pid.depth_integral_limit_rad)
