@@ -91,9 +91,9 @@ def _with_overrides(cfg: config_mod.ServiceConfig, args: argparse.Namespace) -> 
 
 
 def _run(args: argparse.Namespace) -> int:
-    from autopilot.link import parse_url
     from autopilot.service import Service
     from autopilot.service import run as run_loop
+    from auv_common.wire import parse_url
 
     try:
         cfg = config_mod.load(args.config)

@@ -13,7 +13,7 @@
   value and a STATUSTEXT naming the bound). All values travel as ``REAL32``;
   angles (``*_rad`` keys) are in degrees on the wire, enums as their index.
 - MAVFTP (``FILE_TRANSFER_PROTOCOL``): the same table as ``@PARAM/param.pck``, as
-  ArduPilot serves it, everything else refused at once (:mod:`autopilot.ftp`).
+  ArduPilot serves it, everything else refused at once (:mod:`auv_common.ftp`).
 - ``NAMED_VALUE_FLOAT`` controller internals (names <= 10 characters) and
   ``STATUSTEXT`` events (split into MAVLink 2 chunks when longer than 50 chars).
 - Trust, in this order: with MAVLink 2 signing on, a request without a valid signature
@@ -43,11 +43,12 @@ from typing import Any
 
 from autopilot.config import ServiceConfig
 from autopilot.control.config import CONTROLLERS
-from autopilot.ftp import ParamFtp, pack_params
 from autopilot.link import mavlink
 from autopilot.logs import RateLimit
 from autopilot.signing import signature_state
+from auv_common.ftp import ParamFtp, pack_params
 from auv_common.settings import ParamInfo, get_path, iter_params
+from auv_common.wire import param_id_bytes, param_id_text
 
 CONTROLLER_CHOICES = ("off", *CONTROLLERS)  # AP_CONTROLLER: 0 off, 1 asmc, 2 smc, 3 pid
 PARAM_NAME_MAX = 16
@@ -299,7 +300,7 @@ class Gcs:
         self._sets: dict[int, RateLimit] = {}
         self._last_list_s = -1e9
         self._refused_log_s = -1e9
-        # MAVFTP: the parameter table as @PARAM/param.pck (autopilot/ftp.py)
+        # MAVFTP: the parameter table as @PARAM/param.pck (auv_common/ftp.py)
         self.ftp = ParamFtp(link.send, self.param_file, self.stats)
 
     def reconfigure(self, cfg: ServiceConfig) -> None:
@@ -372,7 +373,7 @@ class Gcs:
         if 0 <= msg.param_index < len(self.params):
             self.send_param(msg.param_index)
             return
-        name = _param_id(msg.param_id)
+        name = param_id_text(msg.param_id).strip()
         d = self.by_name.get(name)
         if d is None:
             self.stats["param_unknown"] += 1
@@ -382,7 +383,7 @@ class Gcs:
 
     def _param_set(self, msg: Any) -> None:
         self.stats["param_set"] += 1
-        name = _param_id(msg.param_id)
+        name = param_id_text(msg.param_id).strip()
         d = self.by_name.get(name)
         if d is None:
             self.stats["param_unknown"] += 1
@@ -459,7 +460,7 @@ class Gcs:
         value = d.to_wire(stored_value(d, cfg, engaged, target))
         self.link.send(
             mavlink.MAVLink_param_value_message(
-                d.name.encode("ascii"),
+                param_id_bytes(d.name),
                 value,
                 mavlink.MAV_PARAM_TYPE_REAL32,
                 len(self.params),
@@ -558,12 +559,6 @@ def _param_bytes(msg: Any) -> bytes:
         start = mavlink.HEADER_LEN_V2 if buf[0] == mavlink.PROTOCOL_MARKER_V2 else 6
         return bytes(buf[start : start + min(4, buf[1])]).ljust(4, b"\0")
     return struct.pack("<f", float(msg.param_value))
-
-
-def _param_id(raw: Any) -> str:
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", errors="replace")
-    return str(raw).split("\x00", 1)[0].strip()
 
 
 _GLOBAL_FRAMES = {

@@ -3,12 +3,12 @@
 pymavlink has no asyncio API, so the bytes are read by asyncio itself (a datagram
 protocol for UDP, a stream protocol for TCP, ``loop.add_reader`` on the serial
 file descriptor): nothing polls and nothing sleeps. A datagram of whole MAVLink 2
-frames is decoded frame by frame (:func:`decode_plain`, else pymavlink's decode);
-anything else is fed to one ``MAVLink.parse_buffer()`` parser. Each decoded message is
-handed to ``on_message(msg, t_rx_s)`` with its monotonic arrival time. MAVLink 2,
-``ardupilotmega`` dialect.
+frames is decoded frame by frame (the fast path of :mod:`auv_common.wire`, else
+pymavlink's decode); anything else is fed to one ``MAVLink.parse_buffer()`` parser. Each
+decoded message is handed to ``on_message(msg, t_rx_s)`` with its monotonic arrival time.
+MAVLink 2, ``ardupilotmega`` dialect.
 
-Connection strings (as pymavlink and MAVProxy spell them):
+Connection strings (as pymavlink and MAVProxy spell them, :func:`auv_common.wire.parse_url`):
 
 - ``udpin:HOST:PORT`` (or ``udp:``): listen; replies go to the last sender;
 - ``udpout:HOST:PORT``: send to HOST:PORT (the vehicle or a router listening there);
@@ -28,15 +28,10 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
-import struct
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
-
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
-from pymavlink.generator.mavcrc import x25crc
 
 from autopilot.signing import (
     TS_PER_S,
@@ -49,6 +44,16 @@ from autopilot.signing import (
     wall_timestamp,
 )
 from autopilot.tlog import TlogWriter
+from auv_common.wire import (
+    cut,
+    decode_plain,
+    decode_robust,
+    frame_span,
+    mavlink,
+    pack_frame,
+    parse_url,
+    whole_frames,
+)
 
 MessageHandler = Callable[[Any, float], None]
 # Receive work per event-loop turn: at most this many frames and bytes are
@@ -65,179 +70,6 @@ RX_BACKLOG_MAX = 65536
 # TX_STALL_S means the peer stopped reading: writes are refused (not sent) until it drains.
 TX_MAX = 16384
 TX_STALL_S = 1.0
-
-
-def frame_span(data: bytes, max_frames: int, max_bytes: int) -> tuple[int, int]:
-    """(bytes, frames) of the longest prefix of ``data`` holding at most ``max_frames``
-    MAVLink frames and ``max_bytes`` bytes, cut at a frame boundary, found from the length
-    bytes of the headers alone (nothing is decoded). Bytes that cannot start a frame count
-    as one frame per run up to the next start byte (the parser skips them that way)."""
-    pos, frames, n = 0, 0, len(data)
-    while pos < n and frames < max_frames:
-        start = data[pos]
-        if start == mavlink.PROTOCOL_MARKER_V2:
-            if pos + 3 > n:
-                size = n - pos
-            else:
-                signed = data[pos + 2] & mavlink.MAVLINK_IFLAG_SIGNED
-                size = mavlink.HEADER_LEN_V2 + data[pos + 1] + 2
-                size += mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0
-        elif start == mavlink.PROTOCOL_MARKER_V1:
-            size = mavlink.HEADER_LEN_V1 + data[pos + 1] + 2 if pos + 2 <= n else n - pos
-        else:
-            nexts = [i for i in (data.find(b"\xfd", pos), data.find(b"\xfe", pos)) if i >= 0]
-            # junk can be cut anywhere: a long run is cut at the budget (progress is kept)
-            size = min((min(nexts) if nexts else n) - pos, max(1, max_bytes - pos))
-        if pos + size > max_bytes:
-            break
-        pos += size
-        frames += 1
-    return min(pos, n), frames
-
-
-def whole_frames(data: bytes) -> list[tuple[int, int]] | None:
-    """(start, end) of each frame when ``data`` is nothing but whole MAVLink 2 frames with
-    known header flags, as a vehicle's datagram is; None for anything else (a stray byte,
-    MAVLink 1, a frame cut short), which the byte-wise parser then takes."""
-    spans: list[tuple[int, int]] = []
-    pos, n = 0, len(data)
-    while pos < n:
-        if data[pos] != mavlink.PROTOCOL_MARKER_V2 or pos + 3 > n:
-            return None
-        flags = data[pos + 2]
-        if flags & ~mavlink.MAVLINK_IFLAG_SIGNED:
-            return None  # unknown incompat flags: the parser reports them
-        end = pos + mavlink.HEADER_LEN_V2 + data[pos + 1] + 2
-        end += mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if flags else 0
-        if end > n:
-            return None
-        spans.append((pos, end))
-        pos = end
-    return spans
-
-
-def _plain(cls: Any) -> bool:
-    """Whether pymavlink decodes message class ``cls`` without arrays or strings."""
-    return sum(cls.lengths) == len(cls.lengths) and not set(cls.unpacker.format) & set("cs")
-
-
-# Message classes decode_plain takes (no array or string fields), by message id.
-_PLAIN_TYPES: dict[int, Any] = {i: cls for i, cls in mavlink.mavlink_map.items() if _plain(cls)}
-_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C CRC, when pymavlink has it
-
-
-def _frame_crc(data: bytes, crc_extra: int) -> int:
-    """MAVLink's CRC-16/MCRF4XX over ``data`` (a frame after its magic byte) and
-    ``crc_extra``: with pymavlink's fastcrc function when there is one, else its x25crc."""
-    extra = bytes((crc_extra,))
-    if _MCRF4XX is not None:
-        return int(_MCRF4XX(extra, _MCRF4XX(data, 0xFFFF)))
-    crc = x25crc(data)
-    crc.accumulate(extra)
-    return int(crc.crc)
-
-
-def decode_plain(frame: bytes) -> Any:
-    """One whole unsigned MAVLink 2 frame of a message type without arrays or strings,
-    decoded into the message pymavlink's ``MAVLink.decode`` returns (the same class,
-    fields and attributes), or None where this path does not apply: signed or unknown
-    header flags, an id it does not take, a CRC that does not match. The caller then
-    hands the frame to pymavlink, which also names what is wrong.
-
-    Why it exists: every message of a lockstep frame is decoded before the elevator
-    command can leave, and pymavlink's general decode (MAVLink 1, signing, arrays,
-    strings, a header object built twice) takes about a third longer for these five.
-    ``tests/service/test_link_decode.py`` compares it with pymavlink for every type.
-    """
-    if frame[2]:
-        return None
-    msg_id = frame[7] | frame[8] << 8 | frame[9] << 16
-    cls = _PLAIN_TYPES.get(msg_id)
-    if cls is None:
-        return None
-    crc = frame[-2] | frame[-1] << 8
-    if _frame_crc(frame[1:-2], cls.crc_extra) != crc:
-        return None
-    unpacker = cls.unpacker
-    payload = frame[10:-2]
-    if len(payload) < unpacker.size:  # MAVLink 2 cuts the payload's trailing zero bytes
-        payload += bytes(unpacker.size - len(payload))
-    values = unpacker.unpack(payload[: unpacker.size])
-    msg = cls(*[values[i] for i in cls.orders])
-    buf = bytearray(frame)
-    msg._signed = False
-    msg._msgbuf = buf
-    msg._payload = buf[6:-2]  # as pymavlink sets it (from offset 6 in MAVLink 2 too)
-    msg._crc = crc
-    msg._header = mavlink.MAVLink_header(
-        msg_id, 0, frame[3], frame[1], frame[4], frame[5], frame[6]
-    )
-    return msg
-
-
-def _cut(data: bytes, spans: list[tuple[int, int]]) -> list[bytes]:
-    """The frames of ``data`` at ``spans`` (from :func:`whole_frames`)."""
-    return [data[a:b] for a, b in spans]
-
-
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed connection string."""
-
-    kind: str  # udpin | udpout | tcp | tcpin | serial
-    host: str = ""
-    port: int = 0
-    device: str = ""
-    baud: int = 0
-
-
-def parse_url(url: str, baud: int = 115200) -> Endpoint:
-    """Parse a pymavlink-style connection string; a ValueError says what was wrong."""
-    text = url.strip()
-    for prefix, kind in (
-        ("udpin:", "udpin"),
-        ("udp:", "udpin"),
-        ("udpout:", "udpout"),
-        ("tcpin:", "tcpin"),
-        ("tcp:", "tcp"),
-    ):
-        if text.startswith(prefix):
-            host, sep, port_text = text[len(prefix) :].rpartition(":")
-            listens = kind in ("udpin", "tcpin")
-            lowest = 0 if listens else 1  # 0: the OS picks a port
-            if not sep:
-                raise ValueError(f"connection {url!r}: expected {prefix}HOST:PORT")
-            if not port_text.isdigit():
-                raise ValueError(
-                    f"connection {url!r}: port {port_text!r} is not a number "
-                    f"(expected {prefix}HOST:PORT)"
-                )
-            if not lowest <= int(port_text) <= 65535:
-                raise ValueError(
-                    f"connection {url!r}: port {int(port_text)} is outside {lowest}..65535"
-                )
-            if not host and not listens:
-                raise ValueError(
-                    f"connection {url!r}: no host to {'connect' if kind == 'tcp' else 'send'} "
-                    f"to (expected {prefix}HOST:PORT)"
-                )
-            return Endpoint(kind, host=host or "0.0.0.0", port=int(port_text))
-    if text.startswith("serial:"):
-        text = text[len("serial:") :]
-    if text.startswith("/") or text.upper().startswith("COM"):
-        device, sep, baud_text = text.partition(",")
-        if sep:
-            if not baud_text.isdigit():
-                raise ValueError(f"connection {url!r}: baud {baud_text!r} is not a number")
-            baud = int(baud_text)
-        return Endpoint("serial", device=device, baud=baud)
-    raise ValueError(
-        f"connection {url!r}: use udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-        "tcpin:HOST:PORT or a serial device path"
-    )
-
-
-_V2_HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink 2: magic, len, flags x2, seq, ids, msgid
 
 
 class _Writer:
@@ -541,10 +373,10 @@ class Link:
             if spans is None:
                 msgs = self.parser.parse_buffer(data) or []
             elif self.parser.signing.secret_key is None:
-                decode = self._decode
-                msgs = [decode_plain(f) or decode(bytearray(f)) for f in _cut(data, spans)]
+                parser = self.parser
+                msgs = [decode_plain(f) or decode_robust(parser, f) for f in cut(data, spans)]
             else:  # signing: pymavlink's decode checks the signature
-                msgs = [self._decode(bytearray(f)) for f in _cut(data, spans)]
+                msgs = [decode_robust(self.parser, f) for f in cut(data, spans)]
         except Exception:
             self.stats["parse_error"] += 1
             self.parser.buf = bytearray()
@@ -580,14 +412,6 @@ class Link:
                 tlog.write(msg.get_msgbuf())
             deliver(msg, t_rx)
         return trusted
-
-    def _decode(self, frame: bytearray) -> Any:
-        """One whole frame, as the robust parser decodes it (an error becomes BAD_DATA)."""
-        try:
-            return self.parser.decode(frame)
-        except mavlink.MAVError as exc:
-            self.parser.total_receive_errors += 1
-            return mavlink.MAVLink_bad_data(frame, exc.message)
 
     def feed_datagram(self, data: bytes, sender: tuple[str, int] | None = None) -> Any:
         """One UDP datagram: whole frames only (MAVLink over UDP never splits a frame).
@@ -636,25 +460,16 @@ class Link:
     def send_payload(self, msg_id: int, crc_extra: int, payload: bytes, build: Any) -> bool:
         """Send one unsigned MAVLink 2 frame from an already packed ``payload``.
 
-        For the per-tick command: the frame pymavlink would write (header with our ids and
-        sequence, trailing zero bytes of the payload cut, CRC with ``crc_extra`` by
-        :func:`_frame_crc`), without a message object and pymavlink's field-by-field pack.
+        For the per-tick command: the frame pymavlink would write, with our ids and sequence
+        (:func:`auv_common.wire.pack_frame`), without a message object and pymavlink's
+        field-by-field pack.
         With signing set up, the message ``build()`` returns goes through :meth:`send`
         instead: signing keeps its one implementation. Whether it left, as :meth:`send`.
         """
         mav = self.mav
         if self._signing is not None or mav.signing.sign_outgoing:
             return self.send(build())
-        body = payload.rstrip(b"\0") or payload[:1]
-        frame = bytearray(
-            _V2_HEADER.pack(
-                0xFD, len(body), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                msg_id & 0xFFFF, msg_id >> 16,
-            )
-        )  # fmt: skip
-        frame += body
-        frame += _frame_crc(bytes(frame[1:]), crc_extra).to_bytes(2, "little")
-        buf = bytes(frame)
+        buf = pack_frame(msg_id, crc_extra, payload, mav.seq, mav.srcSystem, mav.srcComponent)
         self._sent_ok = False
         self._write(buf)
         mav.seq = (mav.seq + 1) % 256

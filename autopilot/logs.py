@@ -3,8 +3,9 @@
 Every event is one line with ``event``, ``level`` and an ISO timestamp plus its
 key/value context, so ``journalctl -u autopilot -o cat | jq`` can filter it. Every logger
 the service gets is a :class:`LimitedLogger` (a rate limit per kind of line), and
-:class:`RateLimit` is the one token bucket the service uses wherever a storm of input
-could become a storm of output (log lines, STATUSTEXT, message-rate requests).
+:class:`~auv_common.rate_limit.RateLimit` is the one token bucket the service uses wherever
+a storm of input could become a storm of output (log lines, STATUSTEXT, message-rate
+requests).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from collections.abc import Callable
 from typing import IO, Any
 
 import structlog
+
+from auv_common.rate_limit import RateLimit
 
 LEVELS = {"debug": logging.DEBUG, "info": logging.INFO, "warning": logging.WARNING}
 LEVELS["error"] = logging.ERROR
@@ -50,53 +53,6 @@ def configure(level: str = "info", stream: IO[str] | None = None, json: bool | N
 def get(name: str = "autopilot") -> LimitedLogger:
     """A logger carrying ``component=name``, rate-limited per kind of line."""
     return LimitedLogger(structlog.get_logger().bind(component=name))
-
-
-class RateLimit:
-    """A token bucket: at most ``rate_hz`` events a second on average, bursts of ``burst``.
-
-    The one rate limiter of the service (storms must not be amplified): log lines
-    per kind (:class:`LimitedLogger`), STATUSTEXT per sender (:mod:`autopilot.gcs`) and
-    ``SET_MESSAGE_INTERVAL`` batches (:mod:`autopilot.service`) all use it. ``now`` is
-    injectable for tests. :attr:`suppressed` counts the events refused since the last
-    :meth:`take_suppressed`.
-    """
-
-    def __init__(
-        self, rate_hz: float, burst: float, now: Callable[[], float] = time.monotonic
-    ) -> None:
-        if rate_hz <= 0 or burst < 1:
-            raise ValueError(f"rate limit needs rate_hz > 0 and burst >= 1, got {rate_hz}, {burst}")
-        self.rate_hz = rate_hz
-        self.burst = float(burst)
-        self._now = now
-        self._tokens = float(burst)
-        self._t = now()
-        self.suppressed = 0
-
-    def _refill(self) -> None:
-        now = self._now()
-        self._tokens = min(self.burst, self._tokens + (now - self._t) * self.rate_hz)
-        self._t = now
-
-    def ready(self) -> bool:
-        """Whether :meth:`allow` would pass now (uses nothing up)."""
-        self._refill()
-        return self._tokens >= 1.0
-
-    def allow(self) -> bool:
-        """Use one token if there is one; otherwise count the event as suppressed."""
-        self._refill()
-        if self._tokens >= 1.0:
-            self._tokens -= 1.0
-            return True
-        self.suppressed += 1
-        return False
-
-    def take_suppressed(self) -> int:
-        """The suppressed count since the last call (and reset it)."""
-        n, self.suppressed = self.suppressed, 0
-        return n
 
 
 class LimitedLogger:

@@ -47,6 +47,13 @@ from autopilot.config import SPEC_GRAV_RANGE, SURFACE_PA_RANGE
 from auv_common.pressure import PA_PER_M_FRESH_WATER
 from auv_common.pwm import PwmMap
 from auv_common.settings import declared_bounds
+from auv_common.wire import (
+    RCIN_BASE,
+    SERVO_FUNCTION_RANGE,
+    SET_SERVO_FUNCTIONS,
+    param_id_bytes,
+    param_id_text,
+)
 
 _INT_TYPES = frozenset(
     {
@@ -59,14 +66,7 @@ _INT_TYPES = frozenset(
     }
 )
 
-# SERVOn_FUNCTION values that let MAV_CMD_DO_SET_SERVO drive an output on ArduPilot
-# (AP_ServoRelayEvents): disabled, RC passthrough, sprayer pump/spinner, gripper, RCIN1-16.
-SET_SERVO_FUNCTIONS: frozenset[int] = frozenset({0, 1, 22, 23, 28, *range(51, 67)})
-# For output.form rc_override the output must pass RC input n through: RCINn = 50 + n.
-RCIN_BASE = 50
-
 SERVO_FIELDS = ("FUNCTION", "MIN", "MAX", "TRIM", "REVERSED")
-SERVO_FUNCTION_RANGE = (-1.0, 200.0)  # ArduPilot's SERVOn_FUNCTION values (-1 GPIO)
 BARO_EXTERNAL = 2  # ArduSub: BARO1 the flight controller's own sensor, BARO2 the Bar30
 
 
@@ -104,13 +104,6 @@ def decode_value(value: float, ptype: int) -> float:
     if ptype in _INT_TYPES and math.isfinite(value):
         return round(value)
     return float(value)
-
-
-def param_name(raw: Any) -> str:
-    """A ``param_id`` as text (pymavlink gives str or bytes, NUL-padded to 16)."""
-    if isinstance(raw, bytes):
-        raw = raw.decode("ascii", errors="replace")
-    return str(raw).split("\0", 1)[0]
 
 
 @dataclass(frozen=True)
@@ -197,7 +190,7 @@ class ParamClient:
             self.target_component,
         ):
             return None
-        name = param_name(msg.param_id)
+        name = param_id_text(msg.param_id)
         raw, ptype = float(msg.param_value), int(msg.param_type)
         value = decode_value(raw, ptype)
         why = check_fc_param(name, value, ptype)
@@ -215,7 +208,7 @@ class ParamClient:
         """Send one PARAM_REQUEST_READ by name."""
         self.link.send(
             mavlink.MAVLink_param_request_read_message(
-                self.target_system, self.target_component, name.encode(), -1
+                self.target_system, self.target_component, param_id_bytes(name), -1
             )
         )
 

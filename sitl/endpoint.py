@@ -43,6 +43,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from auv_common.wire import decode_datagram
 from sitl.config import SitlConfig
 from sitl.fc_params import ParamError, ParamTable
 from sitl.flight_controller import (
@@ -58,7 +59,6 @@ from sitl.routing import Router
 from sitl.scenario import Event
 from sitl.sensors import Sensed
 from sitl.streams import heartbeat, param_value, scheduled_streams, set_position_target_local_ned
-from sitl.wire import decode_datagram
 
 log = logging.getLogger("sitl.endpoint")
 _FIN_COMMANDS = frozenset((mavlink.MAV_CMD_DO_SET_SERVO, mavlink.MAV_CMD_DO_SET_ACTUATOR))

@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 from auv_common.pwm import PwmMap
+from auv_common.wire import MOTOR1_FUNCTION
 from sitl.config import SitlConfig
 from sitl.flight_controller import SERVO_OUTPUTS, mavlink
 
@@ -40,7 +41,6 @@ REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 
 _INT_RANGE = {INT8: (-128, 127), INT16: (-32768, 32767)}
 
-MOTOR1_FUNCTION = 33
 _ARDUPILOT_DEFAULT_PWM = (1100, 1900, 1500)  # SERVOn_MIN, MAX, TRIM defaults
 
 
@@ -153,7 +153,6 @@ class ParamTable:
 __all__ = [
     "INT8",
     "INT16",
-    "MOTOR1_FUNCTION",
     "REAL32",
     "Param",
     "ParamError",

@@ -25,10 +25,10 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from auv_common.wire import Encoder
 from sitl.config import SitlConfig
 from sitl.scenario import Event
 from sitl.sensors import Sensed
-from sitl.wire import Encoder
 
 if TYPE_CHECKING:
     from sitl.fc_params import ParamTable

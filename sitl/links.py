@@ -36,6 +36,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from auv_common import wire
+
 Address = tuple[str, int]
 
 # Large enough for any MAVLink 2 frame (280 bytes) and for several in one datagram.
@@ -61,33 +63,36 @@ class LinkUrl:
 
 
 def parse_url(text: str) -> LinkUrl:
-    """Parse ``udpin:`` / ``udp:`` / ``udpout:`` / ``tcpin:HOST:PORT`` or ``serial:pty``."""
-    scheme, sep, rest = text.partition(":")
+    """Parse ``udpin:HOST:PORT`` / ``udp:HOST:PORT`` / ``udpout:HOST:PORT`` /
+    ``tcpin:HOST:PORT`` / ``serial:pty``: the connection strings of
+    :func:`auv_common.wire.parse_url` the SITL opens, with an IPv4 host (``localhost`` is
+    127.0.0.1) and a port in 1..65535."""
+    scheme = text.partition(":")[0]
     if scheme == "serial":
-        if rest != "pty":
+        if text != "serial:pty":
             raise LinkUrlError(f"{text!r}: the SITL serves serial only as serial:pty")
         return LinkUrl(mode="pty", host="", port=0, text=text)
-    modes = {"udpin": "in", "udp": "in", "udpout": "out", "tcpin": "tcp"}
-    if not sep or scheme not in modes:
+    modes = {"udpin": "in", "udpout": "out", "tcpin": "tcp"}  # udp: is udpin
+    try:
+        ep = wire.parse_url(text)
+    except ValueError as exc:
+        raise LinkUrlError(str(exc)) from None
+    if ep.kind not in modes:
         raise LinkUrlError(
             f"{text!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcpin:HOST:PORT or serial:pty"
         )
-    host, sep, port_text = rest.rpartition(":")
-    if not sep or not host:
+    if not text.strip()[len(scheme) + 1 :].rpartition(":")[0]:  # no host: say which to bind
         raise LinkUrlError(f"{text!r}: expected {scheme}:HOST:PORT")
-    try:
-        port = int(port_text)
-    except ValueError:
-        raise LinkUrlError(f"{text!r}: port {port_text!r} is not a number") from None
-    if not 0 < port < 65536:
-        raise LinkUrlError(f"{text!r}: port {port} is outside 1..65535")
+    host = ep.host
+    if not 0 < ep.port < 65536:
+        raise LinkUrlError(f"{text!r}: port {ep.port} is outside 1..65535")
     if host == "localhost":
         host = "127.0.0.1"
     try:
         ipaddress.IPv4Address(host)
     except ValueError:
         raise LinkUrlError(f"{text!r}: host {host!r} is not an IPv4 address") from None
-    return LinkUrl(mode=modes[scheme], host=host, port=port, text=text)
+    return LinkUrl(mode=modes[ep.kind], host=host, port=ep.port, text=text)
 
 
 class _Batching:

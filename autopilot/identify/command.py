@@ -255,9 +255,9 @@ def _check_args(cfg: config_mod.ServiceConfig, args: argparse.Namespace) -> str 
 def main(args: argparse.Namespace) -> int:
     """Run ``autopilot identify``; 0 with OUT written, 1 bad input, 2 manoeuvre aborted."""
     from autopilot.cli import _print_problems
-    from autopilot.link import parse_url
     from autopilot.service import Service
     from autopilot.service import run as run_loop
+    from auv_common.wire import parse_url
 
     try:
         cfg = config_mod.load(args.config)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-from autopilot.vehicle_params import SET_SERVO_FUNCTIONS
+from auv_common.wire import SET_SERVO_FUNCTIONS
 from sitl.flight_controller import mavlink
 
 if TYPE_CHECKING:

@@ -4,14 +4,14 @@ ArduPilot serves its parameters as the file ``@PARAM/param.pck`` (MAVProxy and
 QGroundControl read it first and fall back to PARAM_REQUEST_LIST only after a time-out);
 the simulated flight controller serves its table the same way, with each parameter's own
 type, and refuses every other request at once. The server is the service's
-(:mod:`autopilot.ftp`): one implementation of the protocol.
+(:mod:`auv_common.ftp`): one implementation of the protocol.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from autopilot.ftp import ParamFtp, pack_params
+from auv_common.ftp import ParamFtp, pack_params
 from sitl.flight_controller import mavlink
 
 if TYPE_CHECKING:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from autopilot.vehicle_params import param_name
+from auv_common.wire import param_id_text
 from sitl.streams import param_value
 
 if TYPE_CHECKING:
@@ -26,7 +26,7 @@ def handle(fc: FlightController, msg: Any, link: Link) -> None:
             return
         name = table.names[msg.param_index]
     else:
-        name = param_name(msg.param_id)
+        name = param_id_text(msg.param_id)
         if table.get(name) is None:
             fc.bad("bad_param", f"PARAM_REQUEST_READ unknown {name!r}")
             return

@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING, Any
 
-from autopilot.vehicle_params import param_name
+from auv_common.wire import param_id_text
 from sitl.fc_params import ParamError
 from sitl.streams import param_value
 
@@ -26,7 +26,7 @@ def handle(fc: FlightController, msg: Any, link: Link) -> None:
     if not fc.for_us(msg.target_system, msg.target_component):
         fc.stats["rx_not_for_us"] += 1
         return
-    name = param_name(msg.param_id)
+    name = param_id_text(msg.param_id)
     try:
         fc.params.set(name, float(msg.param_value))
     except ParamError as exc:

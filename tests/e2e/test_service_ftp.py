@@ -17,7 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 from pymavlink import mavutil
 
-from autopilot import ftp
+from auv_common import ftp
 from auv_common.processes import free_udp_port
 from tests.e2e.conftest import scenario_file
 from tests.support.flight import service_counters, stop

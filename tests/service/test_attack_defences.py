@@ -14,11 +14,12 @@ import pytest
 
 from autopilot.config import FailsafeConfig, TelemetryConfig
 from autopilot.failsafe import Failsafe
-from autopilot.link import RX_FRAMES_PER_TURN, Link, frame_span, mavlink
+from autopilot.link import RX_FRAMES_PER_TURN, Link, mavlink
 from autopilot.logs import LimitedLogger, RateLimit
 from autopilot.telemetry import Telemetry
 from auv_common.pressure import depth_to_press_hpa
 from auv_common.pwm import PwmMap
+from auv_common.wire import frame_span
 
 
 class Clock:

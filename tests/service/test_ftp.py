@@ -1,4 +1,4 @@
-"""autopilot/ftp.py on its own: the packed parameter file as MAVProxy's decoder reads it,
+"""auv_common/ftp.py on its own: the packed parameter file as MAVProxy's decoder reads it,
 bursts of a large file, and what a flood of requests can make it send."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from autopilot import ftp
+from auv_common import ftp
 
 
 def _request(opcode: int, *, seq: int = 0, session: int = 1, size: int | None = None,

@@ -1,4 +1,4 @@
-"""The link's whole-frame fast decode (autopilot.link.decode_plain) against pymavlink's."""
+"""The whole-frame fast decode (auv_common.wire.decode_plain) against pymavlink's."""
 
 from __future__ import annotations
 
@@ -7,7 +7,8 @@ from typing import Any
 
 import pytest
 
-from autopilot.link import _PLAIN_TYPES, Link, decode_plain, mavlink
+from autopilot.link import Link, mavlink
+from auv_common.wire import PLAIN_TYPES, decode_plain
 
 _INT_RANGES = {
     "uint8_t": (0, 2**8 - 1),
@@ -50,10 +51,10 @@ def _same(a: Any, b: Any) -> None:
 def test_every_plain_message_type_decodes_as_pymavlink_decodes_it() -> None:
     rng = random.Random(7)
     enc = mavlink.MAVLink(None, 42, 7)
-    assert len(_PLAIN_TYPES) > 100  # most of the dialect, the lockstep frame's five included
+    assert len(PLAIN_TYPES) > 100  # most of the dialect, the lockstep frame's five included
     for name in ("ATTITUDE", "SCALED_PRESSURE2", "SERVO_OUTPUT_RAW", "SYSTEM_TIME"):
-        assert getattr(mavlink, f"MAVLINK_MSG_ID_{name}") in _PLAIN_TYPES
-    for cls in _PLAIN_TYPES.values():
+        assert getattr(mavlink, f"MAVLINK_MSG_ID_{name}") in PLAIN_TYPES
+    for cls in PLAIN_TYPES.values():
         for _ in range(3):
             frame = bytes(_random_message(cls, rng).pack(enc))
             got = decode_plain(frame)

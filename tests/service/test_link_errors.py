@@ -16,9 +16,10 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from autopilot.link import Link, parse_url
+from autopilot.link import Link
 from autopilot.serial_port import SerialPort
 from auv_common.processes import console_script
+from auv_common.wire import parse_url
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -10,9 +10,10 @@ import socket
 import pytest
 
 from autopilot.config import OutputConfig
-from autopilot.link import Link, mavlink, parse_url
+from autopilot.link import Link, mavlink
 from autopilot.output import make_output
 from auv_common.pwm import PwmMap
+from auv_common.wire import parse_url
 
 DEG = math.pi / 180
 

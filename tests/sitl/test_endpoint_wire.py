@@ -6,8 +6,8 @@ import random
 
 import pytest
 
+from auv_common.wire import Encoder, decode_datagram
 from sitl.links import LinkUrlError, TcpLink, parse_url
-from sitl.wire import Encoder, decode_datagram
 from tests.support.sitl_harness import mavlink
 
 # Every message type the SITL packs, with a generator of field values in declared order.
@@ -85,7 +85,7 @@ def test_fast_encoder_sequence_wraps_and_all_zero_payload_keeps_one_byte() -> No
     assert parser.decode(bytearray(frames[0])).time_boot_ms == 0
 
 
-def test_decode_datagram_single_frame_fast_path_and_multi_frame_fallback() -> None:
+def test_decode_datagram_decodes_each_whole_frame_and_names_a_bad_crc() -> None:
     enc = Encoder(1, 191)
     one = enc.pack(mavlink.MAVLink_command_long_message, 1, 1, 183, 0, 9, 1600, 0, 0, 0, 0, 0)
     two = one + enc.pack(mavlink.MAVLink_heartbeat_message, 18, 8, 0, 0, 4, 3)
@@ -127,10 +127,11 @@ def test_parse_url_rejects_what_it_cannot_open(text: str) -> None:
 
 
 def test_crc_without_fastcrc_gives_the_same_checksum() -> None:
-    from sitl.wire import _crc, _crc_slow
+    from auv_common.wire import _crc_fast, _crc_slow
 
     data = bytes(range(200))
-    assert _crc_slow(data, 0xFFFF) == _crc(data, 0xFFFF) == mavlink.x25crc(data).crc
+    expected = mavlink.x25crc(data + bytes((42,))).crc
+    assert _crc_slow(data, 42) == _crc_fast(data, 42) == expected
 
 
 def test_a_tcp_client_that_stops_reading_loses_whole_writes_past_the_bound_not_frames() -> None:

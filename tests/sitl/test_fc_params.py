@@ -164,7 +164,7 @@ def test_output_channel_offset_moves_the_next_output_not_the_elevator(tmp_path: 
 def _ftp(client: Client, seq: int, opcode: int, *, size: int = 0, offset: int = 0,
          data: bytes = b"", session: int = 1) -> list[Any]:  # fmt: skip
     """One MAVFTP request to 1/1 from the GCS (255/190); its replies up to burst_complete."""
-    from autopilot import ftp
+    from auv_common import ftp
 
     head = ftp.HEADER.pack(seq, session, opcode, size or len(data), 0, 0, 0, offset)
     body = (head + data).ljust(ftp.PAYLOAD_LEN, b"\0")
@@ -190,7 +190,7 @@ def test_the_parameters_are_served_by_mavftp_as_ardusub_serves_them(sitl: Client
 
     from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 
-    from autopilot import ftp
+    from auv_common import ftp
 
     (opened,) = _ftp(sitl, 0, ftp.OP_OPEN_FILE_RO, data=b"@PARAM/param.pck?withdefaults=1")
     assert opened["opcode"] == ftp.OP_ACK

@@ -2,7 +2,9 @@
 
 Layers, bottom to top: ``auv_common`` (shared pieces) -> ``autopilot`` (onboard runtime)
 -> ``sitl`` (vehicle simulator) -> ``auv_lab`` (offline lab). A module may import its own
-package and any package below it. The control core (``autopilot.control``) is pure: it
+package and any package below it, except that the simulator imports nothing of the service
+(it talks to it over MAVLink only; what both sides need, the MAVLink wire among it, is in
+``auv_common``). The control core (``autopilot.control``) is pure: it
 imports neither I/O nor asyncio nor pymavlink. No source file is over 600 lines and no
 modules import each other in a circle (lazy imports inside functions count); the files and
 circles that exist are listed below, each can only shrink, and the lists too.
@@ -26,6 +28,8 @@ from auv_common.processes import free_udp_port
 ROOT = Path(__file__).resolve().parents[2]
 LAYERS = ("auv_common", "autopilot", "sitl", "auv_lab")
 # What a vehicle computer never needs: the simulator, the lab, plotting and campaigns.
+# Layers below a package that it must not import all the same.
+SKIPPED_LAYERS = {"sitl": ("autopilot",)}
 NOT_ONBOARD = ("sitl", "auv_lab", "matplotlib", "dask", "distributed", "tests", "bench")
 CONTROL_CORE_FORBIDDEN = ("asyncio", "socket", "pymavlink", "select", "selectors", "serial")
 SOURCE_DIRS = (*LAYERS, "bench", "tests")  # every Python file of the repository
@@ -34,7 +38,6 @@ MAX_LINES = 600
 OVERSIZE_CEILINGS = {
     "autopilot/service.py": 646,
     "autopilot/control/config.py": 853,
-    "autopilot/link.py": 782,
     "tests/reliability/test_security.py": 780,
     "autopilot/config.py": 703,
     "autopilot/control/authority.py": 666,
@@ -60,12 +63,12 @@ def imported_packages(path: Path) -> list[tuple[int, str]]:
 
 def upward_imports(package: str) -> list[str]:
     rank = LAYERS.index(package)
-    above = LAYERS[rank + 1 :]
+    forbidden = (*LAYERS[rank + 1 :], *SKIPPED_LAYERS.get(package, ()), "tests", "bench")
     bad = []
     for path in sorted((ROOT / package).rglob("*.py")):
         for line, module in imported_packages(path):
             top = module.split(".")[0]
-            if top in above or top in ("tests", "bench"):
+            if top in forbidden:
                 bad.append(f"{path.relative_to(ROOT)}:{line} imports {module}")
     return bad
 
@@ -82,6 +85,20 @@ def test_the_check_sees_an_upward_import(tmp_path: Path, monkeypatch: pytest.Mon
     (fake / "bad.py").write_text("import math\n\ndef f():\n    from sitl.plant import Plant\n")
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
     assert upward_imports("auv_common") == ["auv_common/bad.py:4 imports sitl.plant"]
+
+
+def test_the_check_sees_the_simulator_import_the_service(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The simulator may import auv_common but not autopilot, though autopilot is below it:
+    a planted import of the service's code is reported, the shared one is not."""
+    fake = tmp_path / "sitl" / "handlers"
+    fake.mkdir(parents=True)
+    (fake / "h.py").write_text(
+        "from auv_common.wire import param_id_text\nfrom autopilot.vehicle_params import x\n"
+    )
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    assert upward_imports("sitl") == ["sitl/handlers/h.py:2 imports autopilot.vehicle_params"]
 
 
 def test_control_core_does_no_io() -> None:

@@ -1,4 +1,4 @@
-"""MAVLink FTP (``FILE_TRANSFER_PROTOCOL``) of the service: its parameters as a file.
+"""MAVLink FTP (``FILE_TRANSFER_PROTOCOL``) of a component: its parameters as a file.
 
 MAVProxy and QGroundControl ask a component for its parameters by MAVFTP first: they
 read ``@PARAM/param.pck`` (ArduPilot's packed parameter file, ``AP_Filesystem_Param``)
@@ -25,7 +25,8 @@ flood of burst reads cannot turn into a flood of replies. The file's format (hea
 lengths, the name's new suffix and a little-endian float) is MAVProxy's ``param_ftp``
 decoder's. The values are the ones ``PARAM_VALUE`` carries (REAL32, the same order and
 indexes). Trust checks (signing, allowed sysids) are the GCS's, before a request gets
-here (:mod:`autopilot.gcs`).
+here (:mod:`autopilot.gcs`). The simulator's flight controller serves its own table with
+the same server (``sitl/handlers/file_transfer_protocol.py``).
 """
 
 from __future__ import annotations
@@ -36,8 +37,8 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from autopilot.link import mavlink
-from autopilot.logs import RateLimit
+from auv_common.rate_limit import RateLimit
+from auv_common.wire import mavlink, param_id_bytes
 
 # Opcodes (mavlink.io/en/services/ftp.html, ArduPilot's GCS_FTP)
 OP_TERMINATE_SESSION = 1
@@ -110,7 +111,7 @@ def pack_params(
     last = b""
     kinds = [mavlink.MAV_PARAM_TYPE_REAL32] * len(names) if types is None else types
     for name, value, ptype in zip(names, values, kinds, strict=True):
-        raw = name.encode("ascii")
+        raw = param_id_bytes(name)
         if not 1 <= len(raw) <= 16:
             raise ValueError(f"parameter name {name!r}: 1..16 characters")
         common = 0
