@@ -36,23 +36,23 @@ V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # 10 header bytes + 2 CRC bytes
 _MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C CRC, when pymavlink has it
 
 
+_EXTRA_BYTE = tuple(bytes((i,)) for i in range(256))  # crc_extra as a byte, made once
+
+
 def _crc_fast(data: bytes, crc_extra: int) -> int:
-    return int(_MCRF4XX(bytes((crc_extra,)), _MCRF4XX(data, 0xFFFF)))  # type: ignore[misc]
+    return int(_MCRF4XX(_EXTRA_BYTE[crc_extra], _MCRF4XX(data, 0xFFFF)))  # type: ignore[misc]
 
 
 def _crc_slow(data: bytes, crc_extra: int) -> int:
     crc = x25crc(data)
-    crc.accumulate(bytes((crc_extra,)))
+    crc.accumulate(_EXTRA_BYTE[crc_extra])
     return int(crc.crc)
 
 
-def frame_crc(data: bytes, crc_extra: int) -> int:
-    """MAVLink's CRC-16/MCRF4XX over ``data`` (a frame after its magic byte, up to the
-    CRC) and ``crc_extra``: with pymavlink's fastcrc function when there is one, else its
-    x25crc (the same checksum)."""
-    if _MCRF4XX is not None:
-        return _crc_fast(data, crc_extra)
-    return _crc_slow(data, crc_extra)
+# frame_crc(data, crc_extra): MAVLink's CRC-16/MCRF4XX over ``data`` (a frame after its
+# magic byte, up to the CRC) and ``crc_extra``: with pymavlink's fastcrc function when there
+# is one, else its x25crc (the same checksum). Bound once: it runs for every frame.
+frame_crc = _crc_fast if _MCRF4XX is not None else _crc_slow
 
 
 def pack_frame(

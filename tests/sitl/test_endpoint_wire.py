@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+from typing import Any
 
 import pytest
 
@@ -99,6 +100,31 @@ def test_decode_datagram_decodes_each_whole_frame_and_names_a_bad_crc() -> None:
     (msg,) = decode_datagram(parser, bytes(bad))
     assert msg.get_type() == "BAD_DATA" and "CRC" in msg.reason
     assert parser.buf_len() == 0
+
+
+def _fresh_parser() -> Any:
+    parser = mavlink.MAVLink(None, 1, 1)
+    parser.robust_parsing = True
+    return parser
+
+
+def test_decode_datagram_gives_what_parse_buffer_gives() -> None:
+    """Several frames with a bad CRC between good ones, a frame with a string (STATUSTEXT,
+    not on the plain path), a frame cut short: the same messages, fields and leftovers as
+    pymavlink's own parser."""
+    enc = Encoder(1, 191)
+    cmd = enc.pack(mavlink.MAVLink_command_long_message, 1, 1, 183, 0, 9, 1600, 0, 0, 0, 0, 0)
+    bad = bytearray(enc.pack(mavlink.MAVLink_heartbeat_message, 18, 8, 0, 0, 4, 3))
+    bad[-2] ^= 0x55
+    text = bytes(mavlink.MAVLink_statustext_message(6, b"hello").pack(mavlink.MAVLink(None, 1, 1)))
+    att = enc.pack(mavlink.MAVLink_attitude_message, 1234, 0.1, -0.2, 0.3, 0.0, 0.01, 0.0)
+    for data in (cmd + bytes(bad) + text + att, att + cmd[:-3], b"\x00" + cmd):
+        ours, theirs = _fresh_parser(), _fresh_parser()
+        got = decode_datagram(ours, data)
+        want = theirs.parse_buffer(data) or []
+        assert [m.get_type() for m in got] == [m.get_type() for m in want]
+        assert [m.to_dict() for m in got] == [m.to_dict() for m in want]
+        assert ours.buf_len() == theirs.buf_len()
 
 
 @pytest.mark.parametrize(
