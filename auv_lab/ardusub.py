@@ -35,9 +35,9 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.config import load as load_service_config
-from auv_common.processes import Child, children, console_script, service_argv, start
 from auv_common.wire import SET_SERVO_FUNCTIONS
 from auv_lab.ardusub_gcs import FirmwareError, GroundStation
+from auv_lab.processes import Child, children, console_script, service_argv, start
 from sitl.ardupilot_json import DIVE_TEXT
 from sitl.scenario import Scenario
 

@@ -30,7 +30,11 @@ import yaml
 from autopilot.config import ServiceConfig
 from autopilot.config import load as load_service_config
 from autopilot.control.model import ContinuousParams, paper_from_continuous
-from auv_common.processes import (
+from auv_common.record import iter_rows, read_columns
+from auv_common.settings import ConfigError
+from auv_common.shipped import resolve, shipped
+from auv_lab import ardusub, estimate_report, estimation, judge, report
+from auv_lab.processes import (
     children,
     free_udp_port,
     service_argv,
@@ -38,10 +42,6 @@ from auv_common.processes import (
     start,
     udpout,
 )
-from auv_common.record import iter_rows, read_columns
-from auv_common.settings import ConfigError
-from auv_common.shipped import resolve, shipped
-from auv_lab import ardusub, estimate_report, estimation, judge, report
 from auv_lab.spec import Spec
 from sitl.scenario import Scenario, disturbance_times_s, load_scenario
 from sitl.vehicle_config import PlantConfig, load_vehicle

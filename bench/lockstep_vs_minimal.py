@@ -33,7 +33,8 @@ if __package__ in (None, ""):  # run as a script: make the repository root impor
 
 import yaml
 
-from auv_common.processes import (
+from auv_common.record import FIELDS
+from auv_lab.processes import (
     Child,
     children,
     free_udp_port,
@@ -42,7 +43,6 @@ from auv_common.processes import (
     start,
     udpout,
 )
-from auv_common.record import FIELDS
 from bench import Row, minimal_client
 from bench.sitl_lockstep import sitl_stats
 

@@ -29,7 +29,7 @@ from autopilot import logs
 from autopilot.config import from_mapping
 from autopilot.service import Service
 from autopilot.service import run as service_run
-from auv_common.processes import Child, children, free_udp_port, sitl_argv, start, udpout
+from auv_lab.processes import Child, children, free_udp_port, sitl_argv, start, udpout
 from bench import Row
 
 

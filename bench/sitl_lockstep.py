@@ -29,7 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_common.processes import children, free_udp_port, sitl_argv, start
+from auv_lab.processes import children, free_udp_port, sitl_argv, start
 from bench import Row, minimal_client
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -37,7 +37,7 @@ from autopilot import logs
 from autopilot.config import load
 from autopilot.service import Service
 from autopilot.service import run as service_run
-from auv_common.processes import children, free_udp_port, udpout
+from auv_lab.processes import children, free_udp_port, udpout
 from bench import Row
 from bench.lockstep_vs_minimal import HOLD, SERVICE_CONFIG, _start_sitl, _write_yaml
 

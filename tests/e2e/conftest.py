@@ -13,7 +13,7 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from auv_common.processes import children, wait_for
+from auv_lab.processes import children, wait_for
 from tests.support.flight import Flight, finish
 from tests.support.sitl_harness import final_stats as sitl_stats
 from tests.support.udp_relay import UdpRelay

@@ -281,7 +281,7 @@ def test_a_flight_controller_on_tcp_that_stops_reading_is_no_actuation_within_a_
     ``actuation.ack_timeout_ticks`` (10 ticks, 0.5 s) every tick is ``no_actuation``
     (unanswered) until the SITL reads its backlog and answers; one WARNING, one CRITICAL
     after 3 s, back to control announced."""
-    from auv_common.processes import LOOPBACK, free_tcp_port
+    from auv_lab.processes import LOOPBACK, free_tcp_port
 
     stall_s, length_s = 6.0, 5.0
     port = free_tcp_port()

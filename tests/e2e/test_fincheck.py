@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from auv_common.processes import children, console_script
+from auv_lab.processes import children, console_script
 from tests.support.sitl_harness import start_sitl, write_config, write_scenario
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(60)]

@@ -20,11 +20,11 @@ import pytest
 import yaml
 
 from autopilot import config as config_mod
-from auv_common.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from auv_common.record import read_columns
 from auv_common.shipped import shipped
 from auv_lab.campaign.case import draw, run_mavlink, setup
 from auv_lab.campaign.config import dump_yaml, load_campaign, plain
+from auv_lab.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from sitl.plant import make_coefficients
 from sitl.vehicle_config import load_vehicle
 

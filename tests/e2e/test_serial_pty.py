@@ -13,9 +13,9 @@ from typing import Any
 
 import pytest
 
-from auv_common.processes import Child, children, console_script, start, wait_for
 from auv_common.record import read_columns
 from auv_lab.metrics import compute_metrics
+from auv_lab.processes import Child, children, console_script, start, wait_for
 from sitl.scenario import disturbance_times_s, load_scenario
 
 pytestmark = pytest.mark.e2e
@@ -62,7 +62,7 @@ def _fly_paper(tmp: Path, kids: list[Child], serial: bool) -> tuple[dict[str, An
                      "serial:pty", *sitl_args], tmp)  # fmt: skip
         connect = f"{_pty_device(sitl)},921600"
     else:
-        from auv_common.processes import free_udp_port
+        from auv_lab.processes import free_udp_port
 
         port = free_udp_port()
         sitl = start(kids, f"sitl_{name}", [*console_script("auv-sitl"), "--listen",

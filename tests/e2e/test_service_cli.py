@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from auv_common.processes import console_script
+from auv_lab.processes import console_script
 
 pytestmark = pytest.mark.e2e
 

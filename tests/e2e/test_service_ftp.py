@@ -18,7 +18,7 @@ from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 from pymavlink import mavutil
 
 from auv_common import ftp
-from auv_common.processes import free_udp_port
+from auv_lab.processes import free_udp_port
 from tests.e2e.conftest import scenario_file
 from tests.support.flight import service_counters, stop
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from auv_common.processes import children, console_script, free_udp_port, start, wait_for
+from auv_lab.processes import children, console_script, free_udp_port, start, wait_for
 
 pytestmark = pytest.mark.e2e
 

@@ -22,9 +22,9 @@ import pytest
 import yaml
 
 from autopilot.control.config import ControlConfig
-from auv_common.processes import children, free_udp_port, service_argv, sitl_argv, start, udpout
 from auv_common.record import read
 from auv_lab import judge
+from auv_lab.processes import children, free_udp_port, service_argv, sitl_argv, start, udpout
 from auv_lab.spec import Spec
 from sitl.scenario import load_scenario
 from sitl.vehicle_config import load_vehicle

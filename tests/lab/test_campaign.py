@@ -20,11 +20,11 @@ from pathlib import Path
 
 import pytest
 
-from auv_common.processes import children, start, wait_for
 from auv_lab.campaign import cli
 from auv_lab.campaign.case import draw, run_case, setup
 from auv_lab.campaign.config import load_campaign
 from auv_lab.campaign.results import wilson
+from auv_lab.processes import children, start, wait_for
 from auv_lab.spec import heave_coupling_ratio
 
 pytest.importorskip("distributed")

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from auv_common.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from auv_lab import estimation
 from auv_lab.campaign.config import dump_yaml
+from auv_lab.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from sitl.plant import make_coefficients
 from sitl.vehicle_config import load_vehicle
 

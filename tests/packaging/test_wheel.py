@@ -28,8 +28,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from auv_common.processes import children, free_udp_port, start, wait_for
 from auv_common.record import iter_rows
+from auv_lab.processes import children, free_udp_port, start, wait_for
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import pytest
 
 from auv_common import record
-from auv_common.processes import Child, children
+from auv_lab.processes import Child, children
 from tests.support.flight import Flight, service_counters, service_log, stop
 from tests.support.sitl_harness import final_stats
 from tests.support.udp_relay import Datagram, UdpRelay

@@ -38,7 +38,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from auv_common.pressure import depth_to_press_hpa
-from auv_common.processes import console_script
+from auv_lab.processes import console_script
 from tests.support.flight import commands_out_of_limits, row_summary
 from tests.support.udp_relay import UdpRelay, per_frame, rx_queue
 

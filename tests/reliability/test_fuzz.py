@@ -36,7 +36,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_common.processes import wait_for
+from auv_lab.processes import wait_for
 from tests.support.flight import commands_out_of_limits
 from tests.support.udp_relay import rx_queue
 

@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from auv_common.processes import service_argv, start
 from auv_common.record import read
+from auv_lab.processes import service_argv, start
 from tests.support.flight import write_config
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]

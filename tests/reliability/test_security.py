@@ -32,7 +32,7 @@ from pymavlink import mavutil
 from autopilot.link import mavlink
 from autopilot.signing import SIGNING_EPOCH, TS_PER_S, parse_signing_key
 from auv_common import record
-from auv_common.processes import Child, children, console_script, free_udp_port, start
+from auv_lab.processes import Child, children, console_script, free_udp_port, start
 from tests.support.flight import Flight, commands_out_of_limits, service_argv, service_counters
 from tests.support.inbox import Inbox
 from tests.support.udp_relay import UdpRelay

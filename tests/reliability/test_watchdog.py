@@ -33,7 +33,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from autopilot.link import mavlink
-from auv_common.processes import children, free_udp_port, start
+from auv_lab.processes import children, free_udp_port, start
 from tests.support.flight import commands_out_of_limits, service_argv, sitl_argv
 from tests.support.udp_relay import UdpRelay
 

@@ -61,7 +61,7 @@ class Peer:
     """A pymavlink endpoint on loopback standing in for the vehicle and a GCS."""
 
     def __init__(self) -> None:
-        from auv_common.processes import free_udp_port
+        from auv_lab.processes import free_udp_port
 
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(

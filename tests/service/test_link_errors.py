@@ -18,8 +18,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.link import Link
 from autopilot.serial_port import SerialPort
-from auv_common.processes import console_script
 from auv_common.wire import parse_url
+from auv_lab.processes import console_script
 
 pytestmark = pytest.mark.timeout(60)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from auv_common.processes import Child, children, console_script, start
+from auv_lab.processes import Child, children, console_script, start
 from sitl.ardupilot_json import (
     GRAVITY_MPS2,
     MAGIC_16,

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from auv_common.processes import children, console_script, free_udp_port
+from auv_lab.processes import children, console_script, free_udp_port
 from sitl.config import DEFAULT_CONFIG_PATH
 from sitl.simulation import TRUTH_FIELDS
 from tests.support.sitl_harness import (

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 from auv_common.pressure import press_hpa_to_depth
-from auv_common.processes import Child, children
+from auv_lab.processes import Child, children
 from tests.support.sitl_harness import (
     Client,
     final_stats,

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_common.processes import children, console_script, start, wait_for
+from auv_lab.processes import children, console_script, start, wait_for
 from tests.support.sitl_harness import final_stats, output
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(30)]

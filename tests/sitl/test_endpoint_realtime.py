@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from auv_common.processes import Child, children, free_udp_port, start, wait_for
+from auv_lab.processes import Child, children, free_udp_port, start, wait_for
 from tests.support.sitl_harness import Client, mavlink, output, start_sitl, write_scenario
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(30)]

@@ -168,7 +168,7 @@ def test_a_tcp_client_that_stops_reading_loses_whole_writes_past_the_bound_not_f
     import socket
     import time
 
-    from auv_common.processes import free_tcp_port
+    from auv_lab.processes import free_tcp_port
 
     port = free_tcp_port()
     link = TcpLink(parse_url(f"tcpin:127.0.0.1:{port}"), True, 1, 1)

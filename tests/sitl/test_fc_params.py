@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from auv_common.pressure import depth_to_press_hpa
-from auv_common.processes import children
+from auv_lab.processes import children
 from sitl.config import load_sitl_config
 from sitl.fc_params import ParamTable
 from tests.support.sitl_harness import Client, mavlink, start_sitl, write_config, write_scenario

@@ -1,9 +1,9 @@
 """Starting a flight's two processes on loopback: ``auv-sitl`` and ``autopilot run``.
 
-The command lines come from :func:`auv_common.processes.sitl_argv` and
-:func:`~auv_common.processes.service_argv` (imported here, also for a test that starts
+The command lines come from :func:`auv_lab.processes.sitl_argv` and
+:func:`~auv_lab.processes.service_argv` (imported here, also for a test that starts
 a process itself, e.g. a supervisor that restarts the service). :class:`Flight` starts
-them as children of a :func:`auv_common.processes.children` list (stopped by process
+them as children of a :func:`auv_lab.processes.children` list (stopped by process
 group on the way out) on a free port: the SITL listens (``udpin``), the service connects
 (``udpout``) to it or to a relay in front of it. The end-to-end ``Loop`` and the
 reliability ``Rig`` are :class:`Flight` with their own extras.
@@ -22,7 +22,7 @@ from typing import Any
 import yaml
 
 from auv_common import record
-from auv_common.processes import LOOPBACK, Child, free_udp_port, service_argv, sitl_argv, start
+from auv_lab.processes import LOOPBACK, Child, free_udp_port, service_argv, sitl_argv, start
 
 HOST = LOOPBACK
 #: The elevator limit of the default configuration (20 deg): what the tests' flights use.

@@ -4,7 +4,7 @@
 pymavlink's own ``msg.pack()`` and parses every datagram with ``parse_buffer``,
 so tests check the SITL's wire format against pymavlink, not against the SITL's
 fast encoder. :func:`start_sitl` starts the installed console script in its own
-process group on a free port (stopped by :func:`auv_common.processes.children`).
+process group on a free port (stopped by :func:`auv_lab.processes.children`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_common.processes import Child, free_udp_port, start
+from auv_lab.processes import Child, free_udp_port, start
 from sitl.config import DEFAULT_CONFIG_PATH
 from tests.support.flight import sitl_argv
 

@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from auv_common.processes import free_udp_port, wait_for
+from auv_lab.processes import free_udp_port, wait_for
 
 HOST = "127.0.0.1"
 Address = tuple[str, int]

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from auv_common.processes import free_udp_port
+from auv_lab.processes import free_udp_port
 
 ROOT = Path(__file__).resolve().parents[2]
 LAYERS = ("auv_common", "autopilot", "sitl", "auv_lab")

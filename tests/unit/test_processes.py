@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from auv_common.processes import children, free_udp_port, start, wait_for
+from auv_lab.processes import children, free_udp_port, start, wait_for
 
 
 @pytest.mark.e2e
@@ -34,7 +34,7 @@ def test_free_udp_port_is_bindable_on_loopback() -> None:
 
 def test_the_command_lines_parse_with_the_programs_own_parsers() -> None:
     from autopilot.cli import build_parser as service_parser
-    from auv_common.processes import service_argv, sitl_argv, udpout
+    from auv_lab.processes import service_argv, sitl_argv, udpout
     from sitl.cli import build_parser as sitl_parser
 
     sitl = sitl_argv(
