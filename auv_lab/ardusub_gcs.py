@@ -28,6 +28,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from autopilot.gcs import CONTROLLER_CHOICES
+from auv_common.wire import param_id_bytes, param_id_text
 
 GCS_ID = (255, 190)
 SERVICE_ID = (1, 191)
@@ -134,7 +135,7 @@ class GroundStation:
         elif kind == "EKF_STATUS_REPORT":
             st.ekf_flags = int(msg.flags)
         elif kind == "PARAM_VALUE":
-            st.params[str(msg.param_id)] = float(msg.param_value)
+            st.params[param_id_text(msg.param_id)] = float(msg.param_value)
         elif kind == "COMMAND_ACK":
             st.acks[int(msg.command)] = int(msg.result)
 
@@ -156,7 +157,7 @@ class GroundStation:
         while name not in self.state.params:
             if time.monotonic() > deadline:
                 raise FirmwareError(f"firmware: no answer to PARAM_REQUEST_READ {name}")
-            self.send(mavlink.MAVLink_param_request_read_message(1, 1, name.encode(), -1))
+            self.send(mavlink.MAVLink_param_request_read_message(1, 1, param_id_bytes(name), -1))
             end = time.monotonic() + 0.5
             while name not in self.state.params and time.monotonic() < end:
                 time.sleep(0.01)
@@ -167,7 +168,7 @@ class GroundStation:
     ) -> None:
         for _ in range(5):
             self.state.params.pop(name, None)
-            self.send(mavlink.MAVLink_param_set_message(1, 1, name.encode(), value, ptype))
+            self.send(mavlink.MAVLink_param_set_message(1, 1, param_id_bytes(name), value, ptype))
             with contextlib.suppress(FirmwareError):
                 self.wait(f"PARAM_VALUE {name}", lambda: name in self.state.params, 1.0)
             if abs(self.state.params.get(name, math.nan) - value) < 1e-4:
