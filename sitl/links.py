@@ -67,9 +67,9 @@ def parse_url(text: str) -> LinkUrl:
     ``tcpin:HOST:PORT`` / ``serial:pty``: the connection strings of
     :func:`auv_common.wire.parse_url` the SITL opens, with an IPv4 host (``localhost`` is
     127.0.0.1) and a port in 1..65535."""
-    scheme = text.partition(":")[0]
+    scheme = text.strip().partition(":")[0]
     if scheme == "serial":
-        if text != "serial:pty":
+        if text.strip() != "serial:pty":
             raise LinkUrlError(f"{text!r}: the SITL serves serial only as serial:pty")
         return LinkUrl(mode="pty", host="", port=0, text=text)
     modes = {"udpin": "in", "udpout": "out", "tcpin": "tcp"}  # udp: is udpin

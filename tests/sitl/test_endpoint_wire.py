@@ -145,7 +145,16 @@ def test_parse_url_accepts_pymavlink_udp_and_tcp_forms(
 
 @pytest.mark.parametrize(
     "text",
-    ["tcp:127.0.0.1:5760", "udpin:127.0.0.1", "udpin:127.0.0.1:0", "udpout:host:x", "/dev/ttyACM0"],
+    [
+        "tcp:127.0.0.1:5760",
+        "udpin:127.0.0.1",
+        "udpin:127.0.0.1:0",
+        "udpin::14550",
+        "udpout:host:x",
+        "udpout:example.org:14550",
+        "/dev/ttyACM0",
+        "serial:/dev/ttyACM0",
+    ],
 )
 def test_parse_url_rejects_what_it_cannot_open(text: str) -> None:
     with pytest.raises(LinkUrlError):
