@@ -29,11 +29,12 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from auv_lab.processes import children, free_udp_port, sitl_argv, start
+from auv_lab.processes import children, free_udp_port, sitl_argv, start, wait_for
 from bench import Row, minimal_client
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "config" / "scenarios" / "paper.yaml"
+LISTENING = "waiting for the first message"  # what auv-sitl logs once its link is bound
 FRAME_S = 0.05  # 20 Hz lockstep frames (docs/contracts.md section 4)
 SERVICE_HZ = 20.0
 # What the responder asks for in the "service rates" runs.
@@ -56,9 +57,13 @@ def _one_run(sim_seconds: float, service_rates: bool, full_parse: bool) -> dict[
     port = free_udp_port()
     with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as tmp, children(Path(tmp)) as kids:
         duration = ("--duration", f"{sim_seconds:g}")
-        argv = sitl_argv(port, SCENARIO, *duration, lockstep=True, log_level="WARNING")
+        # INFO: the line that says it listens (and a few scenario events during the run)
+        argv = sitl_argv(port, SCENARIO, *duration, lockstep=True, log_level="INFO")
         sitl = start(kids, "sitl", argv, Path(tmp))
-        time.sleep(0.5)  # let it bind (the responder's first packet starts the clock)
+        # The responder sends its HEARTBEAT and rate requests once: the SITL must be bound
+        # (its start-up takes seconds on a loaded machine; a fixed pause lost them there).
+        if not wait_for(lambda: LISTENING in sitl.output() or sitl.poll() is not None, 60.0):
+            raise RuntimeError(f"the SITL did not start listening:\n{sitl.output()}")
         rates = SERVICE_RATES if service_rates else []
         argv = minimal_client.argv(port, rates, full_parse=full_parse)
         resp = start(kids, "responder", argv, Path(tmp))
