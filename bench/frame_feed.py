@@ -1,9 +1,10 @@
 """The service's frame-to-command path alone: synthetic lockstep frames, no SITL process.
 
 An in-process :class:`autopilot.service.Service` (config/autopilot.yaml as deployed, clock
-``vehicle``, flight record on, JSON logs to a discarded stream, the depth reference
-pinned) gets each frame (COMMAND_ACK, ATTITUDE, SCALED_PRESSURE2, SERVO_OUTPUT_RAW,
-SYSTEM_TIME; a HEARTBEAT every 20 frames; values that move) straight into
+``vehicle``, flight record on, JSON logs to a discarded stream) gets each frame
+(COMMAND_ACK, ATTITUDE, SCALED_PRESSURE2, SERVO_OUTPUT_RAW, SYSTEM_TIME; a HEARTBEAT
+every 20 frames; pitch and depth from the bundled REMUS plant stepped in process with
+the commanded fin, the servo echo following the command, both outside the timing) straight into
 ``Link.feed_datagram``, then one event-loop pass. Printed (microseconds): frame to
 command (callback entry to the command's ``sendto`` returning) and the whole callback,
 p10 / p50 / p90, and the thread CPU per frame. With no second process to wake these move
@@ -33,8 +34,29 @@ ROOT = Path(__file__).resolve().parents[1]
 ROUNDS = 3  # alternations of (baseline, this tree) with --baseline
 
 
-def _frames(n: int) -> list[bytes]:
-    """``n`` lockstep frames as the SITL sends them, 20 Hz vehicle time."""
+class _Vehicle:
+    """The bundled REMUS plant (sitl.plant), in process: the frames' pitch and depth answer
+    the commanded fin, as the vehicle does, so the service flies ``control`` through the run
+    (a plant that ignored the fin is found by the authority monitor)."""
+
+    def __init__(self) -> None:
+        from sitl.plant import Plant
+        from sitl.vehicle_config import DEFAULT_VEHICLE_PATH, load_vehicle
+
+        cfg = load_vehicle(DEFAULT_VEHICLE_PATH).plant
+        self.plant = Plant(cfg)
+        self.steps = max(1, round(cfg.physics_hz * 0.05))
+        self.dt = 0.05 / self.steps
+
+    def advance(self, servo9_pwm: int) -> None:
+        """One 20 Hz frame with the fin at ``servo9_pwm`` (1100-1900 us = -+20 deg)."""
+        self.plant.command_fin(math.radians(20.0) * (servo9_pwm - 1500) / 400.0)
+        self.plant.step(self.dt, self.steps)
+
+
+def _frame(k: int, servo9_pwm: int, vehicle: _Vehicle) -> bytes:
+    """Lockstep frame ``k`` as the SITL sends it (20 Hz vehicle time): the vehicle's pitch,
+    rate and depth, its servo echo showing ``servo9_pwm`` (the last commanded PWM)."""
     from autopilot.link import mavlink
 
     veh = mavlink.MAVLink(None, 1, 1)
@@ -42,26 +64,34 @@ def _frames(n: int) -> list[bytes]:
     def pk(msg: Any) -> bytes:
         return bytes(msg.pack(veh))
 
-    out = []
-    for k in range(1, n + 1):
-        t = 50 * k
-        servos = [1500] * 8 + [1500 + k % 20] + [1500] * 7
-        parts = [
-            pk(mavlink.MAVLink_command_ack_message(183, 0, 0, 0, 1, 191)),
-            pk(mavlink.MAVLink_attitude_message(
-                t, 0.0, 0.05 * math.sin(k * 0.01) + 1e-6 * (k % 7), 0.1, 0.0,
-                0.01 * math.cos(k * 0.01) + 1e-7 * k, 0.0,
-            )),
-            pk(mavlink.MAVLink_scaled_pressure2_message(
-                t, 1513.25 + 10.0 * math.sin(k * 0.003) + 1e-3 * (k % 5), 0.0, 1500, 0
-            )),
-            pk(mavlink.MAVLink_servo_output_raw_message(t * 1000, 0, *servos)),
-            pk(mavlink.MAVLink_system_time_message(0, t)),
-        ]  # fmt: skip
-        if k % 20 == 0:
-            parts.insert(0, pk(mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3)))
-        out.append(b"".join(parts))
-    return out
+    t = 50 * k
+    _, q, z, theta, _ = vehicle.plant.state()
+    servos = [1500] * 8 + [servo9_pwm] + [1500] * 7
+    parts = [
+        pk(mavlink.MAVLink_command_ack_message(183, 0, 0, 0, 1, 191)),
+        pk(mavlink.MAVLink_attitude_message(t, 0.0, theta, 0.1, 0.0, q, 0.0)),
+        pk(mavlink.MAVLink_scaled_pressure2_message(
+            t, (101325.0 + 9806.65 * z) / 100.0, 0.0, 1500, 0
+        )),
+        pk(mavlink.MAVLink_servo_output_raw_message(t * 1000, 0, *servos)),
+        pk(mavlink.MAVLink_system_time_message(0, t)),
+    ]  # fmt: skip
+    if k % 20 == 0:
+        parts.insert(0, pk(mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3)))
+    return b"".join(parts)
+
+
+def _commanded_pwm(sent: list[bytes], last: int) -> int:
+    """The elevator PWM of the last DO_SET_SERVO in ``sent`` (else ``last``)."""
+    from autopilot.link import mavlink
+
+    parser = mavlink.MAVLink(None)
+    parser.robust_parsing = True
+    for buf in sent:
+        for msg in parser.parse_buffer(buf) or []:
+            if msg.get_type() == "COMMAND_LONG" and msg.command == 183:
+                last = int(msg.param2)
+    return last
 
 
 def measure(n: int, config: str) -> dict[str, Any]:
@@ -84,13 +114,14 @@ def measure(n: int, config: str) -> dict[str, Any]:
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))
     sink.setblocking(False)
-    frames = _frames(n)
     sent_at: list[float] = []
+    sent: list[bytes] = []
     write = link_mod.Link._write
 
     def timed_write(self: Any, buf: bytes) -> None:
         write(self, buf)
         sent_at.append(time.perf_counter())
+        sent.append(buf)
 
     with tempfile.TemporaryDirectory(prefix="bench-feed-") as tmp:
         cfg = load(config)
@@ -109,22 +140,29 @@ def measure(n: int, config: str) -> dict[str, Any]:
             link_mod.Link._write = timed_write  # type: ignore[method-assign]
             to_cmd, whole = [], []
             feed = svc.link.feed_datagram
-            cpu0 = time.thread_time()
-            for i, frame in enumerate(frames):
+            pwm = 1500
+            cpu = 0.0
+            vehicle = _Vehicle()
+            for i in range(1, n + 1):
+                frame = _frame(i, pwm, vehicle)  # built outside the timed part
                 before = len(sent_at)
+                cpu0 = time.thread_time()
                 t0 = time.perf_counter()
                 feed(frame)
                 whole.append(time.perf_counter() - t0)
                 if len(sent_at) > before:
                     to_cmd.append(sent_at[before] - t0)
                 await asyncio.sleep(0)
+                cpu += time.thread_time() - cpu0
+                pwm = _commanded_pwm(sent, pwm)
+                sent.clear()
+                vehicle.advance(pwm)
                 if i % 64 == 0:
                     while True:
                         try:
                             sink.recv(2048)
                         except BlockingIOError:
                             break
-            cpu = time.thread_time() - cpu0
             link_mod.Link._write = write  # type: ignore[method-assign]
             if svc.record is not None:
                 svc.record.close()
@@ -136,6 +174,7 @@ def measure(n: int, config: str) -> dict[str, Any]:
     return {
         "ticks": svc.ticks,
         "control": svc.mode == "control",
+        "mode": str(svc.mode),
         "to_cmd_us": _quantiles(to_cmd[warm:]),
         "whole_us": _quantiles(whole[warm:]),
         "cpu_us": 1e6 * cpu / n,
