@@ -288,12 +288,6 @@ REJECT_KEYS = {
 
 @pytest.mark.slow
 @pytest.mark.timeout(400)  # 90 s measured on a busy 2-core machine
-@pytest.mark.xfail(
-    run=False,
-    reason="open: during the storm the service's socket stays 50-100 kB backlogged in "
-    "lockstep (it never drains below the injector's pause threshold for 30 s) and the pitch "
-    "envelope failsafe fires at +-45 deg again and again (docs/reliability.md)",
-)
 def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     from autopilot import config as config_mod
     from autopilot.gcs import build_params
@@ -301,7 +295,8 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     scen = rig.scenario(HOLD, duration=3000.0, noise=True, name="hold")
     vehicle = rig.tmp / "patient-vehicle.yaml"
     vehicle.write_text(PATIENT_VEHICLE)
-    sitl = rig.sitl(scen, "--config", str(vehicle))
+    truth_path = rig.tmp / "truth.jsonl"
+    sitl = rig.sitl(scen, "--config", str(vehicle), truth=truth_path)
     tap = rig.tap()
     # The storm replays genuine frames out of order, which the stern-plane authority monitor
     # reads as a fin without response (docs/reliability.md): this run is the link's, so the
@@ -344,12 +339,14 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         time.sleep(0.0005)
     t_fuzz_end = time.monotonic()
     time.sleep(1.5)  # clean flight after the storm: control must resume
+    queued_after = rx_queue(svc_port)[0]  # noted: frames still in flight after the storm
     drops = rx_queue(svc_port)[1] - drops0
     code_sitl = rig.stop(sitl)
     code = rig.stop(svc)
     stats = rig.sitl_stats(sitl)
     counters = rig.service_counters(svc)
     rows = rig.rows()
+    truth = rig.truth_rows(truth_path)
     fuzz_s = t_fuzz_end - t_start
     msg = f"seed {SEED}: {dict(fz.sent)}\nSITL {stats}\nservice {counters}"
 
@@ -374,7 +371,15 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     rejected["telemetry"] = sum(tel.values())
     total_rejected = sum(rejected.values())
     last_rejected = rows[-1]["rejected"]
-    tail = rows[-20:]
+    # the flight's last ticks: not the link-timeout ticks once the SITL was stopped
+    end = len(rows)
+    while end and rows[end - 1]["failsafe_reason"].startswith("no vehicle frame"):
+        end -= 1
+    tail = rows[max(0, end - 20) : end]
+    # the vehicle itself (the SITL's ground truth) held its depth and attitude all through
+    worst_depth = max(abs(r["depth_m"] - 5.0) for r in truth)
+    worst_pitch = max(abs(math.degrees(r["pitch_rad"])) for r in truth)
+    clock = counters["clock"]
     resumed = all(r["mode"] == "control" for r in tail)
     survived = code == 0 and code_sitl == 0 and stats["lockstep_timeouts"] == 0 and resumed
     reliability.add(
@@ -387,7 +392,10 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         note=(
             f"seed {SEED}; {total_rejected} rejections counted for {fz.must_reject} bad "
             f"inputs; {len(window)} commands during {fuzz_s:.1f}s of fuzz, max gap "
-            f"{gap_s * 1e3:.0f} ms; {stats['lockstep_timeouts']} lockstep timeouts"
+            f"{gap_s * 1e3:.0f} ms; {stats['lockstep_timeouts']} lockstep timeouts; "
+            f"{clock['ticks']} ticks for {stats['frames']} frames ({clock.get('frames_held', 0)} "
+            f"frame times held); vehicle within {worst_depth:.2f} m and {worst_pitch:.1f} deg; "
+            f"{queued_after} bytes queued after"
         ),
     )
     assert code == 0 and code_sitl == 0, msg + svc.output()[-3000:]
@@ -411,6 +419,10 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     assert 0.9 * total_rejected <= last_rejected <= total_rejected, (last_rejected, rejected)
     assert published and published == sorted(published), published[-5:]
     assert 0.9 * total_rejected <= published[-1] <= total_rejected, (published[-1], rejected)
+    # the storm did not make the vehicle fly badly: no frame time replayed or forged was
+    # ticked (each tick releases a lockstep frame: a tick too many would leave the commands
+    # a frame late for good, and the loop unstable)
+    assert worst_depth < 1.0 and worst_pitch < 20.0, (worst_depth, worst_pitch, clock)
     # control resumed once the storm was over
     assert resumed, [(r["t_s"], r["mode"], r["failsafe_reason"]) for r in tail]
 

@@ -105,16 +105,50 @@ def test_vehicle_clock_still_ticks_when_frames_stop() -> None:
     asyncio.run(main())
 
 
-def test_vehicle_clock_reanchors_after_a_vehicle_restart() -> None:
-    async def main() -> None:
-        clock = VehicleClock(0.05, 1.0)
-        clock.on_frame(90_000, 0.0)
-        await clock.next_tick()
-        clock.on_frame(50, 0.0)
-        tick = await clock.next_tick()
-        assert tick.vehicle_ms == 50 and clock.stats["time_backwards"] == 1
+def test_vehicle_clock_reanchors_after_a_vehicle_restart_from_its_second_frame() -> None:
+    """The first frame of a new boot goes back in time, as a replayed frame would: it is
+    held; the next one continues it, confirms the restart and ticks."""
+    clock = VehicleClock(0.05, 1.0)
+    ran: list[int | None] = []
+    clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
+    clock.on_frame(90_000, 0.0)
+    clock.on_frame(50, 0.0)
+    assert ran == [90_000] and clock.stats["frames_held"] == 1
+    clock.on_frame(100, 0.0)
+    clock.on_frame(150, 0.0)
+    assert ran == [90_000, 100, 150] and clock.stats["time_backwards"] == 1
 
-    asyncio.run(main())
+
+def test_a_replayed_or_forged_frame_time_is_not_a_tick() -> None:
+    """Lockstep answers each frame with one command, and each command releases the next
+    frame: a tick for a replayed (older) frame or a forged time far ahead would put one
+    more frame in flight for good. Only frames that continue the timeline tick."""
+    clock = VehicleClock(0.05, 1.0)
+    ran: list[int | None] = []
+    clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
+    genuine = iter(range(885_000, 900_000, 50))
+    clock.on_frame(next(genuine), 0.0)
+    for forged in (879_000, 885_000, 2**31, 0, 4_000_000_000, 884_950, 1, 2**31 - 1, 2**31):
+        clock.on_frame(forged, 0.0)  # back, a duplicate, far ahead, a "reboot" to 0 ...
+        clock.on_frame(next(genuine), 0.0)  # ... each followed by the vehicle's next frame
+    clock.on_frame(2**31 - 1, 0.0)  # forged neighbours (1 ms apart) make no timeline either
+    clock.on_frame(2**31, 0.0)
+    clock.on_frame(next(genuine), 0.0)
+    assert ran == list(range(885_000, 885_550, 50))
+    assert clock.stats["frames_held"] == 11
+    assert clock.stats["time_backwards"] == clock.stats["time_jumps"] == 0
+
+
+def test_a_gap_in_the_vehicle_time_is_confirmed_by_the_next_frame() -> None:
+    """A return after a long gap (a link loss in lockstep) jumps ahead: held, then the
+    next frame continues it and ticks (the ticks follow the new time)."""
+    clock = VehicleClock(0.05, 1.0)
+    ran: list[int | None] = []
+    clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
+    for ms in (1000, 1050, 4050, 4100, 4150):
+        clock.on_frame(ms, 0.0)
+    assert ran == [1000, 1050, 4100, 4150]
+    assert clock.stats["time_jumps"] == 1 and clock.stats["frames_held"] == 1
 
 
 def test_phase_alignment_steps_earlier_when_too_old_later_when_too_close() -> None:
