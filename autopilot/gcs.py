@@ -44,7 +44,7 @@ from typing import Any
 from autopilot.config import ServiceConfig
 from autopilot.control.config import CONTROLLERS
 from autopilot.link import mavlink
-from autopilot.logs import RateLimit
+from autopilot.logs import RateLimit, Waiting
 from autopilot.signing import signature_state
 from auv_common.ftp import ParamFtp, pack_params
 from auv_common.settings import ParamInfo, get_path, iter_params
@@ -56,6 +56,7 @@ NVF_NAME_MAX = 10
 STATUSTEXT_LEN = 50
 STATUSTEXT_RATE_HZ = 5.0  # the service's own events (failsafe, targets, restarts)
 STATUSTEXT_BURST = 10
+STATUSTEXT_PENDING_MAX = 64  # own events waiting for that budget (autopilot.logs.Waiting)
 ANSWER_RATE_HZ = 2.0  # STATUSTEXT answering one sender's requests ("Unknown parameter"...)
 ANSWER_BURST = 10
 # Parameter changes applied per sender system: beyond this a valid PARAM_SET is refused
@@ -295,7 +296,8 @@ class Gcs:
         # STATUSTEXT budgets: the service's own events have theirs, and each sender the
         # one its requests' answers are charged to, so no sender can use up the budget the
         # failsafe messages need (a flapping sensor cannot flood the link either).
-        self._events = RateLimit(STATUSTEXT_RATE_HZ, STATUSTEXT_BURST)
+        self._events = Waiting(RateLimit(STATUSTEXT_RATE_HZ, STATUSTEXT_BURST),
+                               STATUSTEXT_PENDING_MAX, self.stats, "statustext")  # fmt: skip
         self._answers: dict[int, RateLimit] = {}
         self._sets: dict[int, RateLimit] = {}
         self._last_list_s = -1e9
@@ -474,6 +476,9 @@ class Gcs:
         self.send_param(self.params.index(d))
 
     def heartbeat(self, system_status: int, custom_mode: int) -> None:
+        """Our HEARTBEAT (1 Hz), after the waiting own events the budget allows (every one
+        before the POWEROFF heartbeat: the last words)."""
+        self.flush_events(all_now=system_status == mavlink.MAV_STATE_POWEROFF)
         self.link.send(
             mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -489,13 +494,15 @@ class Gcs:
         """One of the service's own events as STATUSTEXT (failsafe, target, restart...).
 
         At most ``STATUSTEXT_RATE_HZ`` on average (bursts of ``STATUSTEXT_BURST``), a budget
-        no request can touch (:meth:`answer` has its own per sender); the rest are dropped
-        and counted ``statustext_suppressed`` (the log still has every event).
-        """
-        if not self._events.allow():
-            self.stats["statustext_suppressed"] += 1
-            return
-        self._send_statustext(severity, text)
+        no request can touch (:meth:`answer` has its own per sender); one over it waits
+        (:class:`autopilot.logs.Waiting`: delayed, not lost; the log has every event)."""
+        self._events.add(severity, text)
+        self.flush_events()
+
+    def flush_events(self, *, all_now: bool = False) -> None:
+        """Send the waiting own events the budget allows now (``all_now``: every one)."""
+        for severity, text in self._events.due(all_now):
+            self._send_statustext(severity, text)
 
     def answer(self, request: Any, severity: int, text: str) -> None:
         """A STATUSTEXT answering ``request`` (a refusal, an unknown name), charged to its

@@ -108,3 +108,38 @@ class LimitedLogger:
             n = limit.take_suppressed()
             if n:
                 self._log.warning("log lines suppressed", kind=event, suppressed=n)
+
+
+class Waiting:
+    """Events over a :class:`RateLimit` that wait for it, in order, instead of being dropped:
+    a burst of events is delayed, never lost to the budget. At most ``max_waiting`` wait;
+    beyond, the least important (the highest ``level``, MAVLink severities: 0 EMERGENCY ..
+    7 DEBUG; the oldest of them) is dropped, so only a storm of events loses any, and the
+    least important first. Counted in ``stats``: ``NAME_delayed`` (events that waited),
+    ``NAME_suppressed`` (dropped).
+    """
+
+    def __init__(self, limit: RateLimit, max_waiting: int, stats: Any, name: str) -> None:
+        self.limit = limit
+        self.max_waiting = max_waiting
+        self.stats = stats
+        self.name = name
+        self.waiting: list[tuple[int, str]] = []
+
+    def add(self, level: int, text: str) -> None:
+        """One event; :meth:`due` hands it out when the budget allows."""
+        if self.waiting or not self.limit.ready():
+            self.stats[f"{self.name}_delayed"] += 1
+        self.waiting.append((level, text))
+        if len(self.waiting) > self.max_waiting:
+            least = max(range(len(self.waiting)), key=lambda i: self.waiting[i][0])
+            del self.waiting[least]
+            self.stats[f"{self.name}_suppressed"] += 1
+
+    def due(self, all_now: bool = False) -> list[tuple[int, str]]:
+        """The events to send now, oldest first: what the budget allows, or every one."""
+        out = []
+        while self.waiting and (all_now or self.limit.ready()):
+            self.limit.allow()
+            out.append(self.waiting.pop(0))
+        return out

@@ -8,6 +8,7 @@ Pure builders: the tick hands them what it used and decided; the record's writer
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING, Any
 
 from autopilot.telemetry import valid_value
@@ -75,6 +76,42 @@ def tick_row(
     }
 
 
+def state_values(*, failsafe: bool, no_act: float, fallback: bool) -> dict[str, float]:
+    """The NAMED_VALUE_FLOAT state values: failsafe and fallback 0/1, ``no_act`` 0 (acting),
+    1 (no actuation), 2 (past its critical time). Published with the internals and, by the
+    service, the tick one of them changes (a state shorter than a status period is seen)."""
+    return {
+        "failsafe": 1.0 if failsafe else 0.0,
+        "no_act": no_act,
+        "fallback": 1.0 if fallback else 0.0,
+    }
+
+
+class StateValues:
+    """The state values (:func:`state_values`) as last published: :meth:`publish` sends
+    the ones that changed, the tick they change, so a ground station sees a state shorter
+    than a status period (a lockstep run passes a 3 s no-actuation in a few wall-clock
+    milliseconds); the status task publishes all of them at its rate besides."""
+
+    def __init__(self) -> None:
+        self.last: dict[str, float] = {}
+
+    @staticmethod
+    def no_act(actuation: Any) -> float:
+        """``no_act`` of an :class:`autopilot.actuation.ActuationWatch`: 0, 1 or 2."""
+        return float(actuation.active) + float(actuation.escalated)
+
+    def publish(
+        self, gcs: Any, t0_s: float, failsafe: bool, actuation: Any, fallback: bool
+    ) -> None:
+        """Send (``gcs.named_values``) the values that differ from the last published."""
+        now = state_values(failsafe=failsafe, no_act=self.no_act(actuation), fallback=fallback)
+        changed = {k: v for k, v in now.items() if self.last.get(k) != v}
+        if changed:
+            self.last.update(changed)
+            gcs.named_values(int((time.monotonic() - t0_s) * 1000), changed)
+
+
 def internals(
     tel: Any,
     status: Any,
@@ -98,9 +135,7 @@ def internals(
         **{name: st[f] for f, name in STATUS_FIELDS},
         "elev_cmd": elev_cmd,
         "target": target,
-        "failsafe": 1.0 if failsafe else 0.0,
-        "no_act": no_act,
-        "fallback": 1.0 if fallback else 0.0,
+        **state_values(failsafe=failsafe, no_act=no_act, fallback=fallback),
         "rejected": float(rejected),
         **dict(zip(("auth", "auth_eff"), map(float, authority), strict=True)),
     }

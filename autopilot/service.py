@@ -38,7 +38,7 @@ from autopilot.link import Link, mavlink
 from autopilot.live import ControllerFactory, LiveSettings
 from autopilot.logs import RateLimit
 from autopilot.output import CommandFate, make_output
-from autopilot.published import internals, tick_row
+from autopilot.published import StateValues, internals, tick_row
 from autopilot.rates import RateRequests
 from autopilot.record import FlightRecord
 from autopilot.sdnotify import Notifier
@@ -169,6 +169,7 @@ class Service:
         # Why the last command could not leave ("" = it did): the next ticks stay in
         # failsafe until one gets through, so a link that cannot send is announced once.
         self._tx_problem = ""
+        self._state = StateValues()  # published the tick they change
         self._status: tuple[Controller | None, ControlStatus | None] = (None, None)
         self.mode = "failsafe"
         self.ticks = 0
@@ -452,6 +453,7 @@ class Service:
                 self._force("controller", f"controller error {type(exc).__name__}")
         self.mode = mode
         self.ticks += 1
+        self._state.publish(self.gcs, self._t0, mode == "failsafe", self.actuation, self.fallback)
         id_change = ""  # the record's identifier_change: the tick the health changes
         if status is not None:
             self._status = (self.controller, status)
@@ -636,11 +638,9 @@ class Service:
                 self.log.info("stats", **self.counters())
 
     def _publish_internals(self) -> None:
-        values = internals(
+        self.gcs.named_values(int((time.monotonic() - self._t0) * 1000), internals(
             self.telemetry, self.last_status, elev_cmd=self.last_command_rad,
             target=self.live.target_or_nan(), failsafe=self.mode == "failsafe",
-            no_act=float(self.actuation.active) + float(self.actuation.escalated),
+            no_act=StateValues.no_act(self.actuation),
             fallback=self.fallback, rejected=self.rejections(), authority=self.authority.values(),
-        )  # fmt: skip
-        ms = int((time.monotonic() - self._t0) * 1000)
-        self.gcs.named_values(ms, values)
+        ))  # fmt: skip

@@ -71,11 +71,6 @@ def _window(rows: list[dict[str, Any]], t0: float, t1: float) -> list[dict[str, 
     return [r for r in rows if t0 <= r["t_s"] < t1]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="intermittent: NAMED_VALUE_FLOAT no_act 1.0 is sometimes not published "
-    "before 2.0; open",
-)
 @pytest.mark.timeout(180)
 def test_a_flight_controller_that_starts_refusing_do_set_servo_is_no_actuation_at_once(
     loop: Any, tools: Any
@@ -137,9 +132,11 @@ def test_a_flight_controller_that_starts_refusing_do_set_servo_is_no_actuation_a
     assert lost == [(MAV.MAV_SEVERITY_CRITICAL,
                      "Authority lost: no actuation (command refused by the vehicle (failed)); "
                      "elevator safe")], texts  # fmt: skip
-    published = {m.value for m in msgs if m.get_type() == "NAMED_VALUE_FLOAT"
-                 and m.name == "no_act"}  # fmt: skip
-    assert {1.0, 2.0} <= published, published
+    # every change of no_act is published, in order (the tick it changes)
+    published = [m.value for m in msgs if m.get_type() == "NAMED_VALUE_FLOAT"
+                 and m.name == "no_act"]  # fmt: skip
+    changes = [v for k, v in enumerate(published) if k == 0 or v != published[k - 1]]
+    assert changes == [0.0, 1.0, 2.0, 0.0], changes
     back_s = after[0]["t_s"]
     print(f"\nrefused from {refuse_s} s: no_actuation from {first_bad:.2f} s "
           f"(+{detection_s:.2f} s), {len(refused)} ticks, back at {back_s:.2f} s")  # fmt: skip

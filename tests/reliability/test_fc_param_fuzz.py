@@ -52,11 +52,6 @@ def _lie(t: float, name: str, value: str, ptype: str) -> str:
     )
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="intermittent: a STATUSTEXT (the surface calibration or a refusal) is sometimes "
-    "not seen under the event budget; open",
-)
 @pytest.mark.parametrize(("label", "value", "ptype"), KINDS, ids=[k[0] for k in KINDS])
 def test_lying_parameter_values_never_stop_the_service(
     rig, reliability, label: str, value: str, ptype: str

@@ -189,7 +189,8 @@ def test_parameter_table_covers_the_control_core_with_short_unique_names() -> No
 
 def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
     from autopilot.config import load
-    from autopilot.gcs import STATUSTEXT_BURST, Gcs
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_RATE_HZ, Gcs
+    from autopilot.logs import RateLimit
 
     sent: list = []
 
@@ -202,10 +203,50 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
     assert [len(m.text) for m in sent] == [50, 50, 20]
     assert len({m.id for m in sent}) == 1 and [m.chunk_seq for m in sent] == [0, 1, 2]
     sent.clear()
+    now = [0.0]
+    gcs._events.limit = RateLimit(STATUSTEXT_RATE_HZ, STATUSTEXT_BURST, now=lambda: now[0])
     for i in range(50):
-        gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"event {i}")
-    assert STATUSTEXT_BURST - 2 <= len(sent) <= STATUSTEXT_BURST + 1
-    assert gcs.stats["statustext_suppressed"] >= 50 - STATUSTEXT_BURST - 1
+        gcs.statustext(mavlink.MAV_SEVERITY_WARNING, f"event {i}")
+    # the burst leaves at once, the rest waits for the budget (nothing dropped) ...
+    assert [m.text for m in sent] == [f"event {i}" for i in range(STATUSTEXT_BURST)]
+    assert gcs.stats["statustext_delayed"] == 50 - STATUSTEXT_BURST
+    now[0] += 1.0
+    gcs.heartbeat(mavlink.MAV_STATE_ACTIVE, 1)  # ... and leaves, in order, as it refills
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
+    assert texts == [f"event {i}" for i in range(STATUSTEXT_BURST + int(STATUSTEXT_RATE_HZ))]
+    for _ in range(10):  # a heartbeat a second
+        now[0] += 1.0
+        gcs.heartbeat(mavlink.MAV_STATE_ACTIVE, 1)
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
+    assert texts == [f"event {i}" for i in range(50)] and gcs.stats["statustext_suppressed"] == 0
+
+
+def test_a_storm_of_events_drops_the_least_severe_first_and_says_the_rest_at_exit() -> None:
+    from autopilot.config import load
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_PENDING_MAX, Gcs
+    from autopilot.logs import RateLimit
+
+    sent: list = []
+
+    class Sink:
+        def send(self, msg) -> None:
+            sent.append(msg)
+
+    gcs = Gcs(Sink(), load(None), owner=None)
+    gcs._events.limit = RateLimit(1.0, STATUSTEXT_BURST, now=lambda: 0.0)  # the clock stands still
+    for i in range(STATUSTEXT_BURST):
+        gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"burst {i}")
+    storm = 3 * STATUSTEXT_PENDING_MAX
+    for i in range(storm):  # a flapping input: a NOTICE every time, a WARNING every 4th
+        severity = mavlink.MAV_SEVERITY_WARNING if i % 4 == 0 else mavlink.MAV_SEVERITY_NOTICE
+        gcs.statustext(severity, f"storm {i}")
+    assert gcs.stats["statustext_suppressed"] == storm - STATUSTEXT_PENDING_MAX
+    gcs.heartbeat(mavlink.MAV_STATE_POWEROFF, 1)  # on the way out: every waiting one
+    said = [m for m in sent if m.get_type() == "STATUSTEXT"][STATUSTEXT_BURST:]
+    warnings = [m.text for m in said if m.severity == mavlink.MAV_SEVERITY_WARNING]
+    assert warnings == [f"storm {i}" for i in range(0, storm, 4)]  # every WARNING, in order
+    assert len(said) == STATUSTEXT_PENDING_MAX
+    assert [int(m.text.split()[1]) for m in said] == sorted(int(m.text.split()[1]) for m in said)
 
 
 def test_the_parameter_table_is_every_setting_declared_live() -> None:
