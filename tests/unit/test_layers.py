@@ -38,7 +38,6 @@ MAX_LINES = 600
 OVERSIZE_CEILINGS = {
     "autopilot/service.py": 646,
     "autopilot/control/config.py": 853,
-    "tests/reliability/test_security.py": 780,
     "autopilot/config.py": 703,
     "autopilot/control/authority.py": 666,
 }
