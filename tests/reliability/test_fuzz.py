@@ -147,10 +147,12 @@ class Fuzzer:
         return data, 1
 
     def bit_flip(self) -> tuple[bytes, int]:
+        """1-3 distinct bits flipped (the same bit twice would give the valid frame back: a
+        genuine depth target the service rightly obeys)."""
         r = self.rng
         b = bytearray(self.valid_frame())
-        for _ in range(r.choice((1, 1, 2, 3))):
-            b[r.randrange(len(b))] ^= 1 << r.randrange(8)
+        for bit in r.sample(range(8 * len(b)), r.choice((1, 1, 2, 3))):
+            b[bit // 8] ^= 1 << (bit % 8)
         return bytes(b), 1
 
     def truncated(self) -> tuple[bytes, int]:
