@@ -3,8 +3,9 @@
 Pure: ``step(sample, dt_s) -> AuthorityStatus``, no I/O, no clock; :meth:`reset`,
 :meth:`status`. Three pieces of evidence, all on data the depth controller already has:
 
-1. **Response test** (fast, decides ``lost``). Over ``n = response_horizon_s/T`` ticks
-   the fin-free part of the pitch-rate change predicted by the model's row,
+1. **Response test** (:mod:`autopilot.control.fin_response`; fast, decides ``lost``).
+   Over ``n = response_horizon_s/T`` ticks the fin-free part of the pitch-rate change
+   predicted by the model's row,
    ``y = q(k) - q(k-n) - sum_j [(A11 - 1) q(k-j) + A12 theta(k-j)]``, is regressed on what
    the *nominal* fin should add, ``x = B1_nom sum_j u(k-j+1)``, as ``y = kappa x + c + d t``
    over an exponential window (``response_memory_s``): ``kappa`` is the fin's
@@ -39,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from autopilot.control.fin_response import FinResponse
 from auv_common.settings import param
 
 HEALTH_STATES = ("ok", "degraded", "lost", "no_authority")
@@ -306,9 +308,7 @@ class AuthorityMonitor:
 
     def reset(self) -> None:
         """Forget the window, the latch and the clock."""
-        self._hist: list[tuple[float, float, float]] = []  # (q, theta, u) of the last ticks
-        self._sw = self._sx = self._sy = self._sxx = self._sxy = self._syy = 0.0
-        self._st = self._stt = self._sxt = self._syt = 0.0
+        self._fin_response = FinResponse()
         self._below_s = 0.0
         self._sat_s = 0.0
         self._sat_s_abs = math.nan
@@ -323,11 +323,6 @@ class AuthorityMonitor:
         self._held_rad = math.nan  # the pitch the fin at its limit holds (nominal model)
         self._degraded = False
         self._t_s = 0.0
-        self._a11 = self._a12 = math.nan
-        self._mk_key: tuple[float, float] | None = None
-        self._mk = 1.0
-        self._lam_key: tuple[float, float] | None = None
-        self._lam = 1.0
         self._lost_reason = ""
         self._lost_at_s = math.nan
         self._status: AuthorityStatus | None = AuthorityStatus()
@@ -336,7 +331,7 @@ class AuthorityMonitor:
     def gap(self) -> None:
         """A tick without evidence (the caller skipped it): the n-step history restarts, so
         no response sample spans the gap; the window, the verdict and the clock are kept."""
-        self._hist = []
+        self._fin_response.gap()
 
     def reconfigure(self, cfg: AuthorityConfig) -> None:
         """New thresholds live; the window and the latch are kept (disabling clears both)."""
@@ -453,34 +448,7 @@ class AuthorityMonitor:
             self._raw = (math.nan, math.nan, b1 / b1n, False, True)
             self._status = None
             return
-        # the model's fin-free part, low-passed (model_memory_s): slow to learn a fault
-        if math.isfinite(self._a11):
-            key = (dt_s, cfg.model_memory_s)
-            if key != self._mk_key:
-                mm = cfg.model_memory_s
-                self._mk_key, self._mk = key, (1.0 - math.exp(-dt_s / mm) if mm > 0.0 else 1.0)
-            k = self._mk
-            self._a11 += k * (a11 - self._a11)
-            self._a12 += k * (a12 - self._a12)
-        else:
-            self._a11, self._a12 = a11, a12
-        a11, a12 = self._a11, self._a12
-        hist = self._hist
-        n = max(1, round(cfg.response_horizon_s / dt_s))
-        if len(hist) >= n:
-            # n-step equation error: q(k) - q(k-n) against the model's sum over the n steps
-            y = q - hist[-n][0]
-            x = u
-            for j in range(1, n + 1):
-                qj, thj, uj = hist[-j]
-                y -= (a11 - 1.0) * qj + a12 * thj
-                if j < n:
-                    x += uj
-            self._add(b1n * x, y, dt_s)
-        hist.append((q, th, u))
-        if len(hist) > n:
-            del hist[: len(hist) - n]
-        kappa, std = self._response()
+        kappa, std = self._fin_response.update(q, th, u, a11, a12, b1n, dt_s, cfg)
         informative = std <= cfg.max_std  # False for NaN
         bound = kappa + cfg.confidence_sigmas * std if informative else math.nan
         s_abs = abs(s)
@@ -620,47 +588,3 @@ class AuthorityMonitor:
             self._stop_s += dt_s
             self._stop_dq = side * (q - self._stop_q0)
             self._stop_dth = side * (th - self._stop_th0)
-
-    def _add(self, x: float, y: float, dt_s: float) -> None:
-        """Forget, shift the window's time axis by ``dt_s`` (now = 0), add ``(x, y)``."""
-        key = (dt_s, self.cfg.response_memory_s)
-        if key != self._lam_key:
-            self._lam_key, self._lam = key, math.exp(-dt_s / self.cfg.response_memory_s)
-        lam = self._lam
-        w, st = self._sw, self._st
-        # old samples are dt_s older: t -> t - dt_s
-        self._stt = lam * (self._stt - 2.0 * dt_s * st + dt_s * dt_s * w)
-        self._st = lam * (st - dt_s * w)
-        self._sxt = lam * (self._sxt - dt_s * self._sx)
-        self._syt = lam * (self._syt - dt_s * self._sy)
-        self._sw = lam * w + 1.0
-        self._sx = lam * self._sx + x
-        self._sy = lam * self._sy + y
-        self._sxx = lam * self._sxx + x * x
-        self._sxy = lam * self._sxy + x * y
-        self._syy = lam * self._syy + y * y
-
-    def _response(self) -> tuple[float, float]:
-        """``(kappa, std)`` of the windowed regression ``y = kappa x + c + d t`` (NaN if unknown).
-
-        The offset and the trend are partialled out (``[1, t]`` projected away with
-        ``M = [[S_w, S_t], [S_t, S_tt]]``): only how ``y`` follows the fin *beyond* a ramp
-        over the window counts as response.
-        """
-        sw, st, stt = self._sw, self._st, self._stt
-        det = sw * stt - st * st
-        if sw <= 4.0 or det <= 1e-12 * max(1.0, sw * stt):
-            return math.nan, math.nan
-        sx, sxt, sy, syt = self._sx, self._sxt, self._sy, self._syt
-        # M^-1 [a, at]^T for a = x and a = y
-        px1, pxt = (stt * sx - st * sxt) / det, (sw * sxt - st * sx) / det
-        py1, pyt = (stt * sy - st * syt) / det, (sw * syt - st * sy) / det
-        sxx = self._sxx - (sx * px1 + sxt * pxt)
-        if sxx <= 0.0:
-            return math.nan, math.nan
-        sxy = self._sxy - (sx * py1 + sxt * pyt)
-        syy = self._syy - (sy * py1 + syt * pyt)
-        kappa = sxy / sxx
-        resid = max(0.0, syy - kappa * sxy) / (sw - 3.0)
-        sigma = max(self.cfg.response_noise_radps, math.sqrt(resid))
-        return kappa, sigma / math.sqrt(sxx)
