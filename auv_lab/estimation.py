@@ -23,7 +23,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from autopilot.control.config import IdentifierConfig
+from autopilot.control.identifier import IdentifierConfig
 from autopilot.control.model import paper_from_row
 from autopilot.identify.fit import mean_fin
 

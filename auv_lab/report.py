@@ -27,7 +27,7 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 
-from autopilot.control.config import IdentifierConfig
+from autopilot.control.identifier import IdentifierConfig
 from auv_lab import estimate_report, estimation, judge
 from auv_lab.figures import COLORS as COLORS
 from auv_lab.figures import LINESTYLES as LINESTYLES

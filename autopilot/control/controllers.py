@@ -2,7 +2,7 @@
 
 :class:`SlidingModeController` -- the paper's discrete sliding-mode depth law with the
 reference governor, the depth-error integral, a kinematic depth observer and a pitch
-observer (:class:`~autopilot.control.config.ObserverConfig`: the law sees estimated ``q,
+observer (:class:`~autopilot.control.observer.ObserverConfig`: the law sees estimated ``q,
 theta, z``, not raw samples); ``adaptive=True`` ("asmc") rebuilds ``A0, B`` each tick from
 the online identifier, ``adaptive=False`` ("smc") uses the fixed nominal REMUS model
 (scheduled with the measured speed). The cascaded PID baseline lives in
@@ -20,14 +20,14 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control.authority import AuthorityMonitor
-from autopilot.control.config import ControlConfig, ObserverConfig
+from autopilot.control.config import ControlConfig
 from autopilot.control.design import design_gains
 from autopilot.control.fin_authority import FinAuthority
 from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.identifier import RlsIdentifier, fin_lag_weights, fin_mean_step
 from autopilot.control.law import period_switching_gain, sliding_law
 from autopilot.control.model import DiscreteModel, model_speed, nominal_params
-from autopilot.control.observer import StateObserver
+from autopilot.control.observer import ObserverConfig, StateObserver
 from autopilot.control.reference import ReferenceStage
 from autopilot.control.supervision import IdentifierSupervisor
 from autopilot.control.surface import SurfaceStage

@@ -25,7 +25,170 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.control.config import GovernorConfig
+from auv_common.settings import param
+
+
+@dataclass(frozen=True)
+class GovernorConfig:
+    """Reference governor: a smooth [q_r, theta_r, z_r] consistent with the model kinematics.
+
+    Depth rate is limited to ``u0*sin(theta_max)``; ``theta_r = -z_r_dot/u0``;
+    ``q_r = theta_r_dot`` with its own rate and acceleration limits, so a 10 m step
+    asks for neither more pitch nor more fin than the vehicle has.
+    """
+
+    theta_max_rad: float = param(
+        math.radians(30.0),
+        mavlink="THETA_MAX",
+        lo=math.radians(1.0),
+        hi=math.radians(60.0),
+        unit="rad",
+        doc="pitch limit of the reference (sets the pitch-limited settling bound)",
+    )
+    pitch_rate_max_radps: float = param(
+        0.3, mavlink="PIT_RATE_MAX", lo=0.01, hi=2.0, unit="rad/s", doc="limit on q_r"
+    )
+    pitch_accel_max_radps2: float = param(
+        0.35,
+        mavlink="PIT_ACC_MAX",
+        lo=0.05,
+        hi=10.0,
+        unit="rad/s^2",
+        doc="limit on q_r_dot (fin authority); at least 0.05: below it the pitch follower "
+        "overshoots its command and rings (0.02: the reference 5.4 m past the target)",
+    )
+    pitch_bandwidth_radps: float = param(
+        2.0,
+        mavlink="PIT_BW",
+        lo=0.1,
+        hi=20.0,
+        unit="rad/s",
+        doc="natural frequency of the theta_r follower",
+    )
+    fin_authority_fraction: float = param(
+        0.7,
+        mavlink="FIN_AUT_FRAC",
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="share of the model's fin authority |beta|*limit the reference may use for pitch "
+        "acceleration (0 = off)",
+    )
+    hold_authority_fraction: float = param(
+        0.0,
+        mavlink="HOL_AUT_FRAC",
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="share of the fin authority that may hold pitch against the model's restoring "
+        "moment: caps theta_r where |alpha_th|*sin(theta) exceeds it (0 = off)",
+    )
+    tracking_feedback_per_s: float = param(
+        0.3,
+        mavlink="TRACK_FEEDBA",
+        lo=0.0,
+        hi=10.0,
+        unit="1/s",
+        doc="closed-loop reference model: depth-rate command gains k*(z - z_r), pulling the "
+        "reference back toward a vehicle that lags it (0 = open-loop reference)",
+    )
+    tracking_margin_rad: float = param(
+        0.0,
+        mavlink="TRACK_MARGIN",
+        lo=0.0,
+        hi=math.radians(20.0),
+        unit="rad",
+        doc="the controller keeps the reference pitch and the surface's pitch demand this far "
+        "inside sin(theta_max): room for the vehicle's own overshoot of the reference pitch",
+    )
+    depth_time_constant_s: float = param(
+        1.5,
+        mavlink="DEP_T_C",
+        lo=0.1,
+        hi=100.0,
+        unit="s",
+        doc="z_r approach time constant near the target",
+    )
+    sine_kinematics: bool = param(
+        True,
+        mavlink="SINE_KINEMAT",
+        doc="depth kinematics z_dot = -u0 sin(theta) + w_b in the reference, the depth observer "
+        "and the law's depth row, and the pitch limit bounds theta itself (false: the "
+        "small-angle -u0 theta, with theta bounded by sin(theta_max))",
+    )
+    braking_pitch_rate_radps: float = param(
+        0.1,
+        mavlink="BRA_PIT_RATE",
+        lo=0.01,
+        hi=2.0,
+        unit="rad/s",
+        doc="braking curve: the depth-rate command is also bounded by sqrt(2 u0 q_b |z_t - z_r|), "
+        "the rate a pitch-out at q_b can stop within the remaining distance; at most "
+        "pitch_rate_max_radps and half pitch_bandwidth_radps (without it the reference "
+        "overshoots the target)",
+    )
+    drift_in_rate_limit: bool = param(
+        True,
+        mavlink="DR_IN_RA_LIM",
+        doc="the depth-rate limit is w_b +- u0 sin(theta_max) (the estimated drift adds to what "
+        "the pitch gives) instead of +- u0 sin(theta_max)",
+    )
+    braking_speed_exponent: float = param(
+        0.5,
+        mavlink="BRA_SPE_EXPO",
+        lo=0.0,
+        hi=3.0,
+        unit="1",
+        doc="the braking pitch rate scales with (u0/braking_reference_speed_mps)^n: a slow "
+        "vehicle (less fin authority, more heave lag) starts its pitch-out earlier (0 = off)",
+    )
+    braking_reference_speed_mps: float = param(
+        1.5,
+        mavlink="BRA_REF_SPEE",
+        lo=0.1,
+        hi=10.0,
+        unit="m/s",
+        doc="speed at which braking_pitch_rate_radps holds",
+    )
+    braking_heave_m_per_radian: float = param(
+        0.55,
+        mavlink="BRAKIN_HEAVE",
+        lo=0.0,
+        hi=5.0,
+        unit="m/rad",
+        doc="the braking distance is shortened by this times the pitch the pull-out still has "
+        "to take out (|theta_hold - theta_r|, while theta_r points toward the target): the "
+        "depth the pull-out's heave adds, which the model's kinematics leave out (0 = off; "
+        "the REMUS quasi-steady heave per radian, (m + Z_uq)/(-Z_uw), is 0.88)",
+    )
+    leash_m: float = param(
+        0.12,
+        mavlink="LEASH",
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="the reference depth is kept within this distance of the vehicle's: a vehicle "
+        "pushed further away (a displacement, a disturbance) pulls z_r along, and the "
+        "governor plans the way back (0 = off)",
+    )
+
+    def __post_init__(self) -> None:
+        # The braking curve plans a pitch-out at braking_pitch_rate_radps: a reference that
+        # cannot turn that fast, or follows its pitch command slower than that, overshoots
+        # the target by metres when the limit is lowered mid-dive.
+        q_b = self.braking_pitch_rate_radps
+        if q_b > self.pitch_rate_max_radps:
+            raise ValueError(
+                f"governor.pitch_rate_max_radps {self.pitch_rate_max_radps:g} is below the "
+                f"braking pitch rate {q_b:g} (governor.braking_pitch_rate_radps): the "
+                "reference could not pitch out as its braking curve plans"
+            )
+        if q_b > 0.5 * self.pitch_bandwidth_radps:
+            raise ValueError(
+                f"governor.pitch_bandwidth_radps {self.pitch_bandwidth_radps:g} is below the "
+                f"minimum {2.0 * q_b:g} (twice governor.braking_pitch_rate_radps): the pitch "
+                "follower would be slower than the braking pitch-out"
+            )
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,183 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from auv_common.settings import param
+
+
+@dataclass(frozen=True)
+class IdentifierConfig:
+    """Recursive least squares with forgetting and dead zone (paper eqs. 25-29), guarded."""
+
+    memory_s: float = param(
+        5.0,
+        mavlink="MEMORY",
+        lo=0.2,
+        hi=3600.0,
+        unit="s",
+        doc="forgetting memory; rho = exp(-T/memory_s) (paper rho=0.99 is 5 s at 20 Hz)",
+    )
+    dead_zone_radps: float = param(
+        0.006,
+        mavlink="DEAD_ZONE",
+        lo=0.0,
+        hi=1.0,
+        unit="rad/s",
+        doc="dead zone g on the pitch-rate prediction error (set above the noise floor)",
+    )
+    p0: float = param(
+        0.1, mavlink="P0", lo=1e-9, hi=1e3, unit="1", doc="initial covariance P = p0*I"
+    )
+    trace_max: float = param(
+        10.0,
+        mavlink="TRACE_MAX",
+        lo=1e-9,
+        hi=1e6,
+        unit="1",
+        doc="bound on trace(P) (no excitation winds P up)",
+    )
+    beta_min_radps2: float = param(
+        0.2,
+        mavlink="BETA_MIN",
+        lo=1e-6,
+        hi=100.0,
+        unit="rad/s^2/rad",
+        doc="floor on |beta| (fin effectiveness): |B1| >= T*beta_min, sign kept from nominal",
+    )
+    alpha_abs_max_per_s2: float = param(
+        30.0,
+        mavlink="ALPHA_ABS_MAX",
+        lo=0.1,
+        hi=1e4,
+        unit="1/s^2",
+        doc="estimates with |alpha_q|, |alpha_th| or |beta| above this fall back to nominal",
+    )
+    law_b_floor_fraction: float = param(
+        0.3,
+        mavlink="LAW_B_FLO_FRA",
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="the law flies |B1| >= this share of the nominal B1 at the measured speed while the "
+        "authority monitor says ok: the unmodelled heave biases the identified b low (below a "
+        "third of nominal on slow plants), and a law dividing by it limit-cycles; a weak fin "
+        "the monitor confirms (degraded) is flown as identified (0 = off; above 0.3 the calm "
+        "hold it buys lets healthy plants' estimates drift to a false degraded)",
+    )
+    fin_tau_s: float = param(
+        0.1,
+        mavlink="FIN_TAU",
+        lo=0.0,
+        hi=2.0,
+        unit="s",
+        doc="servo time constant: the regressor uses the mean lagged fin angle over the "
+        "period rebuilt from the applied commands (0 = the applied value is already the "
+        "measured fin position, or the servo is instantaneous)",
+    )
+    estimate_bias: bool = param(
+        False,
+        mavlink="ESTIMATE_BIAS",
+        doc="also estimate a constant pitch-acceleration bias d (4th regressor = 1)",
+    )
+    heave_regressor: bool = param(
+        False,
+        mavlink="HEAVE_REGRESS",
+        doc="also regress on a heave estimate (the depth observer's vertical velocity "
+        "w_b + 2 w nu, low-passed at heave_bandwidth_radps); the law adds its term to d",
+    )
+    heave_bandwidth_radps: float = param(
+        1.0,
+        mavlink="HEAVE_BW",
+        lo=0.01,
+        hi=100.0,
+        unit="rad/s",
+        doc="low-pass of the heave regressor",
+    )
+    health_window_s: float = param(
+        1.0,
+        mavlink="HEALTH_WINDOW",
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="health monitor: window of the mean-square one-step errors of the identified and "
+        "the nominal model (0 = off: only the alpha_abs_max guard)",
+    )
+    fallback_ratio: float = param(
+        4.0,
+        mavlink="FALLBAC_RATIO",
+        lo=1.0,
+        hi=1e3,
+        unit="1",
+        doc="diverged: the identified model's mean-square error above this many times the "
+        "nominal model's (plus the dead zone squared)",
+    )
+    fallback_after_s: float = param(
+        1.0,
+        mavlink="FALLBAC_AFTER",
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="diverged this long: fall back to the nominal model and restart the identifier",
+    )
+    reengage_ratio: float = param(
+        1.0,
+        mavlink="REENGAG_RATIO",
+        lo=0.1,
+        hi=1e3,
+        unit="1",
+        doc="back: the identified model's mean-square error below this many times the "
+        "nominal model's (plus the dead zone squared); below fallback_ratio (hysteresis)",
+    )
+    reengage_after_s: float = param(
+        3.0,
+        mavlink="REENGAG_AFTER",
+        lo=0.0,
+        hi=600.0,
+        unit="s",
+        doc="back this long: the law uses the identified model again",
+    )
+    restart_correlation: float = param(
+        0.0,
+        mavlink="RESTAR_CORREL",
+        lo=0.0,
+        hi=1.0,
+        unit="1",
+        doc="covariance restart: the a-priori error's normalised correlation with a "
+        "regressor (q, theta or the fin) above this for restart_after_s, with the error "
+        "above the noise floor, resets P to restart_p*I, the estimate kept (0 = off)",
+    )
+    restart_window_s: float = param(
+        2.0,
+        mavlink="RESTAR_WINDOW",
+        lo=0.1,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: window of the error/regressor correlations",
+    )
+    restart_after_s: float = param(
+        1.0,
+        mavlink="RESTART_AFTER",
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="covariance restart: the correlation persists this long (then no new restart "
+        "for memory_s)",
+    )
+    restart_p: float = param(
+        3.0,
+        mavlink="RESTART_P",
+        lo=1e-9,
+        hi=1e3,
+        unit="1",
+        doc="covariance restart: P = restart_p*I",
+    )
+
+    def __post_init__(self) -> None:
+        if self.reengage_ratio >= self.fallback_ratio:
+            raise ValueError(
+                f"identifier.reengage_ratio ({self.reengage_ratio:g}) must be below "
+                f"identifier.fallback_ratio ({self.fallback_ratio:g}): the hysteresis"
+            )
+
 
 def fin_lag_weights(dt_s: float, tau_s: float) -> tuple[float, float]:
     """``(decay, share)`` of the servo's first-order lag over one period ``dt_s``.

@@ -24,10 +24,72 @@ Plain floats, one function: this is the hot path.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
-if TYPE_CHECKING:
-    from autopilot.control.config import LawConfig
+from auv_common.settings import param
+
+
+@dataclass(frozen=True)
+class LawConfig:
+    """Equivalent control (eq. 18) plus the sign-corrected saturated switching term (20, 24).
+
+    In the boundary layer ``s(k+1) = (1 - K/Delta) s(k)``: ``0 < K/Delta < 2`` is
+    required (checked here, so a bad file or PARAM_SET is refused at load).
+    """
+
+    switching_gain_radps: float = param(
+        0.04,
+        mavlink="SW_GAIN",
+        lo=1e-6,
+        hi=10.0,
+        unit="rad/s",
+        doc="K: per-tick reaching decrement of s",
+    )
+    boundary_layer_radps: float = param(
+        0.28,
+        mavlink="BND_LAYER",
+        lo=1e-6,
+        hi=10.0,
+        unit="rad/s",
+        doc="Delta: boundary-layer half width on s",
+    )
+    gain_reference_hz: float = param(
+        20.0,
+        mavlink="GAIN_REF",
+        lo=0.0,
+        hi=1000.0,
+        unit="Hz",
+        doc="tick rate at which K is specified; at other rates K is rescaled to keep the "
+        "same in-layer contraction per second (0 = K is per tick at any rate)",
+    )
+    elevator_limit_rad: float = param(
+        math.radians(20.0),
+        mavlink="ELEV_LIM",
+        lo=math.radians(5.0),
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="stern-plane clamp (at least 5 deg: with less the fin cannot hold the REMUS's trim "
+        "and its depth against the current; with none, the reference follows a drifting "
+        "vehicle 2 m past the target)",
+    )
+    safe_elevator_rad: float = param(
+        0.0,
+        mavlink="SAFE_ELEV",
+        lo=-math.radians(45.0),
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="output on any non-finite input or result (trim; > 0 is nose-down for REMUS)",
+    )
+
+    def __post_init__(self) -> None:
+        ratio = self.switching_gain_radps / self.boundary_layer_radps
+        if not 0.0 < ratio < 2.0:
+            raise ValueError(
+                f"switching_gain/boundary_layer = {ratio:g} must be in (0, 2): "
+                "inside the layer s(k+1) = (1 - K/Delta) s(k)"
+            )
+        if abs(self.safe_elevator_rad) > self.elevator_limit_rad:
+            raise ValueError("safe_elevator_rad must lie within +-elevator_limit_rad")
 
 
 def sat(x: float) -> float:

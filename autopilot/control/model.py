@@ -27,7 +27,65 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from autopilot.control.config import VehicleNominal
+from auv_common.settings import param
+
+
+@dataclass(frozen=True)
+class VehicleNominal:
+    """REMUS 100 pitch-plane coefficients (Prestero 2001, design §5 table).
+
+    They give the nominal continuous model of design §4, evaluated at the
+    measured forward speed ``u0``:
+    ``alpha_q = M_uq*u0/(Iyy - M_qdot)``, ``alpha_th = -W*zG/(Iyy - M_qdot)``,
+    ``beta = M_uu_delta*u0^2/(Iyy - M_qdot)``. The fixed-parameter SMC uses these
+    throughout; the adaptive SMC starts from them and falls back to them.
+    """
+
+    iyy_kgm2: float = param(
+        3.45, mavlink="IYY", lo=0.01, hi=1e6, unit="kg m^2", doc="pitch inertia"
+    )
+    m_qdot_kgm2: float = param(
+        -4.88,
+        mavlink="M_QDOT",
+        lo=-1e6,
+        hi=0.0,
+        unit="kg m^2/rad",
+        doc="added pitch inertia M_qdot",
+    )
+    m_uq_kgm: float = param(
+        -2.0, mavlink="M_UQ", lo=-1e6, hi=1e6, unit="kg m/rad", doc="pitch damping M_uq (times u0)"
+    )
+    m_uu_delta_kg: float = param(
+        -6.15,
+        mavlink="M_UU_DELTA",
+        lo=-1e6,
+        hi=-1e-6,
+        unit="kg/rad",
+        doc="fin moment M_uu_delta (times u0^2); < 0",
+    )
+    weight_n: float = param(299.0, mavlink="WEIGHT", lo=1.0, hi=1e6, unit="N", doc="weight W")
+    zg_m: float = param(
+        0.0196, mavlink="ZG", lo=0.0, hi=1.0, unit="m", doc="CG below CB (restoring arm)"
+    )
+    nominal_speed_mps: float = param(
+        1.5,
+        mavlink="NOM_SPEED",
+        lo=0.1,
+        hi=5.0,
+        unit="m/s",
+        doc="speed used when the measured speed is unusable",
+    )
+    min_speed_mps: float = param(
+        0.3,
+        mavlink="MIN_SPEED",
+        lo=0.05,
+        hi=5.0,
+        unit="m/s",
+        doc="floor on u0 in the model (depth needs speed)",
+    )
+    max_speed_mps: float = param(
+        4.0, mavlink="MAX_SPEED", lo=0.1, hi=10.0, unit="m/s", doc="ceiling on u0 in the model"
+    )
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The sliding-mode law's state observer: what ``q, theta, z`` the law sees.
 
-Two filters of :class:`~autopilot.control.config.ObserverConfig`, one block:
+Two filters of :class:`ObserverConfig`, one block:
 
 * the pitch observer (``pitch_*``): ``q_hat`` predicted with the law's model row and the
   mean fin of the last period, corrected toward the gyro, with a model-error bias
@@ -18,9 +18,160 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.control.config import ObserverConfig
 from autopilot.control.model import DiscreteModel
 from autopilot.control.types import NAN, clamp
+from auv_common.settings import param
+
+
+@dataclass(frozen=True)
+class ObserverConfig:
+    """State observer of the SMC: depth with a vertical-velocity bias, and pitch.
+
+    Depth: ``z_dot = -u0*theta + w_b``. ``z_hat`` (filtered depth, no lag: it is
+    predicted by the kinematics) replaces the 2 cm-noisy pressure depth in the
+    surface, and ``w_b`` (current, net buoyancy drift, angle of attack) is the paper's
+    disturbance ``d`` of the depth row, fed forward in the equivalent control and in
+    the reference: ``z_hat += T*(-u0*theta_hat + w_b + 2w*nu)``, ``w_b += T*wb^2*nu``,
+    ``nu = z - z_hat`` (error dynamics ``s^2 + 2w s + wb^2``).
+
+    Pitch (``pitch_enabled``): ``q_hat`` is predicted by the current model's first row
+    (``A11 q_hat + A12 theta_hat + B1 u_fin + d_q``, the identified one for asmc) and
+    corrected toward the gyro with gain ``1 - exp(-w_q T)``; ``d_q`` (model error as a
+    per-tick pitch-rate bias) integrates the same innovation with gain ``(w_d T)^2``;
+    ``theta_hat`` integrates the measured rate (trapezoid) and is corrected toward the
+    attitude sample with gain ``1 - exp(-w_th T)`` (a complementary filter: no model,
+    no lag for an unbiased gyro). The law then sees ``(q_hat, theta_hat, z_hat)``.
+    """
+
+    enabled: bool = param(
+        True, mavlink="ENABLED", doc="use the observer (else the raw depth, d = 0)"
+    )
+    bandwidth_radps: float = param(
+        1.5,
+        mavlink="BANDWIDTH",
+        lo=0.01,
+        hi=20.0,
+        unit="rad/s",
+        doc="depth correction rate: gain 2*w on nu",
+    )
+    bias_bandwidth_radps: float = param(
+        0.3,
+        mavlink="BIAS_BW",
+        lo=0.0,
+        hi=20.0,
+        unit="rad/s",
+        doc="drift correction: w_b gain wb^2 on nu (w = wb: critically damped; wb < w: "
+        "w_b follows only slow drift such as currents and buoyancy, not manoeuvres)",
+    )
+    feedforward: bool = param(
+        True, mavlink="FEEDFORWARD", doc="feed w_b forward in the model's depth row"
+    )
+    bias_limit_mps: float = param(
+        1.0,
+        mavlink="BIAS_LIMIT",
+        lo=0.0,
+        hi=5.0,
+        unit="m/s",
+        doc="clamp on the vertical-velocity bias w_b",
+    )
+    jump_gate_m: float = param(
+        0.25,
+        mavlink="JUMP_GATE",
+        lo=0.0,
+        hi=100.0,
+        unit="m",
+        doc="an innovation above this is a depth jump (displacement): z_hat re-seeded to "
+        "the measurement, w_b left alone, so a jump is not read as drift (0 = off)",
+    )
+    cruise_drift_time_s: float = param(
+        1.0,
+        mavlink="CRUI_DRIF_T",
+        lo=0.0,
+        hi=100.0,
+        unit="s",
+        doc="cruise drift learning: a vehicle running ahead of its reference in the "
+        "pitch-limited cruise takes z_r along and its lead goes into w_b with this time "
+        "constant (the drift the slow estimate has not caught yet; 0 = off)",
+    )
+    pitch_enabled: bool = param(
+        True,
+        mavlink="PIT_ENABLED",
+        doc="estimate q and theta (pitch observer) instead of using the raw samples",
+    )
+    pitch_rate_bandwidth_radps: float = param(
+        5.0,
+        mavlink="PIT_RATE_BW",
+        lo=0.1,
+        hi=200.0,
+        unit="rad/s",
+        doc="q_hat correction toward the gyro: gain 1 - exp(-w*T) on the innovation "
+        "(high = trust the gyro, low = trust the model)",
+    )
+    pitch_rate_bias_bandwidth_radps: float = param(
+        3.0,
+        mavlink="PI_RA_BI_BW",
+        lo=0.0,
+        hi=20.0,
+        unit="rad/s",
+        doc="model-error bias d_q of the pitch-rate prediction: gain (w*T)^2 (0 = off)",
+    )
+    pitch_bandwidth_radps: float = param(
+        0.7,
+        mavlink="PIT_BW",
+        lo=0.01,
+        hi=200.0,
+        unit="rad/s",
+        doc="theta_hat correction toward the attitude sample (complementary filter with "
+        "the integrated gyro): gain 1 - exp(-w*T)",
+    )
+
+    def __post_init__(self) -> None:
+        # error dynamics s^2 + 2w s + wb^2: damping w/wb; below 1 the drift estimate rings
+        # and the reference, which flies it, overshoots (0.8 m at wb = 20, w = 1.5)
+        if self.bias_bandwidth_radps > self.bandwidth_radps:
+            raise ValueError(
+                f"bias_bandwidth_radps {self.bias_bandwidth_radps:g} is above the maximum "
+                f"{self.bandwidth_radps:g} (bandwidth_radps: the drift estimate would ring)"
+            )
+
+
+@dataclass(frozen=True)
+class FixedModelObserverConfig(ObserverConfig):
+    """The observer of the fixed-model SMC (``smc``): its own setting, so that tuning the
+    adaptive controller's observer does not move the baseline.
+
+    Its pitch-rate prediction uses the fixed nominal model, 25-40 % off the effective
+    plant, so it trusts the gyro more (10 rad/s); its drift estimate stays at 0.2 rad/s.
+    """
+
+    bias_bandwidth_radps: float = param(
+        0.2,
+        mavlink="BIAS_BW",
+        lo=0.0,
+        hi=20.0,
+        unit="rad/s",
+        doc="drift correction: w_b gain wb^2 on nu (w = wb: critically damped; wb < w: "
+        "w_b follows only slow drift such as currents and buoyancy, not manoeuvres)",
+    )
+    cruise_drift_time_s: float = param(
+        0.0,
+        mavlink="CRUI_DRIF_T",
+        lo=0.0,
+        hi=100.0,
+        unit="s",
+        doc="cruise drift learning: a vehicle running ahead of its reference in the "
+        "pitch-limited cruise takes z_r along and its lead goes into w_b with this time "
+        "constant (the drift the slow estimate has not caught yet; 0 = off)",
+    )
+    pitch_rate_bandwidth_radps: float = param(
+        10.0,
+        mavlink="PIT_RATE_BW",
+        lo=0.1,
+        hi=200.0,
+        unit="rad/s",
+        doc="q_hat correction toward the gyro: gain 1 - exp(-w*T) on the innovation "
+        "(high = trust the gyro, low = trust the model)",
+    )
 
 
 @dataclass(frozen=True)

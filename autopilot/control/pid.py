@@ -2,7 +2,7 @@
 
 As field teams run it (ArduSub, MOOS-IvP pMarinePID, DUNE): conditional-integration
 anti-windup on both loops, derivative on measured rates, never on the error. Two choices
-(:class:`~autopilot.control.config.PidConfig`) make it a baseline worth beating:
+(:class:`PidConfig`) make it a baseline worth beating:
 
 * ``reference: governor`` -- it flies behind the same reference governor as the sliding
   controllers (:class:`~autopilot.control.governor.ReferenceGovernor`, with its pitch
@@ -24,11 +24,114 @@ stern plane (``M_delta < 0``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from autopilot.control.config import ControlConfig
 from autopilot.control.governor import ReferenceGovernor
 from autopilot.control.model import model_speed, nominal_params
 from autopilot.control.types import ControlStatus, Measurement, clamp, finite_inputs
+from auv_common.settings import param
+
+if TYPE_CHECKING:
+    from autopilot.control.config import ControlConfig
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Cascaded PID baseline: depth PID -> pitch reference (clamped) -> pitch PID -> elevator.
+
+    As ArduSub, MOOS-IvP pMarinePID and DUNE: conditional-integration anti-windup on
+    both loops, derivative on measurement (pitch rate, depth rate from pitch and speed).
+    """
+
+    depth_kp_radpm: float = param(
+        0.12, mavlink="DEPTH_KP", lo=0.0, hi=10.0, unit="rad/m", doc="depth P"
+    )
+    depth_ki_radpms: float = param(
+        0.01, mavlink="DEPTH_KI", lo=0.0, hi=10.0, unit="rad/(m s)", doc="depth I"
+    )
+    depth_kd_radspm: float = param(
+        0.1,
+        mavlink="DEPTH_KD",
+        lo=0.0,
+        hi=10.0,
+        unit="rad s/m",
+        doc="depth D (on measured depth rate)",
+    )
+    depth_integral_limit_rad: float = param(
+        math.radians(10.0),
+        mavlink="DEP_INT_LIM",
+        lo=0.0,
+        hi=1.0,
+        unit="rad",
+        doc="clamp on the depth I contribution",
+    )
+    depth_integral_zone_m: float = param(
+        1.0,
+        mavlink="DEP_INT_ZONE",
+        lo=0.0,
+        hi=1e3,
+        unit="m",
+        doc="integrate depth error only within this band",
+    )
+    pitch_max_rad: float = param(
+        math.radians(30.0),
+        mavlink="PITCH_MAX",
+        lo=math.radians(1.0),
+        hi=math.radians(60.0),
+        unit="rad",
+        doc="clamp on the pitch reference",
+    )
+    pitch_kp: float = param(3.0, mavlink="PITCH_KP", lo=0.0, hi=50.0, unit="rad/rad", doc="pitch P")
+    pitch_ki_per_s: float = param(
+        0.1, mavlink="PITCH_KI", lo=0.0, hi=50.0, unit="1/s", doc="pitch I"
+    )
+    pitch_kd_s: float = param(
+        0.6, mavlink="PITCH_KD", lo=0.0, hi=50.0, unit="s", doc="pitch D (on pitch rate)"
+    )
+    pitch_integral_limit_rad: float = param(
+        math.radians(10.0),
+        mavlink="PIT_INT_LIM",
+        lo=0.0,
+        hi=1.0,
+        unit="rad",
+        doc="clamp on the pitch I contribution",
+    )
+    reference: str = param(
+        "governor",
+        mavlink="REFERENCE",
+        choices=("governor", "step"),
+        doc="governor: track the reference governor's (q_r, theta_r, z_r), as the sliding "
+        "controllers do, with the model's fin feed-forward; step: the raw target",
+    )
+    gains: str = param(
+        "model",
+        mavlink="GAINS",
+        choices=("model", "fixed"),
+        doc="model: pitch and depth gains placed from the nominal model at the measured speed "
+        "(pitch_bandwidth_radps, depth_bandwidth_radps); fixed: the declared kp/ki/kd",
+    )
+    pitch_bandwidth_radps: float = param(
+        3.0,
+        mavlink="PIT_BW",
+        lo=0.05,
+        hi=20.0,
+        unit="rad/s",
+        doc="gains model: double pole of the pitch loop",
+    )
+    depth_bandwidth_radps: float = param(
+        0.8,
+        mavlink="DEP_BW",
+        lo=0.01,
+        hi=10.0,
+        unit="rad/s",
+        doc="gains model: depth loop rate (P w_z/u0, I w_z^2/(4 u0): double pole at -w_z/2)",
+    )
+    feedforward: bool = param(
+        True,
+        mavlink="FEEDFORWARD",
+        doc="reference governor: add the model's fin for the reference's pitch motion",
+    )
 
 
 def model_gains(

@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.control.config import GovernorConfig
-from autopilot.control.governor import Reference, ReferenceGovernor
+from autopilot.control.governor import GovernorConfig, Reference, ReferenceGovernor
 from autopilot.control.model import DiscreteModel
 from autopilot.control.types import NAN
 

@@ -1,7 +1,8 @@
 """The identifier's supervision: the online RLS identifier, kept fit to fly.
 
-One block of the sliding-mode controller (its :class:`~autopilot.control.config.IdentifierConfig`
-section), around :class:`~autopilot.control.identifier.RlsIdentifier`:
+One block of the sliding-mode controller (its section is
+:class:`~autopilot.control.identifier.IdentifierConfig`), around
+:class:`~autopilot.control.identifier.RlsIdentifier`:
 
 * lifecycle: a new identifier from the nominal prior, its estimate carried over when the
   tick period changes (rescale through the continuous model) or the speed does
@@ -21,8 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from autopilot.control.config import IdentifierConfig
-from autopilot.control.identifier import RlsIdentifier
+from autopilot.control.identifier import IdentifierConfig, RlsIdentifier
 from autopilot.control.model import ContinuousParams, DiscreteModel
 from autopilot.control.types import NAN
 

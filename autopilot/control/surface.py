@@ -31,11 +31,77 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from autopilot.control.config import SurfaceConfig
 from autopilot.control.types import clamp
+from auv_common.settings import param
 
 if TYPE_CHECKING:
     from autopilot.control.model import DiscreteModel
+
+
+@dataclass(frozen=True)
+class SurfaceConfig:
+    """Sliding surface s = G^T e: designed from poles each tick, or the paper's fixed G."""
+
+    design: str = param(
+        "poles",
+        mavlink="DESIGN",
+        choices=("poles", "paper"),
+        doc="'poles': Ackermann from sliding_poles_per_s against the current model; "
+        "'paper': the printed G = [1, 0.15, 0.0001] (unstable sliding motion, kept for study)",
+    )
+    sliding_poles_per_s: tuple[float, ...] = param(
+        (-1.5, -1.0, -0.5),
+        mavlink="POLE{n}",
+        lo=-20.0,
+        hi=-0.01,
+        unit="1/s",
+        doc="continuous sliding poles (theta, depth, integral); discrete = exp(p*T); "
+        "with integral off only the first two are used",
+    )
+    integral: bool = param(
+        True,
+        mavlink="INTEGRAL",
+        doc="integral of depth error as a 4th surface state (removes steady offsets)",
+    )
+    integral_limit_ms: float = param(
+        20.0, mavlink="INT_LIM", lo=0.0, hi=1e4, unit="m s", doc="clamp on the depth-error integral"
+    )
+    pitch_demand_limit: bool = param(
+        True,
+        mavlink="PIT_DEM_LIM",
+        doc="bound the pitch the surface asks for (theta_r minus its depth-error and integral "
+        "terms over g2) to the reference's pitch limit (sin(theta_max) - tracking margin): a "
+        "depth error far off the reference is not traded for pitch beyond the limit",
+    )
+    authority_reference_rad: float = param(
+        math.radians(20.0),
+        mavlink="AUTHORI_REF",
+        lo=0.0,
+        hi=math.radians(45.0),
+        unit="rad",
+        doc="fin limit the sliding poles are tuned for: with a lower law.elevator_limit_rad "
+        "the poles are scaled by (limit/reference)^(1/4), a slower surface that asks for "
+        "less fin per metre of depth error (0 = off; a higher limit never speeds them up)",
+    )
+    integral_zone_m: float = param(
+        2.0,
+        mavlink="INT_ZONE",
+        lo=0.0,
+        hi=1e3,
+        unit="m",
+        doc="integrate only while |z - z_r| is below this (no wind-up on gross errors)",
+    )
+    integral_max_ref_pitch_rate_radps: float = param(
+        0.03,
+        mavlink="IN_MA_RE_PI",
+        lo=0.0,
+        hi=10.0,
+        unit="rad/s",
+        doc="integrate only while the reference pitch rate |q_r| is below this: in a steady "
+        "dive or hold, not in a pitch-over or pull-out, whose depth lag is not a trim "
+        "(10 = always)",
+    )
+
 
 #: The paper's fixed surface (section 5), ``x = [q, theta, z]``, no integral state.
 PAPER_G: tuple[float, float, float] = (1.0, 0.15, 0.0001)

@@ -8,8 +8,7 @@ import math
 
 import pytest
 
-from autopilot.control.config import GovernorConfig
-from autopilot.control.governor import ReferenceGovernor
+from autopilot.control.governor import GovernorConfig, ReferenceGovernor
 from autopilot.control.model import DiscreteModel
 from autopilot.control.reference import ReferenceStage
 

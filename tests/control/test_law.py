@@ -9,10 +9,10 @@ import random
 
 import pytest
 
-from autopilot.control.config import ControlConfig, LawConfig, VehicleNominal
+from autopilot.control.config import ControlConfig
 from autopilot.control.factory import make_controller
-from autopilot.control.law import sliding_law
-from autopilot.control.model import nominal_params, row_from_continuous
+from autopilot.control.law import LawConfig, sliding_law
+from autopilot.control.model import VehicleNominal, nominal_params, row_from_continuous
 from autopilot.control.surface import design_surface_fast, discrete_poles
 from autopilot.control.types import Measurement
 from auv_common.settings import ConfigError, build, replace_path

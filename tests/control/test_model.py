@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.control.config import VehicleNominal
 from autopilot.control.model import (
     ContinuousParams,
     DiscreteModel,
+    VehicleNominal,
     continuous_from_row,
     model_speed,
     nominal_params,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from autopilot.control.config import ControlConfig, VehicleNominal
+from autopilot.control.config import ControlConfig
 from autopilot.control.factory import make_controller
-from autopilot.control.model import nominal_params
+from autopilot.control.model import VehicleNominal, nominal_params
 from autopilot.control.types import Measurement
 
 T = 0.05

@@ -1,5 +1,6 @@
-"""The control core's module structure: its configuration imports no controller (import
-circles and file sizes are checked for every package in tests/unit/test_layers.py).
+"""The control core's module structure: each block declares its own config section, the
+configuration only nests them and imports no sliding-mode controller (import circles and file
+sizes are checked for every package in tests/unit/test_layers.py).
 
 Imports are read from the source (lazy ones included; those under ``if TYPE_CHECKING:``
 are for type checkers only and left out), so a circle hidden in a function body is found.
@@ -8,7 +9,11 @@ are for type checkers only and left out), so a circle hidden in a function body 
 from __future__ import annotations
 
 import ast
+import dataclasses
+import typing
 from pathlib import Path
+
+from autopilot.control.config import ControlConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 CONTROL = ROOT / "autopilot" / "control"
@@ -47,7 +52,46 @@ def import_graph() -> dict[str, set[str]]:
     return {m: control_imports(p) & modules.keys() - {m} for m, p in modules.items()}
 
 
+def reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    """Every module ``start`` imports at run time, directly or through others."""
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        for m in graph[todo.pop()] - seen:
+            seen.add(m)
+            todo.append(m)
+    return seen
+
+
+# The section of ``ControlConfig`` -> the module of the block that reads it and declares it.
+SECTION_OWNERS = {
+    "vehicle": "model",
+    "identifier": "identifier",
+    "surface": "surface",
+    "law": "law",
+    "governor": "governor",
+    "observer": "observer",
+    "smc_observer": "observer",
+    "pid": "pid",
+    "authority": "authority",
+}
+
+
 def test_configuration_imports_nothing_from_the_controllers() -> None:
     graph = import_graph()
     assert "controllers" in graph["factory"] and "config" in graph["controllers"]
-    assert graph["config"] <= {"authority", "types"}
+    assert not reachable(graph, "config") & {"controllers", "factory", "config"}
+
+
+def test_each_config_section_is_declared_by_the_block_that_reads_it() -> None:
+    """A block's module declares its section and does not import the whole configuration, so
+    what it depends on is what it imports."""
+    hints = typing.get_type_hints(ControlConfig)
+    owners = {
+        f.name: hints[f.name].__module__.removeprefix("autopilot.control.")
+        for f in dataclasses.fields(ControlConfig)
+        if dataclasses.is_dataclass(hints[f.name])
+    }
+    assert owners == SECTION_OWNERS
+    graph = import_graph()
+    assert {m for m in set(SECTION_OWNERS.values()) if "config" in graph[m]} == set()

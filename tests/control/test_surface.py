@@ -8,8 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.control.config import ControlConfig, VehicleNominal
-from autopilot.control.model import DiscreteModel, nominal_params, row_from_continuous
+from autopilot.control.config import ControlConfig
+from autopilot.control.model import (
+    DiscreteModel,
+    VehicleNominal,
+    nominal_params,
+    row_from_continuous,
+)
 from autopilot.control.surface import (
     PAPER_G,
     SurfaceStage,

@@ -37,7 +37,6 @@ MAX_LINES = 600
 # Files over MAX_LINES and the line count each may not exceed: split one and its line goes.
 OVERSIZE_CEILINGS = {
     "autopilot/service.py": 646,
-    "autopilot/control/config.py": 853,
     "autopilot/config.py": 703,
 }
 # Import circles (strongly connected modules) that exist; each may lose modules, none gain.
