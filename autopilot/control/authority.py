@@ -31,8 +31,8 @@ Pure: ``step(sample, dt_s) -> AuthorityStatus``, no I/O, no clock; :meth:`reset`
 
 ``lost`` latches until :meth:`reset` (the service decides what to do with it);
 ``degraded`` has hysteresis: it ends once the estimate has been above
-``degraded_exit_effectiveness`` for ``degraded_hold_s``. See docs/control.md section 11
-for the reasoning, the parameters and the measured detection times.
+``degraded_exit_effectiveness`` for ``degraded_hold_s``. See docs/authority.md for the
+reasoning, the parameters and the measured detection times.
 """
 
 from __future__ import annotations
