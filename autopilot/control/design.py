@@ -31,8 +31,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from autopilot.control.config import ControlConfig, SurfaceConfig, VehicleNominal
-from autopilot.control.model import nominal_params
+from autopilot.control.config import ControlConfig
+from autopilot.control.model import VehicleNominal, nominal_params
+from autopilot.control.surface import SurfaceConfig
 from auv_common.settings import iter_params
 
 #: The vehicle the declared defaults were tuned on (REMUS 100, design section 5).
