@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import dataclass
 from typing import Any
 
-from autopilot.config import AuthorityActionConfig
 from autopilot.control.authority import HEALTH_STATES, AuthorityStatus
 from autopilot.link import mavlink
+from auv_common.settings import param
 
 SEVERITY = {
     "lost": mavlink.MAV_SEVERITY_CRITICAL,
@@ -52,6 +53,44 @@ def health_code(health: str) -> int:
     """0 ok, 1 degraded, 2 lost, 3 no authority at this speed (the record's and
     NAMED_VALUE_FLOAT's number)."""
     return HEALTH_STATES.index(health)
+
+
+@dataclass(frozen=True)
+class AuthorityActionConfig:
+    """What the service does when the stern-plane authority monitor changes its verdict
+    (the monitor itself is ``control.authority``; docs/service.md "Loss of authority")."""
+
+    action: str = param(
+        "alert",
+        mavlink="ACTION",
+        choices=("alert", "surface"),
+        doc="on lost: alert = STATUSTEXT CRITICAL only; surface = also ask the flight "
+        "controller for its SURFACE mode (MAV_CMD_DO_SET_MODE) and confirm it from the "
+        "vehicle HEARTBEAT's custom_mode (the elevator goes to its safe position either way)",
+        live=True,
+    )
+    surface_mode: int = param(
+        9, lo=0, hi=255, doc="ArduSub custom mode number of SURFACE (HEARTBEAT custom_mode)"
+    )
+    retry_s: float = param(
+        2.0,
+        mavlink="RETRY",
+        lo=0.1,
+        hi=60.0,
+        unit="s",
+        doc="surface: DO_SET_MODE is sent again when the heartbeat has not confirmed the mode "
+        "this long after the last one (the vehicle heartbeat comes at 1 Hz)",
+        live=True,
+    )
+    attempts: int = param(
+        3,
+        mavlink="ATTEMPTS",
+        lo=1,
+        hi=20,
+        doc="surface: DO_SET_MODE is sent at most this many times; unconfirmed after the "
+        "last one's retry_s: log + STATUSTEXT CRITICAL",
+        live=True,
+    )
 
 
 class AuthorityAction:

@@ -4,7 +4,9 @@ Every setting is declared with :func:`auv_common.settings.param` (default, bound
 unit, doc), so ``autopilot check-config`` and the service reject a bad file with
 every problem named by file, key and bound, and unknown keys are errors. The
 control core's own settings are nested unchanged under ``control:``; their
-defaults live in :mod:`autopilot.control.config`, not here.
+defaults live in :mod:`autopilot.control.config`, not here. A section read by one part
+only is declared beside it (``record:`` in :mod:`autopilot.record`, ``authority:`` in
+:mod:`autopilot.authority_action`) and each part is handed its own section.
 
 Cross-field rules that a single declaration cannot express (telemetry requested
 at least at the tick rate, the safe position inside the stern-plane limit) are
@@ -18,7 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from autopilot.authority_action import AuthorityActionConfig
 from autopilot.control.config import ControlConfig
+from autopilot.record import RecordConfig
 from auv_common.pwm import PwmMap
 from auv_common.settings import ConfigError, Problem, build, load_yaml, param, section
 
@@ -378,95 +382,6 @@ class GcsConfig:
 
 
 @dataclass(frozen=True)
-class RecordConfig:
-    """Per-tick flight record and optional raw traffic log."""
-
-    path: str | None = param(
-        None, doc="JSON Lines flight record file (none = no record); {start} = UTC start time"
-    )
-    tlog: str | None = param(
-        None, doc=".tlog of all MAVLink traffic (mavlogdump.py reads it); {start} as for path"
-    )
-    flush_s: float = param(
-        1.0,
-        lo=0.05,
-        hi=1.0,
-        unit="s",
-        doc="the writer thread hands the queued rows to the OS at least this often (what a "
-        "crash of the process can lose)",
-    )
-    sync_s: float = param(
-        1.0,
-        lo=0.05,
-        hi=60.0,
-        unit="s",
-        doc="fsync at least this often, off the tick (a power cut loses at most about "
-        "flush_s + sync_s of rows); longer spares an SD card's writes",
-    )
-    max_mb: float = param(
-        128.0,
-        lo=1.0,
-        hi=1_000_000.0,
-        unit="MB",
-        doc="size budget of one record file: beyond it the writer goes on in the next file "
-        "of the set (STEM.0001.SUFFIX, ...), never splitting a row",
-    )
-    keep: int = param(
-        30,
-        lo=1,
-        hi=100_000,
-        doc="files of the set kept, the one being written included; the oldest beyond are "
-        "deleted (30 x 128 MB = 3.8 GB: a day at 50 Hz, at most ~870 B a row, is 3.76 GB)",
-    )
-    backlog_mb: float = param(
-        32.0,
-        lo=1.0,
-        hi=4096.0,
-        unit="MB",
-        doc="rows queued in memory while the disk is slow or stalled (32 MB: ~19 min at "
-        "50 Hz); beyond it new rows are dropped and counted (record_error)",
-    )
-
-
-@dataclass(frozen=True)
-class AuthorityActionConfig:
-    """What the service does when the stern-plane authority monitor changes its verdict
-    (the monitor itself is ``control.authority``; docs/service.md "Loss of authority")."""
-
-    action: str = param(
-        "alert",
-        mavlink="ACTION",
-        choices=("alert", "surface"),
-        doc="on lost: alert = STATUSTEXT CRITICAL only; surface = also ask the flight "
-        "controller for its SURFACE mode (MAV_CMD_DO_SET_MODE) and confirm it from the "
-        "vehicle HEARTBEAT's custom_mode (the elevator goes to its safe position either way)",
-        live=True,
-    )
-    surface_mode: int = param(
-        9, lo=0, hi=255, doc="ArduSub custom mode number of SURFACE (HEARTBEAT custom_mode)"
-    )
-    retry_s: float = param(
-        2.0,
-        mavlink="RETRY",
-        lo=0.1,
-        hi=60.0,
-        unit="s",
-        doc="surface: DO_SET_MODE is sent again when the heartbeat has not confirmed the mode "
-        "this long after the last one (the vehicle heartbeat comes at 1 Hz)",
-        live=True,
-    )
-    attempts: int = param(
-        3,
-        mavlink="ATTEMPTS",
-        lo=1,
-        hi=20,
-        doc="surface: DO_SET_MODE is sent at most this many times; unconfirmed after the "
-        "last one's retry_s: log + STATUSTEXT CRITICAL",
-        live=True,
-    )
-
-
-@dataclass(frozen=True)
 class ActuationConfig:
     """How the fate of each elevator command is judged, and what a command that does not
     take effect leads to (docs/service.md "Command fate and no_actuation")."""
@@ -578,25 +493,23 @@ class ServiceConfig:
 def check(cfg: ServiceConfig, source: str) -> list[Problem]:
     """Cross-field problems of an otherwise valid config, each naming its key and bound."""
     problems: list[Problem] = []
+
+    def bad(key: str, message: str) -> None:
+        problems.append(Problem(source, key, message))
+
     tel = cfg.telemetry
     for key in ("attitude_hz", "depth_hz"):
         rate = getattr(tel, key)
         if rate < cfg.tick_hz:
-            problems.append(
-                Problem(
-                    source,
-                    f"telemetry.{key}",
-                    f"{rate:g} is below the minimum {cfg.tick_hz:g} (tick_hz: needed every tick)",
-                )
+            bad(
+                f"telemetry.{key}",
+                f"{rate:g} is below the minimum {cfg.tick_hz:g} (tick_hz: needed every tick)",
             )
     if cfg.clock == "wall" and cfg.align_to_telemetry and cfg.fine_wait_s >= cfg.align_margin_s:
-        problems.append(
-            Problem(
-                source,
-                "fine_wait_s",
-                f"{cfg.fine_wait_s:g} is above the maximum {cfg.align_margin_s:g} "
-                "(align_margin_s: telemetry must be read before the blocking part of the wait)",
-            )
+        bad(
+            "fine_wait_s",
+            f"{cfg.fine_wait_s:g} is above the maximum {cfg.align_margin_s:g} "
+            "(align_margin_s: telemetry must be read before the blocking part of the wait)",
         )
     # One fin limit: control.law.elevator_limit_rad. The controller saturates at
     # it and every output form clamps to it; the PWM map's limit_rad is the servo's
@@ -604,52 +517,36 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
     limit = cfg.control.law.elevator_limit_rad
     travel = cfg.output.pwm.limit_rad
     if limit > travel + 1e-12:
-        problems.append(
-            Problem(
-                source,
-                "control.law.elevator_limit_rad",
-                f"{limit:g} is above the maximum {travel:g} (output.pwm.limit_rad: the "
-                "servo's angle at full PWM travel, it cannot go further)",
-            )
+        bad(
+            "control.law.elevator_limit_rad",
+            f"{limit:g} is above the maximum {travel:g} (output.pwm.limit_rad: the "
+            "servo's angle at full PWM travel, it cannot go further)",
         )
     if cfg.failsafe.nose_up_rad > limit:
-        problems.append(
-            Problem(
-                source,
-                "failsafe.nose_up_rad",
-                f"{cfg.failsafe.nose_up_rad:g} is above the maximum {limit:g} "
-                "(control.law.elevator_limit_rad, the fin limit)",
-            )
+        bad(
+            "failsafe.nose_up_rad",
+            f"{cfg.failsafe.nose_up_rad:g} is above the maximum {limit:g} "
+            "(control.law.elevator_limit_rad, the fin limit)",
         )
     theta_max = cfg.control.governor.theta_max_rad
     if theta_max > cfg.failsafe.max_pitch_rad + 1e-12:
         # the reference itself would lead the vehicle out of the pitch envelope
-        problems.append(
-            Problem(
-                source,
-                "control.governor.theta_max_rad",
-                f"{math.degrees(theta_max):g} deg is above the maximum "
-                f"{math.degrees(cfg.failsafe.max_pitch_rad):g} deg (failsafe.max_pitch_rad)",
-            )
+        bad(
+            "control.governor.theta_max_rad",
+            f"{math.degrees(theta_max):g} deg is above the maximum "
+            f"{math.degrees(cfg.failsafe.max_pitch_rad):g} deg (failsafe.max_pitch_rad)",
         )
     gcs = cfg.gcs
     if gcs.target_min_m >= gcs.target_max_m:
-        problems.append(
-            Problem(
-                source,
-                "gcs.target_min_m",
-                f"{gcs.target_min_m:g} is above the maximum {gcs.target_max_m:g} "
-                "(gcs.target_max_m)",
-            )
+        bad(
+            "gcs.target_min_m",
+            f"{gcs.target_min_m:g} is above the maximum {gcs.target_max_m:g} (gcs.target_max_m)",
         )
     if gcs.target_max_m > cfg.failsafe.max_depth_m:
-        problems.append(
-            Problem(
-                source,
-                "gcs.target_max_m",
-                f"{gcs.target_max_m:g} is above the maximum {cfg.failsafe.max_depth_m:g} "
-                "(failsafe.max_depth_m)",
-            )
+        bad(
+            "gcs.target_max_m",
+            f"{gcs.target_max_m:g} is above the maximum {cfg.failsafe.max_depth_m:g} "
+            "(failsafe.max_depth_m)",
         )
     link = cfg.link
     scheme = link.connect.strip().split(":", 1)[0]
@@ -658,27 +555,21 @@ def check(cfg: ServiceConfig, source: str) -> list[Problem]:
         # validly signed frame: a flight controller that does not sign never becomes the
         # peer, so not one elevator command would leave. Trusting its unsigned
         # frames for the reply address would let any host redirect the commands.
-        problems.append(
-            Problem(
-                source,
-                "link.connect",
-                f"{link.connect} with link.signing_key_file and "
-                "link.accept_unsigned_telemetry can never send a command: udpin replies only "
-                "to a validly signed sender and the flight controller does not sign; use "
-                "udpout:HOST:PORT to the flight controller or router (a fixed address), or "
-                "sign on the flight controller and turn accept_unsigned_telemetry off",
-            )
+        bad(
+            "link.connect",
+            f"{link.connect} with link.signing_key_file and "
+            "link.accept_unsigned_telemetry can never send a command: udpin replies only "
+            "to a validly signed sender and the flight controller does not sign; use "
+            "udpout:HOST:PORT to the flight controller or router (a fixed address), or "
+            "sign on the flight controller and turn accept_unsigned_telemetry off",
         )
     if cfg.target_depth_m is not None and not (
         gcs.target_min_m <= cfg.target_depth_m <= gcs.target_max_m
     ):
-        problems.append(
-            Problem(
-                source,
-                "target_depth_m",
-                f"{cfg.target_depth_m:g} is outside [{gcs.target_min_m:g}, {gcs.target_max_m:g}] "
-                "(gcs.target_min_m, gcs.target_max_m)",
-            )
+        bad(
+            "target_depth_m",
+            f"{cfg.target_depth_m:g} is outside [{gcs.target_min_m:g}, {gcs.target_max_m:g}] "
+            "(gcs.target_min_m, gcs.target_max_m)",
         )
     return problems
 

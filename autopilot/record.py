@@ -49,20 +49,90 @@ import os
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from auv_common.record import FIELDS, json_line, record_files, segment_index, segment_path
-
-if TYPE_CHECKING:
-    from autopilot.config import RecordConfig
+from auv_common.settings import param
 
 MB = 1_000_000
 CHUNK_MAX_BYTES = 256 * 1024  # one write() at most: a long backlog drains in steps
 WAKE_BYTES = 16 * 1024  # this much queued wakes the writer before flush_s (fast lockstep runs)
 CLOSE_TIMEOUT_S = 5.0  # close() waits this long for a stalled disk, then gives up
 _FIELD_SET = frozenset(FIELDS)
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """Per-tick flight record and optional raw traffic log."""
+
+    path: str | None = param(
+        None, doc="JSON Lines flight record file (none = no record); {start} = UTC start time"
+    )
+    tlog: str | None = param(
+        None, doc=".tlog of all MAVLink traffic (mavlogdump.py reads it); {start} as for path"
+    )
+    flush_s: float = param(
+        1.0,
+        lo=0.05,
+        hi=1.0,
+        unit="s",
+        doc="the writer thread hands the queued rows to the OS at least this often (what a "
+        "crash of the process can lose)",
+    )
+    sync_s: float = param(
+        1.0,
+        lo=0.05,
+        hi=60.0,
+        unit="s",
+        doc="fsync at least this often, off the tick (a power cut loses at most about "
+        "flush_s + sync_s of rows); longer spares an SD card's writes",
+    )
+    max_mb: float = param(
+        128.0,
+        lo=1.0,
+        hi=1_000_000.0,
+        unit="MB",
+        doc="size budget of one record file: beyond it the writer goes on in the next file "
+        "of the set (STEM.0001.SUFFIX, ...), never splitting a row",
+    )
+    keep: int = param(
+        30,
+        lo=1,
+        hi=100_000,
+        doc="files of the set kept, the one being written included; the oldest beyond are "
+        "deleted (30 x 128 MB = 3.8 GB: a day at 50 Hz, at most ~870 B a row, is 3.76 GB)",
+    )
+    backlog_mb: float = param(
+        32.0,
+        lo=1.0,
+        hi=4096.0,
+        unit="MB",
+        doc="rows queued in memory while the disk is slow or stalled (32 MB: ~19 min at "
+        "50 Hz); beyond it new rows are dropped and counted (record_error)",
+    )
+
+
+def expand_path(path: str | None) -> str | None:
+    """``{start}`` in a record/tlog path becomes the UTC start time (one file per run)."""
+    if path is None:
+        return None
+    return path.replace("{start}", time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
+
+
+def open_record(cfg: RecordConfig) -> tuple[FlightRecord | None, str]:
+    """The ``record:`` section's flight record (None: none configured, or it cannot be
+    opened) and why it could not be opened ("" = it was): an unwritable path flies
+    without a record, and the service says so."""
+    path = expand_path(cfg.path)
+    if not path:
+        return None, ""
+    try:
+        return FlightRecord.from_config(path, cfg), ""
+    except OSError as exc:
+        return None, f"{path}: {exc.strerror or exc}"
 
 
 class FlightRecord:

@@ -38,7 +38,6 @@ MAX_LINES = 600
 OVERSIZE_CEILINGS = {
     "autopilot/service.py": 646,
     "autopilot/control/config.py": 853,
-    "autopilot/config.py": 703,
     "autopilot/control/authority.py": 666,
 }
 # Import circles (strongly connected modules) that exist; each may lose modules, none gain.
