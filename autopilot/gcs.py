@@ -41,7 +41,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from autopilot.config import ServiceConfig
+from autopilot.config import LinkConfig, ServiceConfig
 from autopilot.control.config import CONTROLLERS
 from autopilot.link import mavlink
 from autopilot.logs import RateLimit, Waiting
@@ -273,18 +273,18 @@ class Gcs:
     def __init__(
         self,
         link: Any,
-        cfg: ServiceConfig,
+        cfg: LinkConfig,
+        params: list[ParamDef],
         *,
         owner: Any,
         log: Any = None,
     ) -> None:
         self.link = link
-        self.cfg = cfg
-        self.sysid = cfg.link.source_system
-        self.compid = cfg.link.source_component
-        self.allowed = set(cfg.link.allowed_sysids)
-        self.signed_only = cfg.link.signing_key_file is not None
-        self.params = build_params(cfg)
+        self.sysid = cfg.source_system
+        self.compid = cfg.source_component
+        self.allowed = set(cfg.allowed_sysids)
+        self.signed_only = cfg.signing_key_file is not None
+        self.params = params  # the table (:func:`build_params`): fixed for the run
         self.by_name = {p.name: p for p in self.params}
         # The owner of what a ground station changes (autopilot.live.LiveSettings):
         # param_set(d, value) and target(depth_m, source) answer with an error text or
@@ -304,11 +304,6 @@ class Gcs:
         self._refused_log_s = -1e9
         # MAVFTP: the parameter table as @PARAM/param.pck (auv_common/ftp.py)
         self.ftp = ParamFtp(link.send, self.param_file, self.stats)
-
-    def reconfigure(self, cfg: ServiceConfig) -> None:
-        """Live settings changed (PARAM_SET): published values come from the owner;
-        the table itself (names, bounds) is fixed for the run."""
-        self.cfg = cfg
 
     # --------------------------------------------------------------- receive
     def _for_us(self, msg: Any) -> bool:

@@ -99,12 +99,11 @@ class LiveSettings:
 
     def reconfigure(self, new: ServiceConfig) -> None:
         """Hand each part that has live settings its section of a new configuration (the
-        GCS side the whole: its parameter table is the whole). The controller goes first:
-        it may refuse (ValueError), and then nothing has changed."""
+        GCS side has none: it publishes what :meth:`state` says). The controller goes
+        first: it may refuse (ValueError), and then nothing has changed."""
         self.controller.reconfigure(new.control)
         self.failsafe.reconfigure(new.failsafe, new.telemetry, new.control.vehicle.min_speed_mps)
         self.output.reconfigure(new.control.law.elevator_limit_rad)
-        self.gcs.reconfigure(new)
         self.authority.reconfigure(new.authority)
         for part in self.actuation:
             part.reconfigure(new.actuation)

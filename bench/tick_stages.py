@@ -113,8 +113,9 @@ def instrument(svc: Service, meter: Meter) -> None:
     meter.wrap(svc.failsafe, "update", "assess")
     meter.wrap(svc.controller, "step", "control")
     meter.wrap(svc.controller, "status", "control")
-    meter.wrap(svc.output, "command", "command", cpu=True)
-    meter.wrap(svc, "_row", "row")
+    pilot = getattr(svc, "pilot", svc)  # the tick's work (in the service itself before)
+    meter.wrap(pilot.output, "command", "command", cpu=True)
+    meter.wrap(pilot, "row" if pilot is not svc else "_row", "row")
     if svc.record is not None:
         meter.wrap(svc.record, "write", "record write")
     meter.wrap(svc.notifier, "ready", "notify")

@@ -269,7 +269,7 @@ def test_near_the_surface_the_target_is_raised_and_a_nose_up_climb_is_trim(
             angles.append(angle_rad)
             return Sent(angle_rad, 1500.0)
 
-    svc.output = Out()
+    svc.pilot.output = Out()
     enc = mavlink.MAVLink(None, 1, 1)
 
     def decoded(m):

@@ -99,7 +99,7 @@ def svc(make_config, tiny):
 
     cfg = make_config(9, clock="vehicle", target_depth_m=5.0, failsafe={"stale_s": 0.2})
     s = Service(cfg, controller_factory=lambda c, n: tiny(cfg=c, name=n))
-    s.output = WireCapture()
+    s.pilot.output = WireCapture()
     texts: list[str] = []
     s.gcs.statustext = lambda sev, text: texts.append(text)  # type: ignore[method-assign]
     s.texts = texts
@@ -120,7 +120,7 @@ def test_a_link_that_cannot_send_is_failsafe_not_control_and_says_so_once(
     for ms in (0, 50, 100, 150):
         _tick(svc, make_decoded, ms)
     assert svc.mode == "control"
-    svc.output.cannot_send = True
+    svc.pilot.output.cannot_send = True
     svc.link.unable = lambda: "udpin: no peer to send to"  # type: ignore[method-assign]
     rows = []
     svc.on_tick = lambda tick, row: rows.append(row)
@@ -130,7 +130,7 @@ def test_a_link_that_cannot_send_is_failsafe_not_control_and_says_so_once(
     assert all("cannot send: udpin: no peer" in r["failsafe_reason"] for r in rows)
     assert sum("cannot send" in t for t in svc.texts) == 1  # announced once, no flapping
     assert svc.stats["command_not_sent"] == len(rows)
-    svc.output.cannot_send = False  # the link is back: control after resume_ticks
+    svc.pilot.output.cannot_send = False  # the link is back: control after resume_ticks
     for ms in range(600, 800, 50):
         _tick(svc, make_decoded, ms)
     assert svc.mode == "control"
@@ -141,7 +141,7 @@ def test_a_send_failure_without_a_known_cause_is_named_too(svc, make_decoded) ->
         _tick(svc, make_decoded, ms)
     rows = []
     svc.on_tick = lambda tick, row: rows.append(row)
-    svc.output.cannot_send = True
+    svc.pilot.output.cannot_send = True
     svc.link.unable = lambda: ""  # type: ignore[method-assign]  # e.g. a sendto error
     _tick(svc, make_decoded, 200)
     assert rows[-1]["mode"] == "failsafe"
@@ -275,7 +275,7 @@ def test_limited_logger_keeps_one_line_per_kind_per_interval_with_a_count() -> N
 
 def test_answers_have_their_own_budget_per_sender_and_events_keep_theirs(make_decoded) -> None:
     from autopilot.config import load
-    from autopilot.gcs import ANSWER_BURST, Gcs
+    from autopilot.gcs import ANSWER_BURST, Gcs, build_params
 
     sent: list = []
 
@@ -284,7 +284,8 @@ def test_answers_have_their_own_budget_per_sender_and_events_keep_theirs(make_de
             sent.append(msg)
             return True
 
-    gcs = Gcs(Sink(), load(None), owner=None)
+    cfg = load(None)
+    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=None)
     read = mavlink.MAVLink_param_request_read_message(1, 191, b"NO_SUCH", -1)
     for _ in range(100):
         gcs.handle(make_decoded(read, 77, 190))

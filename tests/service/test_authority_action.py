@@ -49,8 +49,8 @@ def make_svc(make_config, tiny):
             failsafe={"stale_s": 0.2, "resume_ticks": 1, "safe_mode": "nose_up"},
         )  # fmt: skip
         s = Service(cfg, controller_factory=factory)
-        s.output = WireCapture()
-        s.output.reconfigure = lambda new: None  # the capture has no live settings
+        s.pilot.output = WireCapture()
+        s.pilot.output.reconfigure = lambda new: None  # the capture has no live settings
         s.texts = []
         s.gcs.statustext = lambda sev, text: s.texts.append((sev, text))
         s.sent = []
@@ -112,7 +112,7 @@ def test_each_health_change_is_announced_once_with_its_severity_and_recorded(
     assert [r["authority_health"] for r in s.rows[::5]] == [0.0, 1.0, 0.0, 2.0]
     # after lost: the elevator at the safe position (nose_up here), mode authority_lost;
     # action alert: no mode change asked
-    assert s.output.angles[-5:] == [-math.radians(5)] * 5
+    assert s.pilot.output.angles[-5:] == [-math.radians(5)] * 5
     assert {r["mode"] for r in s.rows[-5:]} == {"authority_lost"}
     assert _set_modes(s) == []
     values: dict[str, float] = {}
@@ -168,7 +168,7 @@ def test_switching_the_action_to_surface_live_after_a_loss_starts_surfacing(
     s.controller.authority.verdict = LOST
     ms = _ticks(s, make_decoded, 0, 10, custom_mode=19)
     assert _set_modes(s) == []
-    s.reconfigure(replace_path(s.cfg, "authority.action", "surface", source="test"))
+    s.live.reconfigure(replace_path(s.cfg, "authority.action", "surface", source="test"))
     _ticks(s, make_decoded, ms, 2, custom_mode=19)
     assert len(_set_modes(s)) == 1
 

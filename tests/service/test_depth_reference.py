@@ -101,7 +101,7 @@ def test_silent_flight_controller_gets_a_surface_calibration_and_no_depth_before
                    "fc_params_attempts": 2, "surface_cal_samples": 5},
     )  # fmt: skip
     svc = Service(cfg, controller_factory=lambda c, n: tiny(cfg=c, name=n))
-    svc.output = _Wire()
+    svc.pilot.output = _Wire()
     texts: list[str] = []
     svc.gcs.statustext = lambda sev, text: texts.append(text)  # type: ignore[method-assign]
     assert svc.telemetry.depth_ref is None
@@ -138,7 +138,7 @@ def test_a_large_reference_change_at_depth_is_held_and_applied_at_the_surface(
     cfg = make_config(9, clock="vehicle", target_depth_m=5.0,
                       telemetry={"surface_pa": None, "spec_grav": None})  # fmt: skip
     svc = Service(cfg, controller_factory=lambda c, n: tiny(cfg=c, name=n))
-    svc.output = _Wire()
+    svc.pilot.output = _Wire()
     texts: list[str] = []
     svc.gcs.statustext = lambda sev, text: texts.append(text)  # type: ignore[method-assign]
 

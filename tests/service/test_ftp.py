@@ -102,7 +102,7 @@ def test_ftp_requests_go_through_the_gcs_trust_checks_first() -> None:
     nothing back (counted), an allowed one its answer; another component's FTP is not
     ours to answer."""
     from autopilot import config as config_mod
-    from autopilot.gcs import Gcs
+    from autopilot.gcs import Gcs, build_params
 
     sent: list[Any] = []
 
@@ -116,7 +116,7 @@ def test_ftp_requests_go_through_the_gcs_trust_checks_first() -> None:
         def state(self) -> tuple[Any, bool, float]:
             return cfg, True, 5.0
 
-    gcs = Gcs(Sink(), cfg, owner=Owner())
+    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=Owner())
     assert gcs.handle(_request(ftp.OP_LIST_DIRECTORY, data=b"/", sysid=77))
     assert sent == [] and gcs.stats["rejected_sysid"] == 1
     assert gcs.handle(_request(ftp.OP_OPEN_FILE_RO, data=b"@PARAM/param.pck", sysid=255))

@@ -127,7 +127,7 @@ def test_depth_targets_are_range_checked_and_what_was_adopted_is_published(runni
     )
     peer.send(glob, *GCS)
     echo = peer.recv("POSITION_TARGET_LOCAL_NED", cond=lambda m: abs(m.z - 3.0) < 1e-6)
-    assert echo is not None and running.service.target_depth_m == pytest.approx(3.0)
+    assert echo is not None and running.service.live.target_depth_m == pytest.approx(3.0)
 
     too_deep = mavlink.MAVLink_set_position_target_local_ned_message(
         0, 1, 191, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 900.0, 0, 0, 0, 0, 0, 0, 0, 0
@@ -135,7 +135,7 @@ def test_depth_targets_are_range_checked_and_what_was_adopted_is_published(runni
     peer.send(too_deep, *GCS)
     txt = peer.recv("STATUSTEXT", cond=lambda m: "refused" in m.text)
     assert txt is not None and "900" in txt.text
-    assert running.service.target_depth_m == pytest.approx(3.0)
+    assert running.service.live.target_depth_m == pytest.approx(3.0)
 
 
 @pytest.mark.timeout(30)
@@ -189,7 +189,7 @@ def test_parameter_table_covers_the_control_core_with_short_unique_names() -> No
 
 def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
     from autopilot.config import load
-    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_RATE_HZ, Gcs
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_RATE_HZ, Gcs, build_params
     from autopilot.logs import RateLimit
 
     sent: list = []
@@ -198,7 +198,8 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
         def send(self, msg) -> None:
             sent.append(msg)
 
-    gcs = Gcs(Sink(), load(None), owner=None)
+    cfg = load(None)
+    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=None)
     gcs.statustext(mavlink.MAV_SEVERITY_INFO, "x" * 120)  # 3 chunks, one id
     assert [len(m.text) for m in sent] == [50, 50, 20]
     assert len({m.id for m in sent}) == 1 and [m.chunk_seq for m in sent] == [0, 1, 2]
@@ -223,7 +224,7 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
 
 def test_a_storm_of_events_drops_the_least_severe_first_and_says_the_rest_at_exit() -> None:
     from autopilot.config import load
-    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_PENDING_MAX, Gcs
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_PENDING_MAX, Gcs, build_params
     from autopilot.logs import RateLimit
 
     sent: list = []
@@ -232,7 +233,8 @@ def test_a_storm_of_events_drops_the_least_severe_first_and_says_the_rest_at_exi
         def send(self, msg) -> None:
             sent.append(msg)
 
-    gcs = Gcs(Sink(), load(None), owner=None)
+    cfg = load(None)
+    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=None)
     gcs._events.limit = RateLimit(1.0, STATUSTEXT_BURST, now=lambda: 0.0)  # the clock stands still
     for i in range(STATUSTEXT_BURST):
         gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"burst {i}")
@@ -266,19 +268,21 @@ def test_the_parameter_table_is_every_setting_declared_live() -> None:
 def test_a_live_param_set_is_one_path_that_reconfigures_every_part(make_config, tiny) -> None:
     import math
 
+    from autopilot.gcs import stored_value
     from autopilot.service import Service
 
     svc = Service(make_config(9), controller_factory=lambda c, n: tiny(cfg=c, name=n))
     by_name = svc.gcs.by_name
     assert svc.live.param_set(by_name["LAW_ELEV_LIM"], math.radians(5.0)) is None
-    assert svc.output.limit_rad == pytest.approx(math.radians(5.0))  # the output followed
+    assert svc.pilot.output.limit_rad == pytest.approx(math.radians(5.0))  # the output followed
     assert svc.controller.reconfigured[-1].law.elevator_limit_rad == pytest.approx(
         math.radians(5.0)
     )
     assert svc.live.param_set(by_name["FS_STALE"], 0.3) is None
     assert svc.failsafe.cfg.stale_s == 0.3 and svc.cfg.failsafe.stale_s == 0.3
     assert svc.live.param_set(by_name["GCS_STATUS"], 2.0) is None
-    assert svc.gcs.cfg.gcs.status_hz == 2.0
+    assert stored_value(by_name["GCS_STATUS"], *svc.live.state()) == 2.0  # PARAM_VALUE
+    assert svc.cfg.gcs.status_hz == 2.0  # what the status task reads
 
     def refuse(cfg) -> None:
         raise ValueError("the core refuses")

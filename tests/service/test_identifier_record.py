@@ -31,7 +31,7 @@ def test_fallback_and_reengagement_are_recorded_at_the_tick_they_happen(
     cfg = make_config(9, clock="vehicle", target_depth_m=5.0, record={"path": str(path)})
     ctrl = tiny(name="asmc")
     svc = Service(cfg, controller_factory=lambda c, n: ctrl)
-    svc.output = _Wire()
+    svc.pilot.output = _Wire()
     texts: list[str] = []
     svc.gcs.statustext = lambda sev, text: texts.append(text)  # type: ignore[method-assign]
     for k in range(12):

@@ -43,7 +43,7 @@ def svc(make_config, tiny):
         failsafe={"stale_s": 0.2, "resume_ticks": 2, "safe_mode": "nose_up"},
     )  # fmt: skip
     s = Service(cfg, controller_factory=factory)
-    s.output = WireCapture()
+    s.pilot.output = WireCapture()
     s.made = made
     sent: list = []
     s.gcs.statustext = lambda sev, text: sent.append(text)  # type: ignore[method-assign]
@@ -72,7 +72,7 @@ def test_bad_input_never_reaches_the_controller_and_the_wire_gets_the_safe_angle
     svc.tick(_frame(svc, make_decoded, 150, depth=math.nan))
     svc.tick(_frame(svc, make_decoded, 200, pitch=math.inf))
     assert len(ctrl.steps) == 2  # nothing non-finite was stepped
-    assert svc.output.angles[-2:] == [-math.radians(5), -math.radians(5)]  # nose-up safe
+    assert svc.pilot.output.angles[-2:] == [-math.radians(5), -math.radians(5)]  # nose-up safe
     assert any("Failsafe: depth non-finite" in t for t in svc.texts)
     assert all(math.isfinite(m.depth_m) and math.isfinite(m.pitch_rad) for m, _, _ in ctrl.steps)
     resets = ctrl.resets
@@ -100,7 +100,7 @@ def test_non_finite_controller_output_becomes_the_safe_position(svc, make_decode
         svc.tick(_frame(svc, make_decoded, ms))
     svc.made[-1].out_rad = math.nan
     svc.tick(_frame(svc, make_decoded, 150))
-    assert svc.output.angles[-1] == -math.radians(5) and svc.mode == "failsafe"
+    assert svc.pilot.output.angles[-1] == -math.radians(5) and svc.mode == "failsafe"
 
 
 def test_identifier_fallback_is_reported(svc, make_decoded) -> None:
@@ -108,7 +108,7 @@ def test_identifier_fallback_is_reported(svc, make_decoded) -> None:
         svc.tick(_frame(svc, make_decoded, ms))
     svc.made[-1].fallback = True
     svc.tick(_frame(svc, make_decoded, 150))
-    assert svc.fallback and any("fallback" in t for t in svc.texts)
+    assert svc.pilot.fallback and any("fallback" in t for t in svc.texts)
 
 
 def test_link_timeout_tick_is_safe(svc, make_decoded) -> None:
@@ -142,7 +142,7 @@ def test_a_controller_exception_keeps_the_service_alive_and_safe(svc, make_decod
 
     svc.made[-1].step = boom
     svc.tick(_frame(svc, make_decoded, 150))
-    assert svc.mode == "failsafe" and svc.output.angles[-1] == -math.radians(5)
+    assert svc.mode == "failsafe" and svc.pilot.output.angles[-1] == -math.radians(5)
     assert svc.stats["controller_error"] == 1
     assert "ZeroDivisionError" in svc.failsafe.reason
 
@@ -154,7 +154,7 @@ def test_a_failing_status_snapshot_after_the_send_makes_the_next_tick_safe(
     unsend it, so the record keeps what was sent and the following tick is failsafe."""
     for ms in (0, 50, 100):
         svc.tick(_frame(svc, make_decoded, ms))
-    controlled = svc.output.angles[-1]
+    controlled = svc.pilot.output.angles[-1]
 
     def boom():
         raise ZeroDivisionError("bug in the snapshot")
@@ -164,8 +164,8 @@ def test_a_failing_status_snapshot_after_the_send_makes_the_next_tick_safe(
     svc.on_tick = lambda tick, row: rows.append(row)
     svc.tick(_frame(svc, make_decoded, 150))
     assert rows[-1]["mode"] == "control" and svc.stats["controller_error"] == 1
-    assert math.isfinite(svc.output.angles[-1])
+    assert math.isfinite(svc.pilot.output.angles[-1])
     svc.tick(_frame(svc, make_decoded, 200))
-    assert svc.mode == "failsafe" and svc.output.angles[-1] == -math.radians(5)
+    assert svc.mode == "failsafe" and svc.pilot.output.angles[-1] == -math.radians(5)
     assert "ZeroDivisionError" in svc.failsafe.reason
     assert rows[-1]["mode"] == "failsafe" and controlled != -math.radians(5)

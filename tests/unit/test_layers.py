@@ -34,9 +34,11 @@ NOT_ONBOARD = ("sitl", "auv_lab", "matplotlib", "dask", "distributed", "tests", 
 CONTROL_CORE_FORBIDDEN = ("asyncio", "socket", "pymavlink", "select", "selectors", "serial")
 SOURCE_DIRS = (*LAYERS, "bench", "tests")  # every Python file of the repository
 MAX_LINES = 600
+# The service builds the parts, runs the TaskGroup and orders the tick; the rest of what a
+# tick does lives in the parts that own it (autopilot.pilot, autopilot.live, ...).
+SERVICE_MAX_LINES = 400
 # Files over MAX_LINES and the line count each may not exceed: split one and its line goes.
 OVERSIZE_CEILINGS = {
-    "autopilot/service.py": 646,
     "autopilot/control/config.py": 853,
     "autopilot/control/authority.py": 666,
 }
@@ -165,6 +167,11 @@ def test_no_source_file_grows_past_600_lines_and_the_list_of_larger_ones_only_sh
     assert grown == {}, f"over {MAX_LINES} lines or past its ceiling: {grown}"
     gone = sorted(set(OVERSIZE_CEILINGS) - set(found))
     assert gone == [], f"now within {MAX_LINES} lines: remove from OVERSIZE_CEILINGS: {gone}"
+
+
+def test_the_service_stays_a_thin_adapter_of_at_most_400_lines() -> None:
+    n = len((ROOT / "autopilot" / "service.py").read_text(encoding="utf-8").splitlines())
+    assert n <= SERVICE_MAX_LINES, f"autopilot/service.py: {n} lines > {SERVICE_MAX_LINES}"
 
 
 def _module_name(root: Path, path: Path) -> str:
