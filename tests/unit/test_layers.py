@@ -174,6 +174,39 @@ def test_the_service_stays_a_thin_adapter_of_at_most_400_lines() -> None:
     assert n <= SERVICE_MAX_LINES, f"autopilot/service.py: {n} lines > {SERVICE_MAX_LINES}"
 
 
+# The classes handed the whole ServiceConfig: the service (it builds the parts), the owner
+# of the live configuration, and the fin-check command's session. Every part the service
+# builds is handed its own section.
+WHOLE_CONFIG_OWNERS = {
+    "autopilot/service.py:Service", "autopilot/live.py:LiveSettings",
+    "autopilot/fincheck.py:_Session",
+}  # fmt: skip
+
+
+def whole_config_classes(root: Path) -> set[str]:
+    """``path:Class`` for every class under ``autopilot/`` whose ``__init__`` takes a
+    parameter annotated ``ServiceConfig``."""
+    found = set()
+    for path in sorted((root / "autopilot").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        for cls in (n for n in ast.walk(tree) if isinstance(n, ast.ClassDef)):
+            for fn in cls.body:
+                if isinstance(fn, ast.FunctionDef) and fn.name == "__init__":
+                    args = [*fn.args.args, *fn.args.kwonlyargs]
+                    notes = [ast.unparse(a.annotation) for a in args if a.annotation]
+                    if any("ServiceConfig" in note for note in notes):
+                        found.add(f"{path.relative_to(root)}:{cls.name}")
+    return found
+
+
+def test_each_part_is_handed_its_own_config_section_not_the_whole(tmp_path: Path) -> None:
+    assert whole_config_classes(ROOT) == WHOLE_CONFIG_OWNERS
+    planted = tmp_path / "autopilot" / "part.py"  # the scan is not vacuous
+    planted.parent.mkdir()
+    planted.write_text("class Part:\n    def __init__(self, link, cfg: ServiceConfig): ...\n")
+    assert whole_config_classes(tmp_path) == {"autopilot/part.py:Part"}
+
+
 def _module_name(root: Path, path: Path) -> str:
     parts = list(path.relative_to(root).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
