@@ -74,31 +74,40 @@ def _fly(cfg: ControlConfig) -> str:
     return "; ".join(problems)
 
 
-def test_each_live_parameter_at_its_minimum_and_maximum_is_refused_or_safe() -> None:
-    refused, flown, failures = [], 0, []
-    for p in LIVE:
-        for v in (p.lo, p.hi):
-            assert v is not None
-            try:
-                cfg = _set(BASE, p, v)
-            except ConfigError as exc:
-                assert exc.problems and all(pr.message for pr in exc.problems)
-                refused.append(f"{p.key}={v:g}")
-                continue
-            flown += 1
-            problem = _fly(cfg)
-            if problem:
-                failures.append(f"{p.key}={v:g}: {problem}")
-    print(f"\n{len(LIVE)} live parameters: {flown} flown, {len(refused)} refused: {refused}")
-    assert not failures, failures
-    assert flown > 150  # most extremes are flyable on their own
+EXTREMES = [(p, v) for p in LIVE for v in (p.lo, p.hi)]
 
 
-def test_random_combinations_of_live_parameters_are_refused_or_safe() -> None:
+@pytest.mark.parametrize(("p", "v"), EXTREMES, ids=[f"{p.key}={v:g}" for p, v in EXTREMES])
+def test_each_live_parameter_at_its_minimum_and_maximum_is_refused_or_safe(
+    p: ParamInfo, v: float
+) -> None:
+    try:
+        cfg = _set(BASE, p, v)
+    except ConfigError as exc:
+        assert exc.problems and all(pr.message for pr in exc.problems)
+        return
+    assert _fly(cfg) == ""
+
+
+def test_most_live_parameter_extremes_are_flyable_on_their_own() -> None:
+    flown = 0
+    for p, v in EXTREMES:
+        try:
+            _set(BASE, p, v)
+        except ConfigError:
+            continue
+        flown += 1
+    assert flown > 150, f"{flown} of {len(EXTREMES)} extremes accepted"
+
+
+def _combinations(n: int) -> list[tuple[list[str], ControlConfig | None]]:
+    """``n`` combinations of 6 live parameters at random values (one seeded stream): what
+    was picked and the config, or None when the config refuses it."""
     rng = random.Random(21)
-    cases, flown, refused, failures = 60, 0, 0, []
-    for i in range(cases):
-        cfg, picked = BASE, []
+    out: list[tuple[list[str], ControlConfig | None]] = []
+    for _ in range(n):
+        cfg: ControlConfig | None = BASE
+        picked: list[str] = []
         try:
             for p in rng.sample(LIVE, 6):
                 assert p.lo is not None and p.hi is not None
@@ -108,14 +117,25 @@ def test_random_combinations_of_live_parameters_are_refused_or_safe() -> None:
                 else:
                     v = rng.uniform(lo, hi)
                 picked.append(f"{p.key}={v:.4g}")
+                assert cfg is not None
                 cfg = _set(cfg, p, v)
         except ConfigError:
-            refused += 1
-            continue
-        flown += 1
-        problem = _fly(cfg)
-        if problem:
-            failures.append(f"case {i} {picked}: {problem}")
-    print(f"\n{cases} combinations of 6: {flown} flown, {refused} refused")
-    assert not failures, failures
-    assert flown >= cases // 3
+            cfg = None
+        out.append((picked, cfg))
+    return out
+
+
+COMBINATIONS = 60
+DRAWN = _combinations(COMBINATIONS)
+
+
+@pytest.mark.parametrize("i", range(COMBINATIONS))
+def test_random_combinations_of_live_parameters_are_refused_or_safe(i: int) -> None:
+    picked, cfg = DRAWN[i]
+    if cfg is not None:
+        assert _fly(cfg) == "", picked
+
+
+def test_a_third_of_the_random_combinations_are_flyable() -> None:
+    flown = sum(cfg is not None for _, cfg in DRAWN)
+    assert flown >= COMBINATIONS // 3, f"{flown} of {COMBINATIONS} combinations accepted"
