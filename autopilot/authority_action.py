@@ -58,7 +58,8 @@ def health_code(health: str) -> int:
 @dataclass(frozen=True)
 class AuthorityActionConfig:
     """What the service does when the stern-plane authority monitor changes its verdict
-    (the monitor itself is ``control.authority``; docs/service.md "Loss of authority")."""
+    (the monitor itself is ``control.authority``; docs/service.md "Loss of stern-plane
+    authority")."""
 
     action: str = param(
         "alert",

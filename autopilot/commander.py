@@ -3,7 +3,7 @@
 Pure (state + events -> mode and announcements; no I/O, no clock): the service feeds
 it what the parts concluded this tick (the failsafe's verdict, the actuation watch, the
 authority monitor, whether the command left) and sends what it returns. The modes are
-the record's ``mode`` column (docs/service.md "Modes"):
+the record's ``mode`` column (docs/service.md "Flight record"):
 
 - ``off`` — not engaged: the elevator at trim (0 rad);
 - ``control`` — the controller's command, inside the surface envelope;

@@ -1,5 +1,5 @@
 """One control tick's work, in order: assess, choose the mode, send exactly one elevator
-command, learn what became of it, then the record row (docs/service.md "Modes").
+command, learn what became of it, then the record row (docs/service.md "Architecture").
 
 The :class:`Pilot` holds what a tick needs from the tick before (the last command sent,
 why the last one could not leave, the controller's last status, the mode, the tick

@@ -68,7 +68,7 @@ class AuthorityConfig:
         doc="the response is compared over this many seconds (q(k) - q(k-n)): the fin's "
         "pitch-rate change grows with it against the same two gyro samples' noise, but so "
         "does the unmodelled heave's (healthy planes read weak from 0.4-0.5 s on; "
-        "docs/control.md section 11)",
+        "docs/authority.md)",
     )
     model_memory_s: float = param(
         0.0,
@@ -79,7 +79,7 @@ class AuthorityConfig:
         doc="the fin-free prediction uses the controller's A11, A12 low-passed with this time "
         "constant (0 = as they are): with a dead fin the identifier explains the missing "
         "response with them within seconds; 5 s finds a plane that jams mid-dive, at the "
-        "cost of 0.3 s on a loose plane in a dive at 1.5 m/s (docs/control.md section 11)",
+        "cost of 0.3 s on a loose plane in a dive at 1.5 m/s (docs/authority.md)",
     )
     response_noise_radps: float = param(
         0.0074,
@@ -107,7 +107,7 @@ class AuthorityConfig:
         doc="no decision while the effectiveness estimate's std is above this (too little "
         "fin motion in the window; it grows as 1/u0^2); above lost_effectiveness/"
         "confidence_sigmas the bound clears only on a negative estimate, which a dead fin "
-        "(0) rarely gives but a healthy plane's stale window can (docs/control.md section 11)",
+        "(0) rarely gives but a healthy plane's stale window can (docs/authority.md)",
     )
     lost_effectiveness: float = param(
         0.225,

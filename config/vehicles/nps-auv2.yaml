@@ -2,7 +2,7 @@
 # Coefficients: A. J. Healey and D. Lienard (1993), "Multivariable sliding mode control for
 # autonomous diving and steering of unmanned underwater vehicles", IEEE Journal of Oceanic
 # Engineering 18(3):327-339, nondimensional (prime system) table, as tabulated in
-# T. I. Fossen's Marine Systems Simulator (npsauv.m). docs/sitl-model.md "Vehicles" gives the
+# T. I. Fossen's Marine Systems Simulator (npsauv.m). docs/sitl-model.md "A second vehicle" gives the
 # conversion; the SITL's equations are the same 2-DOF structure (docs/sitl-model.md).
 #
 # Prime scaling, rho = 1025 kg/m^3, L = 5.3 m: r2 = rho/2 L^2 = 14396, r3 = rho/2 L^3 = 76299,

@@ -265,3 +265,87 @@ def test_the_issue_number_check_flags_a_number_and_not_a_word(tmp_path: Path) ->
         f"page.py:1: # see {word} 12",
         f"page.py:3: # {word.title()}s #6 and 7",
     ]
+
+
+#: A named section of a page: ``docs/X.md "Title"`` (one or more quoted titles, possibly
+#: in parentheses, after a comma, across a comment's line break) or ``docs/X.md section 3a``
+#: (``sections 3 and 5``, ``sections 3-4``). Markdown links are checked by their anchors.
+PAGE_REF = re.compile(
+    r"docs/(?P<page>[a-z0-9_-]+\.md)`?"
+    r"(?:[\s#,(`]*(?P<titles>\"[^\"]+\"(?:[\s#,]+\"[^\"]+\")*)"
+    r"|\s+sections?\s+(?P<numbers>\d+[a-z]?(?:\s*(?:,|and|or|-)\s*\d+[a-z]?)*))"
+)
+REF_SUFFIXES = (".py", ".md", ".yaml")
+REF_DIRS = ("autopilot", "auv_common", "sitl", "auv_lab", "bench", "tests", "docs", "config")
+
+
+def page_headings(path: Path) -> tuple[list[str], set[str]]:
+    """A page's headings (the number dropped, lower case) and its section numbers."""
+    titles, numbers = [], set()
+    for line in _outside_fences(path.read_text(encoding="utf-8")):
+        m = HEADING.match(line)
+        if m:
+            text = m.group(1)
+            n = re.match(r"^(\d+[a-z]?(?:\.\d+)?)\.?\s+(.*)$", text)
+            if n:
+                numbers.add(n.group(1))
+                text = n.group(2)
+            titles.append(re.sub(r"\s+", " ", text.replace("`", "")).lower())
+    return titles, numbers
+
+
+def unresolved_page_refs(path: Path, docs: Path, root: Path = ROOT) -> list[str]:
+    """Each ``docs/X.md "Title"`` / ``section N`` in ``path`` whose page has no such heading
+    (a title matches the start of a heading, the heading's own number dropped)."""
+    text = path.read_text(encoding="utf-8", errors="replace")
+    bad = []
+    for m in PAGE_REF.finditer(text):
+        page = docs / m.group("page")
+        where = f"{path.relative_to(root)}:{text.count(chr(10), 0, m.start()) + 1}"
+        if not page.exists():
+            bad.append(f"{where}: no page docs/{m.group('page')}")
+            continue
+        titles, numbers = page_headings(page)
+        if m.group("titles"):
+            for quoted in re.findall(r"\"([^\"]+)\"", m.group("titles")):
+                want = re.sub(r"\s*\n\s*#?\s*", " ", quoted).replace("`", "").lower()
+                if not any(t.startswith(want) for t in titles):
+                    bad.append(f"{where}: docs/{m.group('page')} has no section {quoted!r}")
+        else:
+            ends = re.findall(r"\d+[a-z]?", m.group("numbers"))
+            wanted = set(ends)
+            span = "-" in m.group("numbers") and len(ends) == 2
+            if span and ends[0].isdigit() and ends[1].isdigit():
+                wanted = {str(k) for k in range(int(ends[0]), int(ends[1]) + 1)}
+            bad += [
+                f"{where}: docs/{m.group('page')} has no section {n}"
+                for n in sorted(wanted - numbers)
+            ]
+    return bad
+
+
+def test_named_sections_of_the_docs_exist() -> None:
+    here = Path(__file__).resolve()  # its own examples name pages that do not exist
+    paths = [p for p in (*_files(REF_DIRS, REF_SUFFIXES), ROOT / "README.md") if p != here]
+    refs = sum(len(PAGE_REF.findall(p.read_text(errors="replace"))) for p in paths)
+    assert refs >= 40, f"only {refs} references found: is the scan reading the files?"
+    problems = [p for path in paths for p in unresolved_page_refs(path, ROOT / "docs")]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_section_checker_flags_a_missing_title_and_number(tmp_path: Path) -> None:
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "a.md").write_text("# A\n## 2. Second part (`x.py`)\n## 3a. Third\n## Loss of it\n")
+    code = tmp_path / "code.py"
+    code.write_text(
+        '# docs/a.md "Loss of it", docs/a.md section 2, docs/a.md ("Second\n'
+        '# part") docs/a.md sections 2 and 3a\n'
+        '# docs/a.md "Loss of power" docs/a.md section 4 docs/b.md "X" docs/a.md sections 1-2\n'
+    )
+    assert unresolved_page_refs(code, docs, root=tmp_path) == [
+        "code.py:3: docs/a.md has no section 'Loss of power'",
+        "code.py:3: docs/a.md has no section 4",
+        "code.py:3: no page docs/b.md",
+        "code.py:3: docs/a.md has no section 1",
+    ]
