@@ -1,39 +1,14 @@
 """``autopilot fin-check``: is the stern plane wired and mapped as the config says?
 
-A reversed servo makes the vehicle dive when it should climb, and a wrong output
-number or a servo output assigned to a motor means the elevator never moves. Before
-the first dive, with the vehicle disarmed (or declared on the bench with
-``--bench``), this command:
-
-1. reads the flight controller's ``SERVOn_FUNCTION/MIN/MAX/TRIM/REVERSED`` for the
-   configured output (``output.servo``) with the parameter protocol
-   (:mod:`autopilot.vehicle_params`);
-2. commands a small nose-down fin (positive angle: a nose-down moment) and then a
-   nose-up one through the configured output and PWM map (``MAV_CMD_DO_SET_SERVO``),
-   reading ``SERVO_OUTPUT_RAW`` back after each (asked for with
-   ``MAV_CMD_REQUEST_MESSAGE``), then returns the fin to trim;
-3. prints what it saw and one verdict line:
-
-   - ``mapping consistent``: both commands accepted and seen on the configured
-     output, and the flight controller's parameters equal the config's;
-   - ``bad parameter``: a SERVOn_* value the flight controller reports is not finite,
-     not an integer or outside its declared bounds (named; no fin motion is commanded:
-     the output's mapping is unknown);
-   - ``no answer``: the flight controller never acknowledged DO_SET_SERVO (no
-     COMMAND_ACK to two tries): nothing can be said of the mapping;
-   - ``servo function in use``: DO_SET_SERVO refused (ArduPilot refuses an output
-     whose SERVOn_FUNCTION is assigned, e.g. a motor);
-   - ``reversed``: SERVOn_REVERSED differs from ``output.pwm.reversed``, or the output
-     moved the other way (mirrored about its trim: 1600 us commanded, 1400 us out);
-   - ``wrong channel``: the configured output did not follow the command (another
-     output did, or none);
-   - ``mapping mismatch``: SERVOn_MIN/MAX/TRIM differ from ``output.pwm``.
-
-Exit status 0 only for ``mapping consistent``; 1 for a verdict on the mapping (bad
-parameter, servo function in use, reversed, wrong channel, mapping mismatch); 2 when the
-check could not run or conclude (bad config, no vehicle, vehicle armed without
-``--bench``, an output form other than ``servo``, ``no answer``). The fin moves by
-``--angle-deg`` (default 5 deg) for about a second each way. Unsigned MAVLink only.
+A reversed servo makes the vehicle dive when it should climb, and a wrong output number or
+an output assigned to a motor means the elevator never moves. Before the first dive (the
+vehicle disarmed, or ``--bench``) this reads the flight controller's
+``SERVOn_FUNCTION/MIN/MAX/TRIM/REVERSED`` of ``output.servo``
+(:mod:`autopilot.vehicle_params`), commands a small nose-down and then a nose-up fin with
+``MAV_CMD_DO_SET_SERVO``, reads ``SERVO_OUTPUT_RAW`` back after each, returns the fin to
+trim and prints one verdict. Exit 0 only for ``mapping consistent``, 1 for a verdict on the
+mapping, 2 when the check could not run or conclude. The verdicts and what each means:
+docs/usage.md "Running the pieces by hand". Unsigned MAVLink only.
 """
 
 from __future__ import annotations

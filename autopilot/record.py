@@ -1,45 +1,15 @@
-"""The per-tick flight record: one JSON object per line (contracts section 5).
+"""The per-tick flight record: one JSON object per line, NaN and infinities as ``null``.
 
-Fields, in this order (NaN and infinities are written as ``null``):
-
-``t_s`` tick time (vehicle time in ``vehicle`` clock mode, monotonic seconds since
-start in ``wall``), ``vehicle_time_s`` (the newest vehicle ``time_boot_ms`` received, in
-s: the vehicle's clock beside ``t_s``), ``depth_m``, ``pitch_rad``, ``pitch_rate_radps`` (the
-measurement used, ``null`` in failsafe when it was unusable), ``target_depth_m``,
-``ref_depth_m``, ``ref_pitch_rad``, ``elevator_cmd_rad`` (what was sent, after
-clamping), ``elevator_applied_rad`` (servo feedback, else the last command),
-``s``, ``a1``, ``a2``, ``b``, ``pred_error``, ``law_scale``, ``drift_mps`` (controller
-internals; ``law_scale`` is the law's ``B1`` over the nominal model's, ``drift_mps`` the
-depth observer's vertical drift ``w_b``), ``controller``,
-``mode`` (``control``, ``failsafe``, ``off``, ``authority_lost``, ``no_actuation``),
-``failsafe_reason`` (``""`` unless failsafe or no_actuation), ``command_fate``,
-``lateness_s`` (tick start minus its deadline; in ``vehicle`` mode, minus the frame's
-arrival), plus ``fallback`` (identifier fell back to the
-nominal model), ``authority_health`` (0 ok, 1 degraded, 2 lost) and
-``authority_effectiveness`` (:mod:`autopilot.authority_action`), ``missed`` (deadlines
-skipped before this tick) and ``rejected``
-(bad inputs rejected so far, every kind: ``Service.rejections()``).
-
-The tick never touches the disk: :meth:`FlightRecord.write` encodes the row and queues
-its bytes (a list append under a lock that is never held across I/O). A writer thread
-hands the queue to the OS every ``flush_s``, or sooner once 16 kB are queued (a crash of
-the process loses at most ``flush_s``)
-and fsyncs at least every ``sync_s`` (a power cut loses at most about ``flush_s +
-sync_s``, plus the time the fsync itself takes), so a slow or stalled SD card delays the
-record, never the tick. While the disk does not take the rows they wait in memory up to
-``backlog_mb``; beyond that new rows are dropped and each drop raised from ``write`` (the
-service counts ``record_error``).
-
-Size budget: a file grows to at most ``max_mb`` (a row is never split; a first row larger
-than the budget still goes in), then the writer fsyncs it and goes on in the next file
-of the set (:func:`auv_common.record.segment_path`), deleting the oldest files so that
-at most ``keep`` remain. Rotation happens in the writer thread between two rows, so
-every tick lands in exactly one file and the set read in order is gapless
-(:func:`auv_common.record.iter_rows` reads a set).
-
-A restart on the same path goes on in the last file of the set; a last row cut short
-there (the process killed mid-write, a power cut, a full disk) is truncated away first
-(:attr:`FlightRecord.cut_bytes`), so no new row is ever appended to a cut one.
+The fields and their order are contracts section 5 (``auv_common.record.FIELDS``), each
+explained in docs/service.md "Flight record". The tick never touches the disk:
+:meth:`FlightRecord.write` encodes the row and queues its bytes; a writer thread hands the
+queue to the OS every ``flush_s`` (or at 16 kB) and fsyncs every ``sync_s``, so a slow SD
+card delays the record, never the tick, and a crash or a power cut loses a bounded tail.
+Rows beyond ``backlog_mb`` are dropped, each raised from ``write``. A file grows to at most
+``max_mb`` and the set rotates between two rows (at most ``keep`` files), so the set read
+in order is gapless; a restart goes on in the last file after truncating a row cut short
+(:attr:`FlightRecord.cut_bytes`). The figures are in docs/service.md "Writing, syncing and
+rotating".
 """
 
 from __future__ import annotations

@@ -1,35 +1,15 @@
 """The serial transport of the MAVLink link: a device path, opened, read and reopened.
 
-A vehicle computer talks to its flight controller on a UART (``/dev/ttyAMA0``) or a
-USB serial adapter (``/dev/ttyACM0``). A USB adapter can go away (unplugged, a
-brown-out reset of the flight controller) and come back under the same name. This
-module makes that an event, not a failure mode:
-
-- reading is driven by ``loop.add_reader`` on the device's file descriptor, so
-  nothing polls while data flows;
-- a read error or a hang-up (a readable descriptor that gives no bytes: pty or
-  USB device gone) closes the device, logs **one** line (``serial device gone``),
-  calls ``on_state(False)`` and stops watching the descriptor: no busy loop while
-  it is gone;
-- every ``reopen_s`` (1 s) it tries to open the same path again (a symlink that
-  now points to a new device is followed), with a ``still waiting for the serial
-  device`` line every ``WAIT_LOG_S`` (5 s) meanwhile; when that works it logs
-  ``serial device back`` and calls ``on_state(True)``;
-- a device whose path does not exist when the service starts (a flight controller
-  whose USB comes up after the companion computer's services) is waited for the same
-  way (:meth:`SerialPort.start`: ``serial device missing at start``), instead of
-  exiting and using up the unit's start limit; a path that exists but cannot be
-  opened (permissions, not a tty) is an error at once;
-- writes never block: what the port cannot take now waits in a bounded buffer
-  (``TX_MAX``) flushed by ``loop.add_writer``; while the device is gone writes are
-  dropped and counted. A buffer that has not emptied within ``stall_s`` (1 s: the
-  other end stopped reading, or the line is slower than what we send) makes the port
-  **blocked** (:attr:`SerialPort.blocked`, one log line, ``tx_stalled``): further
-  writes are refused (``tx_refused_blocked``) until the buffer has drained, so no
-  caller reports a frame as sent that only waits, and nothing piles up.
-
-The owner (:class:`autopilot.link.Link`) feeds the bytes to its MAVLink parser,
-so frames split across reads are reassembled there.
+A USB serial adapter to the flight controller can go away (unplugged, a brown-out) and come
+back under the same name; this module makes that an event, not a failure mode. Reads are
+driven by ``loop.add_reader`` (nothing polls); a read error or a hang-up closes the device,
+logs one line, calls ``on_state(False)`` and stops watching it; the same path (a symlink
+followed anew) is retried every ``reopen_s``, and a device missing at start is waited for
+the same way instead of exiting. Writes never block: what the port cannot take waits in a
+bounded buffer (``TX_MAX``); one that has not drained within ``stall_s`` makes the port
+:attr:`SerialPort.blocked` and further writes are refused until it drains, so no caller
+reports a frame as sent that only waits. The owner (:class:`autopilot.link.Link`)
+reassembles frames split across reads. docs/usage.md and docs/service.md give the log lines.
 """
 
 from __future__ import annotations

@@ -1,41 +1,17 @@
 """The bundled REMUS 100 as the physics of an ArduPilot SITL (its JSON physics interface).
 
 ArduPilot's SITL (``ardusub --model JSON:ADDR``) runs the real flight-controller firmware
-and leaves the vehicle's physics to an external process. Each physics frame the firmware
-sends one binary servo packet over UDP (to port 9002 + 10 N for instance ``-I N``)::
-
-    uint16 magic (18458: 16 channels, 29569: 32 channels), uint16 frame_rate (Hz),
-    uint32 frame_count, uint16 pwm[16 or 32]
-
-and waits for one JSON line back (lockstep: a slow physics slows the vehicle)::
-
-    {"timestamp":s,"imu":{"gyro":[p,q,r],"accel_body":[ax,ay,az]},
-     "position":[n,e,d],"quaternion":[w,x,y,z],"velocity":[vn,ve,vd]}
-
-(no spaces after the colons: the firmware's parser does not take them). Here:
-
-- one physics step of ``1/frame_rate`` per new ``frame_count`` (a resent frame is answered
-  with the same state); ``frame_rate`` is read from every packet (it ramps at boot);
-- the state is the vertical-plane :class:`~sitl.simulation.Simulation` (plant, scenario
-  events, truth record as with ``auv-sitl``'s own MAVLink); roll, yaw rate and sideways
-  motion are zero and the heading is fixed, so the attitude is a pitch about a fixed
-  heading, the gyro is ``[0, q, 0]``, the velocity is the along-track and vertical speed
-  over ground and ``accel_body`` is the specific force (the acceleration of that velocity
-  minus gravity) in the body frame: all consistent, as the firmware's EKF needs;
-- the firmware simulates its barometers from ``position[2]`` (depth, down +), its GPS from
-  the position and velocity, its IMU from ``imu``;
-- the stern plane follows output ``servo`` (1-based; ArduSub's AUX1 is 9) through the
-  vehicle file's PWM map (:class:`auv_common.pwm.PwmMap`); 0 (never set) leaves it at trim;
-- **hold**: until the dive starts the vehicle cruises level at the surface and the
-  simulation (and scenario clock) does not run: the firmware calibrates its ground pressure
-  and sets its EKF origin in that time. The dive starts after ``hold_s`` of physics time, or
-  at once on SIGUSR1 (what ``auv-experiment --ardusub`` sends when the firmware is ready);
-  a line ``auv-sitl: dive started at physics time T s`` is printed then. Scenario times
-  (events, record ``t_s``) count from the dive start.
-
-Scenario events that act on the flight controller's own sensors or link (sensor
-dropout/freeze/glitch, link loss) cannot act here: the firmware simulates those, so such a
-scenario is refused (:func:`unsupported_events`).
+and leaves the vehicle's physics to an external process: each physics frame the firmware
+sends one binary servo packet over UDP and waits for one JSON line of state back
+(lockstep). Here one physics step of ``1/frame_rate`` is taken per new ``frame_count`` (a
+resent frame gets the same state) on the vertical-plane
+:class:`~sitl.simulation.Simulation`; the stern plane follows output ``servo`` through the
+vehicle's PWM map; the attitude is a pitch about a fixed heading, with a gyro, velocity and
+specific force consistent with it, as the firmware's EKF needs. Until the dive starts
+(``hold_s``, or SIGUSR1) the vehicle cruises level at the surface while the firmware
+calibrates. Events that act on the firmware's own sensors or link cannot act here, so such
+a scenario is refused (:func:`unsupported_events`). The packet and line formats, the hold
+and the frames: docs/sitl-ardusub.md.
 """
 
 from __future__ import annotations
