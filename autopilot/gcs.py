@@ -1,33 +1,18 @@
 """The ground-station side (design §6.3): heartbeat, depth targets, parameters, internals, events.
 
-- HEARTBEAT as ``MAV_TYPE_ONBOARD_CONTROLLER`` / ``MAV_AUTOPILOT_INVALID`` with a
-  truthful ``system_status`` (BOOT before telemetry, STANDBY when off, ACTIVE when
-  controlling, CRITICAL in failsafe, POWEROFF on the way out); ``custom_mode`` is
-  the controller number of the ``AP_CONTROLLER`` parameter.
-- Depth targets from ``SET_POSITION_TARGET_LOCAL_NED`` (``z``, down positive,
-  ``MAV_FRAME_LOCAL_NED``) or ``SET_POSITION_TARGET_GLOBAL_INT`` (``alt``, up
-  positive, ArduSub style: depth = -alt), range-checked; what was adopted is
-  published back as ``POSITION_TARGET_LOCAL_NED`` and a STATUSTEXT.
-- The parameter protocol: ``PARAM_REQUEST_LIST``/``PARAM_REQUEST_READ``/``PARAM_SET``
-  each answered with ``PARAM_VALUE`` (a refused set is answered with the unchanged
-  value and a STATUSTEXT naming the bound). All values travel as ``REAL32``;
-  angles (``*_rad`` keys) are in degrees on the wire, enums as their index.
-- MAVFTP (``FILE_TRANSFER_PROTOCOL``): the same table as ``@PARAM/param.pck``, as
-  ArduPilot serves it, everything else refused at once (:mod:`auv_common.ftp`).
-- ``NAMED_VALUE_FLOAT`` controller internals (names <= 10 characters) and
-  ``STATUSTEXT`` events (split into MAVLink 2 chunks when longer than 50 chars).
-- Trust, in this order: with MAVLink 2 signing on, a request without a valid signature
-  is refused and counted, unanswered (``refused_unsigned_<kind>`` /
-  ``refused_badsig_<kind>``, kind ``param_set``, ``param_read``, ``target``,
-  ``command``); then the ``link.allowed_sysids`` allow-list (``rejected_sysid``);
-  then the range checks.
+The HEARTBEAT (``MAV_TYPE_ONBOARD_CONTROLLER``, a truthful ``system_status``,
+``custom_mode`` the ``AP_CONTROLLER`` number); depth targets from the two
+``SET_POSITION_TARGET_*`` messages, range-checked and published back; the parameter
+protocol, every value as ``REAL32`` (angles in degrees, enums as their index), a refused
+set answered with the unchanged value and a STATUSTEXT naming the bound; the same table by
+MAVFTP (:mod:`auv_common.ftp`); ``NAMED_VALUE_FLOAT`` internals and chunked ``STATUSTEXT``.
+Trust, in this order: with signing on, a request without a valid signature is refused,
+counted (``refused_unsigned_<kind>`` / ``refused_badsig_<kind>``) and unanswered; then
+``link.allowed_sysids``; then the range checks (docs/service.md "Security").
 
-The parameter table is derived from the declared settings (:func:`build_params`): every
-setting declared ``live`` (with :func:`auv_common.settings.param`, or a whole live section
-such as the control core) is a parameter, without a hand-kept list, under the MAVLink name
-declared beside it (``param(..., mavlink=...)`` after its sections' ``mavlink`` prefixes); a
-live setting without one, a name over 16 characters or a duplicate is an error naming it
-when the table is built.
+The parameter table (:func:`build_params`) is every setting declared ``live``, under the
+MAVLink name declared beside it; a live setting without one, a name over 16 characters or
+a duplicate is an error naming it when the table is built (docs/parameters.md).
 """
 
 from __future__ import annotations

@@ -1,32 +1,18 @@
 """Reading the flight controller's parameters back (MAVLink parameter protocol).
 
-The service must agree with the flight controller on a few settings that it cannot
-change itself: which output is the stern plane and how it maps PWM
-(``SERVOn_FUNCTION/MIN/MAX/TRIM/REVERSED``), and the depth reference (the surface
-pressure ArduSub calibrated at boot, ``BARO2_GND_PRESS`` for the external Bar30 or
-``BARO1_GND_PRESS`` for the internal sensor, and ``BARO_SPEC_GRAV``). This module
-reads them with ``PARAM_REQUEST_READ`` and compares them with the service's config:
-
-- :class:`ParamClient`: sends the requests over an :class:`autopilot.link.Link` (or
-  anything with ``send(msg)``), takes ``PARAM_VALUE`` messages from the caller's
-  message handler (:meth:`ParamClient.on_message`), retries, and decodes values as
-  ArduPilot sends them (the number cast to float, its type in ``param_type``).
-- :func:`check_fc_param`: the plausibility gate every value read from the flight
-  controller passes (:data:`fc_param_bounds`: the same declared bounds as the settings the
-  values stand for); a refused value is never stored, the last good one stays.
-- :func:`servo_params` / :func:`servo_mismatches`: the output's five parameters and
-  what disagrees with ``output`` in the config (used by ``autopilot fin-check``).
-- :func:`depth_reference`: surface pressure and specific gravity from the values read.
-- :func:`read_startup_params`: the one call for the service at start: reads the
-  output's and the barometer's parameters and returns the mismatches to warn about and
-  the depth reference to use (``Service`` runs it as its ``fc_params`` task).
-- :func:`resolve_reference`: the config's pinned values over the flight controller's.
-- :class:`SurfaceCalibration`: the fallback where the flight controller has no
-  ``BAROn_GND_PRESS``: N readings at the surface averaged, as ArduSub does at boot.
-- :func:`is_baro_calibration`: whether a vehicle message reports a barometer
-  calibration (then the reference is read again).
-
-No motion is ever commanded here.
+The service must agree with the flight controller on settings it cannot change itself:
+which output is the stern plane and how it maps PWM (``SERVOn_FUNCTION/MIN/MAX/TRIM/
+REVERSED``), and the depth reference (``BARO2_GND_PRESS`` or ``BARO1_GND_PRESS``,
+``BARO_SPEC_GRAV``). :class:`ParamClient` reads them with ``PARAM_REQUEST_READ`` (retries,
+ArduPilot's value encoding); every value passes :func:`check_fc_param` (the declared
+bounds of the settings they stand for; a refused value is never stored).
+:func:`servo_mismatches` names what disagrees with ``output`` (also for ``autopilot
+fin-check``); :func:`read_startup_params` is the start-up read the depth-reference keeper's
+``fc_params`` task runs (:mod:`autopilot.depth_ref`); :func:`resolve_reference` puts the
+config's pinned values over the flight controller's; :class:`SurfaceCalibration` is the
+fallback without ``BAROn_GND_PRESS`` (readings at the surface averaged, as ArduSub does at
+boot). No motion is ever commanded here (docs/service.md "Depth reference and output
+mapping at start").
 """
 
 from __future__ import annotations

@@ -1,32 +1,17 @@
 """MAVLink FTP (``FILE_TRANSFER_PROTOCOL``) of a component: its parameters as a file.
 
-MAVProxy and QGroundControl ask a component for its parameters by MAVFTP first: they
-read ``@PARAM/param.pck`` (ArduPilot's packed parameter file, ``AP_Filesystem_Param``)
-and fall back to ``PARAM_REQUEST_LIST`` only after their FTP requests time out. This
-module answers FTP as ArduPilot does for that file, and refuses everything else at once
-with a NAK, so a ground station never waits for a time-out:
-
-- ``OpenFileRO`` of ``@PARAM/param.pck`` (a ``?withdefaults=1`` query is accepted; the
-  file is served without defaults, magic 0x671b, which the clients read as such) opens a
-  session on a snapshot of the table, answered with its size; any other path is
-  ``FileNotFound``;
-- ``ReadFile`` and ``BurstReadFile`` serve the snapshot (at most 239 bytes a packet, a
-  burst of at most :data:`BURST_PACKETS` packets, the last one flagged
-  ``burst_complete``; past the end ``EndOfFile``); ``TerminateSession`` and
-  ``ResetSessions`` are acknowledged;
-- listing, CRC and every writing opcode are refused (``FileNotFound`` / ``Fail``; the one
-  way to change a parameter is ``PARAM_SET``), an unknown opcode is ``UnknownCommand``.
-
-The reply to a request carries its sequence number + 1 and its opcode in ``req_opcode``;
-a request repeated byte for byte (the client's retry after a lost reply, same sequence
-number) gets the same reply again, not a second action. Each sender has a request budget, so a
-flood of burst reads cannot turn into a flood of replies. The file's format (header
-``<HHH`` magic, count, count; per parameter a type byte, a byte of prefix/suffix
-lengths, the name's new suffix and a little-endian float) is MAVProxy's ``param_ftp``
-decoder's. The values are the ones ``PARAM_VALUE`` carries (REAL32, the same order and
-indexes). Trust checks (signing, allowed sysids) are the GCS's, before a request gets
-here (:mod:`autopilot.gcs`). The simulator's flight controller serves its own table with
-the same server (``sitl/handlers/file_transfer_protocol.py``).
+MAVProxy and QGroundControl read a component's parameters as ``@PARAM/param.pck``
+(ArduPilot's ``AP_Filesystem_Param``) first and fall back to ``PARAM_REQUEST_LIST`` only
+after their FTP requests time out. This module serves that file as ArduPilot does, from a
+snapshot taken at ``OpenFileRO`` (``ReadFile``, ``BurstReadFile`` of at most
+:data:`BURST_PACKETS` packets), in the format MAVProxy's ``param_ftp`` decoder reads with
+the values and order ``PARAM_VALUE`` carries, and refuses everything else at once with a
+NAK, so a ground station never waits for a time-out; ``PARAM_SET`` stays the one way to
+change a value. A request repeated byte for byte gets the same reply again, and each
+sender has a request budget. Trust checks (signing, allowed sysids) are the caller's,
+before a request gets here; the service (:mod:`autopilot.gcs`) and the simulator's flight
+controller (``sitl/handlers/file_transfer_protocol.py``) use the same server. The opcodes
+and their answers: design §6.3.
 """
 
 from __future__ import annotations

@@ -1,34 +1,17 @@
 """The SITL's MAVLink side: a simulated ArduSub flight controller on UDP.
 
-It wraps a pure :class:`sitl.simulation.Simulation` (docs/contracts.md section 2)
-and speaks MAVLink 2 (``ardupilotmega`` dialect) as design §6 and
-docs/contracts.md sections 3-4 fix it:
+It wraps a pure :class:`sitl.simulation.Simulation` (docs/contracts.md section 2) and
+speaks MAVLink 2 (``ardupilotmega``) as design §6 and docs/contracts.md sections 3-4 fix
+it: ArduSub's telemetry at its own rates (a dropped-out sensor's messages not sent), the
+three elevator command forms, real time or lockstep (each frame the GCS messages due, the
+due telemetry, then SYSTEM_TIME; then a wait for one elevator command and one frame period
+of physics), and bad input ignored or clamped, counted in :attr:`Endpoint.stats` and
+logged once per kind (design §8). The scenario clock starts at the first valid message on
+the listen link, so nothing is lost while the service starts.
 
-- telemetry (6.1): HEARTBEAT (MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_ARDUPILOTMEGA),
-  SYS_STATUS, ATTITUDE, SCALED_PRESSURE2, VFR_HUD, GLOBAL_POSITION_INT,
-  SERVO_OUTPUT_RAW and SYSTEM_TIME, each at its own interval (ArduSub defaults,
-  changed with MAV_CMD_SET_MESSAGE_INTERVAL). A dropped-out sensor means the
-  messages carrying it are not sent, as a flight controller without the data
-  would not send them.
-- elevator commands (6.2): MAV_CMD_DO_SET_SERVO (acked, held with no timeout),
-  RC_CHANNELS_OVERRIDE (only from the GCS system id, released to trim after its
-  timeout), MAV_CMD_DO_SET_ACTUATOR (normalized -1..1, NaN = unchanged).
-- two clocks: real time (the simulation follows the wall clock) and lockstep
-  (6.4, contracts 4): each frame is the GCS messages due, then the due
-  telemetry, then SYSTEM_TIME; then a wait for one elevator command (or a wall
-  timeout, counted) and one frame period of physics.
-- bad input (design §8): malformed, truncated or wrong-CRC datagrams, unknown
-  messages, out-of-range or non-finite values are ignored or clamped, counted
-  in :attr:`Endpoint.stats`, and logged once per kind. Nothing stalls a frame
-  for longer than the lockstep timeout.
-
-The scenario clock starts at the first valid MAVLink message on the listen
-link, so nothing is lost while the service starts.
-
-This module is the loop only: each outgoing message is packed by its own module
-in :mod:`sitl.streams`, each incoming message or command is handled by its own
-module in :mod:`sitl.handlers`, and the state they share is
-:class:`sitl.flight_controller.FlightController`.
+This module is the loop only: each outgoing message is packed in :mod:`sitl.streams`,
+each incoming one handled in :mod:`sitl.handlers`, and the state they share is
+:class:`sitl.flight_controller.FlightController` (docs/sitl-mavlink.md).
 """
 
 from __future__ import annotations
