@@ -227,29 +227,14 @@ class Fate:
 class CommandFate:
     """The fate of one output form's commands, from the evidence that form has.
 
-    - **not sent**: the last command did not leave (:attr:`Sent.sent` False; the link
-      says why);
-    - **refused**: the newest COMMAND_ACK of the form's command is not ACCEPTED (FAILED,
-      DENIED, UNSUPPORTED, TEMPORARILY_REJECTED; IN_PROGRESS is not an answer yet);
-    - **unanswered**: ``ack_timeout_ticks`` commands in a row left with no ACK of their
-      kind (ACKs carry no sequence number: any one answers the oldest; one lost ACK is
-      not a fault, a run of them is);
-    - **contradicted**: the servo echo (a fresh SERVO_OUTPUT_RAW angle) has been further
-      than ``echo_tolerance_rad`` from every command sent in the last ``echo_latency_s``
-      for ``echo_contradict_s``. It ends only when the echo agrees again *away from* where
-      it was stuck: commands that happen to pass the stuck angle prove nothing. An echo
-      stream that is flowing but shows the output *not driven* (0, as ArduSub reports an
-      output until it is first driven, or a value outside its PWM range) contradicts every
-      command once they have been going out for ``echo_latency_s`` (the echo may lag them
-      that long) plus ``echo_contradict_s``, 0.8 s: longer than the vehicle takes to show
-      its first command (ArduSub: 2.5-5 ms for DO_SET_SERVO, 0.52 s for RC override).
-      Once contradicted, a gap in the echo (no fresh one) keeps it so: only an echo that
-      agrees is evidence that the commands act again.
-
-    Good fates: ``accepted`` (last ACK accepted), ``echoed`` (RC override: the echo
-    agrees), ``pending`` (no ACK yet, within the timeout), ``unconfirmed`` (no evidence
-    at all: RC override with no echo stream; the reason says so). Bad ones take precedence
-    in the order above.
+    Bad fates, in precedence order: **not sent** (the command did not leave), **refused** (the
+    newest COMMAND_ACK of the form's command is not ACCEPTED), **unanswered**
+    (``ack_timeout_ticks`` commands in a row with no ACK of their kind: one lost ACK is not a
+    fault) and **contradicted** (a fresh servo echo far from every recent command for
+    ``echo_contradict_s``, or a flowing echo that shows the output not driven; it ends only
+    when the echo agrees *away from* where it stuck, and a gap in the echo keeps it). Good
+    fates: ``accepted``, ``echoed``, ``pending``, ``unconfirmed`` (no evidence at all; the
+    reason says so). The thresholds and why: docs/service.md "Command fate and no_actuation".
     """
 
     def __init__(self, form: str, cfg: ActuationConfig) -> None:

@@ -1,28 +1,15 @@
 """The simulated ArduSub's parameter table: what a user checks before a dive.
 
-A real ArduSub has about a thousand parameters; the SITL answers the parameter
-protocol for the few that decide whether the service and the flight controller
-agree, with ArduPilot's names and wire types:
-
-- ``SERVOn_FUNCTION`` / ``_MIN`` / ``_MAX`` / ``_TRIM`` / ``_REVERSED`` for the
-  16 outputs (INT16, REVERSED INT8). The elevator output (``mavlink.servo_number``,
-  9 = AUX1 by default) takes ``mavlink.servo_function`` and the ``mavlink.pwm``
-  map; the propeller output (``mavlink.thruster_servo``) is Motor1 (33); the
-  others are disabled (0) with ArduPilot's default 1100/1900/1500.
-- ``BARO1_GND_PRESS`` and ``BARO2_GND_PRESS`` (REAL32, Pa): the surface
-  pressure ArduSub calibrates at boot, here the vehicle's ``sensors.surface_pa``
-  (BARO1 is the flight controller's own sensor, BARO2 the external Bar30 whose
-  pressure is SCALED_PRESSURE2); ``BARO_SPEC_GRAV`` (REAL32) from ``sensors.spec_grav``.
-- ``SYSID_THISMAV`` and ``SYSID_MYGCS`` (INT16).
-
-Values travel as ArduPilot sends them: the number cast to a float in
-``param_value`` with its real type in ``param_type`` (ArduPilot's "C cast"
-convention, MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT).
-
-A PARAM_SET changes the flight controller's settings live: SERVOn_FUNCTION,
-REVERSED, MIN/MAX/TRIM of the elevator output change what DO_SET_SERVO does
-(:meth:`ParamTable.elevator_pwm`). Setting a GND_PRESS changes the reported
-calibration, not the water (the simulated pressure sensor follows physics).
+A real ArduSub has about a thousand parameters; the SITL answers the parameter protocol for
+the few that decide whether the service and the flight controller agree, with ArduPilot's
+names and wire types: ``SERVOn_FUNCTION/MIN/MAX/TRIM/REVERSED`` of the 16 outputs (the
+elevator output from the vehicle's ``mavlink`` section, the propeller Motor1, the rest
+disabled), ``BARO1_GND_PRESS`` / ``BARO2_GND_PRESS`` (the surface pressure ArduSub
+calibrates at boot), ``BARO_SPEC_GRAV``, ``SYSID_THISMAV`` and ``SYSID_MYGCS``. Values
+travel as ArduPilot sends them (the number cast to a float, its real type in
+``param_type``). A PARAM_SET changes the elevator output's mapping live
+(:meth:`ParamTable.elevator_pwm`); setting a GND_PRESS changes the reported calibration,
+not the water. The table in full: docs/sitl-mavlink.md "Parameters".
 """
 
 from __future__ import annotations

@@ -1,29 +1,15 @@
 """Nonlinear vertical-plane dynamics of REMUS 100 (Prestero 2001), integrated with RK4.
 
-States: heave ``w`` (m/s, down +) and pitch rate ``q`` (rad/s, nose-up +) relative to
-the water, depth ``z`` (m, down +), pitch ``theta`` (rad, nose-up +), along-track
-position ``x`` (m), and the stern-plane angle ``fin`` (rad) behind a first-order lag.
-Surge ``u`` is held by an assumed speed loop. With x_G = 0 (origin at the centre of
-buoyancy, CG directly below it by z_G):
-
-    (m - Z_wdot) w_dot - Z_qdot q_dot = Z_uw u w + (Z_uq + m) u q + Z_ww w|w|
-                                        + m z_G q^2 + Z_uu_delta u^2 fin + (W - B) cos(theta)
-    -M_wdot w_dot + (Iyy - M_qdot) q_dot = M_uw u w + M_uq u q + M_ww w|w| + M_qq q|q|
-                                        - m z_G w q + M_uu_delta u^2 fin - z_G W sin(theta)
-    theta_dot = q
-    z_dot = w cos(theta) - u sin(theta) + c_z
-    x_dot = u cos(theta) + w sin(theta) + c_x
-    fin_dot = (fin_cmd - fin) / tau
-
-The hydrodynamic forces act on the water-relative velocity. A uniform constant
-current (c_x horizontal, c_z vertical, earth frame, down +) therefore only adds
-to the kinematics; with ``speed_reference: ground`` the speed loop holds u0 over
-ground so the water speed becomes u0 - c_x.
-
-The fin lag is linear with a constant command over a step, so it is solved exactly
-(``fin(t+h) = cmd + (fin - cmd) exp(-h/tau)``) and RK4 sees the exact fin at its
-stages. The derivative is written with plain floats and precomputed constants:
-numpy's per-call overhead would dominate for five states (see bench/sitl_physics.py).
+States: heave ``w`` (m/s, down +) and pitch rate ``q`` (rad/s, nose-up +) relative to the
+water, depth ``z`` (m, down +), pitch ``theta`` (rad, nose-up +), along-track position
+``x`` (m) and the stern-plane angle ``fin`` (rad) behind a first-order lag; surge ``u`` is
+held by an assumed speed loop. The coupled heave and pitch equations (with the added-mass
+matrix, the Munk moment and the restoring moment of ``z_G``) are docs/sitl-model.md
+section 2. The hydrodynamic forces act on the water-relative velocity, so a uniform current
+only adds to the kinematics; with ``speed_reference: ground`` the speed loop holds u0 over
+ground. The fin lag is solved exactly over a step (the command is constant), so RK4 sees
+the exact fin at its stages. The derivative is plain floats with precomputed constants:
+numpy's per-call overhead would dominate for five states (bench/sitl_physics.py).
 """
 
 from __future__ import annotations

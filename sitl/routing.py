@@ -1,30 +1,16 @@
 """MAVLink routing between the SITL's links, as an ArduPilot flight controller does it.
 
 A real ArduSub forwards between its telemetry ports (ArduPilot's
-``GCS_MAVLink/MAVLink_routing.cpp``; mavlink.io "Routing"), so a ground station
-on one link reaches a companion computer's component on another. The SITL does
-the same between ``--listen`` and every ``--out`` link:
-
-- it learns on which link each (sysid, compid) was seen (never its own, never
-  sysid 0); up to ``max_routes`` routes, as ArduPilot's fixed table;
-- a broadcast (no ``target_system`` field, or ``target_system`` 0) is handled
-  by the vehicle and forwarded to every other link;
-- a message addressed to this system with ``target_component`` 0 (or no such
-  field) is handled and forwarded to the links where a component of this
-  system was seen;
-- addressed to this system and its own component: handled only;
-- addressed to this system and another component: forwarded only to the links
-  where that (sysid, compid) was seen; if it was never seen the vehicle gets it
-  (ArduPilot's rule 1e; its handlers then see it is not theirs);
-- addressed to another system: forwarded to the links where that system was
-  seen, not handled;
-- never forwarded back to the link it came from, nor to a link where its
-  sender was seen (a sender on two links would otherwise get its own echo).
-
-The one departure: ArduPilot forwards a non-heartbeat broadcast only to links
-with a learned route; the SITL forwards it to every other link, so a ground
-station on a ``udpout`` link sees the components before it has sent anything
-(a heartbeat reaches it either way in ArduPilot too).
+``GCS_MAVLink/MAVLink_routing.cpp``; mavlink.io "Routing"), so a ground station on one
+link reaches a companion computer's component on another. The SITL does the same between
+``--listen`` and every ``--out`` link: it learns on which link each (sysid, compid) was
+seen (up to ``max_routes``), handles and forwards broadcasts, sends an addressed message
+only where its target was seen (the vehicle gets one for a component of its system never
+seen, ArduPilot's rule 1e), and never forwards back to the link a message came from nor to
+a link where its sender was seen. The one departure: a non-heartbeat broadcast goes to
+every other link, not only to links with a learned route, so a ground station on a
+``udpout`` link sees the components before it has sent anything. The rules in full:
+docs/sitl-mavlink.md "Routing between links".
 """
 
 from __future__ import annotations

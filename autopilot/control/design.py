@@ -1,28 +1,18 @@
 """Gains from the vehicle's model: the sliding surface's speed follows its fin authority.
 
 The declared sliding poles (``surface.sliding_poles_per_s``) were tuned on the REMUS 100
-(:data:`REFERENCE_VEHICLE`, the design section 5 table) with a 20 deg stern plane. On
-another vehicle what sets how much pitch acceleration a metre of depth error may ask for is
-its fin authority per inertia, ``|beta| = |M_uu_delta| u0^2 / (Iyy - M_qdot)`` (rad/s^2 per
-rad of fin; the NPS AUV II has 12x less than REMUS at the same speed). The rule
-(docs/control.md "Gains from the model"): with the authority ratio
-``r = |beta(vehicle)| / |beta(REMUS)|`` at the same speed,
-
-* the sliding poles are the declared ones times ``min(1, r)^(1/4)``: the rule the surface
-  already applies to a lower fin limit (:class:`~autopilot.control.surface.SurfaceStage`,
-  ``(limit/reference)^(1/4)``), extended to a weaker fin: a slower surface that asks for
-  less fin per metre of depth error. A stronger fin keeps the declared poles (never
-  faster: they were measured good on REMUS, and faster poles only raise the fin's noise
-  gain).
-
-The reference governor's pitch limits need no such rule: its pitch acceleration is already
-a share of the model's ``|beta| * limit`` at the measured speed and its braking rate scales
-with the speed. Scaling its acceleration cap, pitch-rate limit, follower bandwidth or
-braking rate down with the authority (``x r`` or ``x sqrt(r)``) was measured and makes a
-weak-fin vehicle settle later (docs/control.md gives the figures), so they stay declared.
-
-At REMUS's model ``r = 1`` and the result is the declared configuration itself.
-Pure: (config) -> config; no I/O. The controllers apply it when ``gains`` is ``model``.
+(:data:`REFERENCE_VEHICLE`) with a 20 deg stern plane. On another vehicle what sets how much
+pitch acceleration a metre of depth error may ask for is its fin authority per inertia,
+``|beta| = |M_uu_delta| u0^2 / (Iyy - M_qdot)``. With ``r = |beta(vehicle)| /
+|beta(REMUS)|`` at the same speed the poles are the declared ones times ``min(1, r)^(1/4)``:
+the rule the surface already applies to a lower fin limit
+(:class:`~autopilot.control.surface.SurfaceStage`), extended to a weaker fin; a stronger fin
+keeps the declared poles (faster poles only raise the fin's noise gain). The governor needs
+no such rule (its pitch acceleration is already a share of the model's ``|beta| * limit``),
+and scaling its other limits with ``r`` made weak-fin vehicles settle later. At REMUS's
+model ``r = 1`` and the result is the declared configuration itself. Pure: (config) ->
+config; the controllers apply it when ``gains`` is ``model`` (docs/control.md "Gains from
+the model").
 """
 
 from __future__ import annotations

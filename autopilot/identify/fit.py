@@ -1,29 +1,18 @@
 """Batch least-squares fit of the pitch-plane model from one identification dive (pure numpy).
 
-Two model structures, both the discrete pitch-rate row the controller flies
-(:mod:`autopilot.control.model`, ``q(k+1) = A11 q + A12 theta + B1 u``, Euler-sampled from
-``(alpha_q, alpha_th, beta)``), with the speed scaling of the nominal model
-(``alpha_q = c_q u``, ``alpha_th = c_th``, ``beta = c_d u^2``) so that segments flown at
-several speeds fit one set of coefficients:
+Two structures of the discrete pitch-rate row the controller flies
+(:mod:`autopilot.control.model`), with the nominal model's speed scaling (``alpha_q = c_q
+u``, ``alpha_th = c_th``, ``beta = c_d u^2``) so that segments at several speeds fit one
+set of coefficients: ``paper`` and ``heave`` (plus ``c_w u w``, the moment of the heave
+the paper's model leaves out, ``w`` from the depth kinematics). ``f`` is the mean fin over
+each period through the servo lag (:func:`autopilot.control.identifier.fin_mean_step`),
+``d`` one constant per speed.
 
-* ``paper``: ``(q(k+1) - q(k))/T = c_q u q + c_th theta + c_d u^2 f + d``;
-* ``heave``: the same plus ``c_w u w``, the Munk/lift moment of the heave ``w`` that the
-  paper's model leaves out. ``w`` is not measured: it comes from the depth kinematics
-  ``z_dot = w cos(theta) - u sin(theta) + c_z``, i.e. ``w = (z_dot + u sin theta)/cos theta``
-  up to the (constant) vertical current, which the bias ``d`` absorbs.
-
-``f`` is the mean stern-plane angle over each period rebuilt from the applied commands
-through the servo lag (the online identifier's regressor,
-:func:`autopilot.control.identifier.fin_mean_step`); ``d`` is one constant per speed
-(trim moment of the net buoyancy and of the hold's fin, and ``c_w`` times the current).
-
-Why the signals are smoothed first: at 20 Hz ``q(k+1) - q(k)`` is a few thousandths of a
-rad/s, the same size as the gyro noise, and noise on the regressor ``q(k)`` biases
-``A11`` toward zero (errors in variables: a 1 % bias in ``A11`` is 0.2 1/s in ``alpha_q``).
-Every signal (output and regressors alike) goes through the same zero-phase FIR filter,
-which commutes with the linear difference equation, so the relation holds exactly for the
-filtered signals while their noise is a tenth. The residuals are then correlated over the
-filter's length, so the covariance is the Newey-West (HAC) estimate, not ``s^2 (X'X)^-1``.
+Every signal goes through the same zero-phase FIR filter first: at 20 Hz ``q(k+1) - q(k)``
+is the size of the gyro noise, and noise on the regressor biases ``A11`` toward zero; the
+filter commutes with the linear difference equation, so the relation holds for the filtered
+signals. Their residuals are correlated over its length, so the covariance is the
+Newey-West (HAC) estimate. The regressions in full: docs/identify.md "The fit".
 """
 
 from __future__ import annotations
