@@ -1,26 +1,16 @@
 """The service's mode when its commands do not take effect: ``no_actuation``.
 
-:class:`autopilot.output.CommandFate` says each tick what became of the elevator
-commands (accepted, refused, unanswered, not sent, contradicted by the servo echo).
-This part turns a bad fate into the service's state and what the operator sees
-(docs/service.md "Command fate and no_actuation"):
-
-- the tick is recorded ``no_actuation`` with the reason (``failsafe_reason``), the
-  elevator is commanded to its safe position and the controller is not stepped (its
-  fin would not act; it is reset when commands take effect again); when the servo echo
-  contradicts the commands the law's commands keep going out instead (:attr:`probing`:
-  the safe position may be just where the servo is stuck, and would prove nothing);
-- entering it is announced once, STATUSTEXT WARNING ``No actuation: <reason>``, and
-  logged; the heartbeat's ``system_status`` is CRITICAL;
-- after ``actuation.critical_s`` without actuation it escalates: STATUSTEXT CRITICAL,
-  heartbeat EMERGENCY, and the stern plane counts as lost for
-  :class:`autopilot.authority_action.AuthorityAction` (:meth:`authority_status`), which
-  runs the configured ``authority.action`` (alert, or SURFACE mode asked for and confirmed);
-- when a command takes effect again: STATUSTEXT NOTICE ``Actuation back: ...`` and
-  ``control`` from that tick on;
-- an output with no evidence at all (RC override with no servo echo stream) stays
-  ``control`` (nothing says the commands fail), and is said once when it has lasted
-  ``critical_s``: STATUSTEXT NOTICE ``Commands unconfirmed: <reason>``.
+:class:`autopilot.output.CommandFate` says each tick what became of the elevator commands;
+this part turns a bad fate into the service's state and what the operator sees. The tick
+is recorded ``no_actuation`` with the reason, the safe position is sent and the controller
+is not stepped (its fin would not act), except when the servo echo contradicts the
+commands: then the law's commands keep going out (:attr:`probing`), since the safe
+position may be just where the servo is stuck. Entering is announced once (WARNING),
+``actuation.critical_s`` without actuation escalates (CRITICAL, heartbeat EMERGENCY, and
+the stern plane counts as lost for :class:`autopilot.authority_action.AuthorityAction`),
+and a command that takes effect again is announced and flies ``control``. An output with no
+evidence at all stays ``control`` and is said once after ``critical_s``. The texts and the
+operator's view of each: docs/service.md "Command fate and no_actuation".
 """
 
 from __future__ import annotations

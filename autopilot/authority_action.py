@@ -1,26 +1,16 @@
 """The service's action on the stern-plane authority monitor's verdict.
 
-The monitor (:mod:`autopilot.control.authority`) is pure and lives in the depth
-controller as ``controller.authority``; this part reads its status every tick and does
-the I/O the verdict calls for:
-
-- each change of health is announced once: STATUSTEXT CRITICAL for ``lost`` (an alarm),
-  NOTICE for ``degraded`` (information: the law is rescaled to the weak fin, nothing for
-  the operator to do), INFO back to ``ok``, with the monitor's reason, and logged. The
-  monitor's ``degraded`` has hysteresis and a hold both ways (``degraded_hold_s``), so a
-  weak fin identified near the threshold is not announced over and over;
-- the health and the response-effectiveness estimate are published (NAMED_VALUE_FLOAT
-  ``auth`` 0/1/2 and ``auth_eff``) and written to the flight record
-  (``authority_health``, ``authority_effectiveness``);
-- after ``lost`` the service sends the safe elevator position (:attr:`AuthorityAction.lost`);
-- with ``authority.action: surface`` it asks the flight controller for its SURFACE mode
-  (COMMAND_LONG MAV_CMD_DO_SET_MODE, param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 the
-  ArduSub custom mode 9) and confirms it from the vehicle HEARTBEAT's ``custom_mode``,
-  sending it again every ``retry_s`` up to ``attempts`` times; the outcome (confirmed
-  after how long, or not confirmed) is logged and sent as STATUSTEXT.
-
-A controller without a monitor (the PID baseline) reads as health ``ok`` with a NaN
-effectiveness: there is no per-controller case here, only "has a monitor or not".
+The monitor (:mod:`autopilot.control.authority`) is pure and lives in the depth controller
+as ``controller.authority``; this part reads its status every tick and does the I/O the
+verdict calls for: each change of health announced once (CRITICAL for ``lost``, NOTICE for
+``degraded``, INFO back to ``ok``) and logged; the health and the effectiveness estimate
+published (NAMED_VALUE_FLOAT ``auth``, ``auth_eff``) and recorded; the safe elevator after
+``lost`` (:attr:`AuthorityAction.lost`); and with ``authority.action: surface`` the
+flight controller's SURFACE mode asked for (``MAV_CMD_DO_SET_MODE``), confirmed from its
+HEARTBEAT and asked again every ``retry_s`` up to ``attempts`` times. A controller without a
+monitor (the PID baseline) reads as health ``ok`` with a NaN effectiveness: there is no
+per-controller case here. The choices and their reasons: docs/service.md "Loss of
+stern-plane authority".
 """
 
 from __future__ import annotations

@@ -9,15 +9,11 @@
     autopilot identify --out OUT.yaml [--config IN.yaml] [--connect URL] [--clock wall|vehicle]
                        [--depth-m D] [--speeds U ...] (docs/identify.md)
 
-``run`` refuses to start on a bad config (exit 1, every problem listed with file,
-key and bound) or an unusable signing key file (exit 1: missing, bad format, or a mode
-that lets others read or change it) and exits 0 after SIGTERM/SIGINT once the
-elevator is safe and the record flushed. ``check-config`` exits 0 (valid) or 1
-(every problem listed, and the signing key file checked as ``run`` would).
-``params`` prints the MAVLink parameter table as Markdown (``| head`` ends it quietly).
-``default-config`` prints the shipped, commented ``autopilot.yaml`` (to start a vehicle's
-config from: ``autopilot default-config > /etc/autopilot/autopilot.yaml``), ``--path``
-where it is installed. Also ``python -m autopilot.cli``.
+``run`` and ``check-config`` exit 1 on a bad config (every problem listed with file, key
+and bound) or an unusable signing key file; ``run`` exits 0 after SIGTERM/SIGINT once the
+elevator is safe and the record flushed. ``params`` prints the MAVLink parameter table as
+Markdown; ``default-config`` the shipped, commented ``autopilot.yaml`` (``--path``: where
+it is installed). Also ``python -m autopilot.cli``; docs/usage.md.
 """
 
 from __future__ import annotations

@@ -75,23 +75,16 @@ class _PeriodGains:
 class SlidingModeController:
     """Discrete sliding-mode depth controller, adaptive (identifier) or fixed-model.
 
-    It composes pure blocks, each with its own config section, ``reset()`` and (where it
-    has state) ``status()``; one tick (:meth:`step`) runs them in order:
-
-    1. :meth:`_schedule` -- the model speed and the nominal REMUS model at it;
-    2. :meth:`_fin_mean` -- the mean fin the plant had over the last period (servo lag);
-    3. ``supervisor`` (:class:`~autopilot.control.supervision.IdentifierSupervisor`) --
-       the RLS step and the model the law uses, with its health fallback and guard;
-    4. ``fin_authority`` (:class:`~autopilot.control.fin_authority.FinAuthority`) -- the
-       authority monitor (``authority``) is fed the evidence and has its say on ``B1``;
-    5. ``observer`` (:class:`~autopilot.control.observer.StateObserver`) -- the ``q,
-       theta, z`` the law sees, and the drift ``w_b``;
-    6. ``reference`` (:class:`~autopilot.control.reference.ReferenceStage`) -- the
-       governor's reference within the model's fin authority;
-    7. ``surface`` (:class:`~autopilot.control.surface.SurfaceStage`) -- ``G``, the
-       bounded pitch demand;
-    8. the law (:func:`~autopilot.control.law.sliding_law`), :meth:`_limit` (the fin
-       clamp), then the surface's depth-error integral with anti-windup.
+    It composes pure blocks, each with its own config section, ``reset()`` and (where it has
+    state) ``status()``; one tick (:meth:`step`) runs them in order: :meth:`_schedule` (the
+    model speed and the nominal model at it), :meth:`_fin_mean` (the mean fin over the last
+    period), ``supervisor`` (the RLS step and the model the law uses,
+    :class:`~autopilot.control.supervision.IdentifierSupervisor`), ``fin_authority`` (the
+    authority monitor fed and its say on ``B1``), ``observer`` (the ``q, theta, z`` the law
+    sees and the drift ``w_b``), ``reference`` (the governor), ``surface`` (``G`` and the
+    bounded pitch demand), the law (:func:`~autopilot.control.law.sliding_law`),
+    :meth:`_limit` (the fin clamp) and the surface's depth integral. The stages and their
+    sections: docs/control.md section 7, "The tick in named stages".
     """
 
     def __init__(self, cfg: ControlConfig, adaptive: bool = True) -> None:

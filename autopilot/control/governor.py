@@ -1,23 +1,16 @@
 """Reference governor: a smooth, pitch-limited reference ``r = [q_r, theta_r, z_r]``.
 
-A 10 m step fed raw to the sliding law would saturate it for seconds. The governor
-turns the target depth into a trajectory of the model's own kinematics (forward
-Euler, as the discrete model): ``z_r(k+1) = z_r + T*(w_b - u0*theta_r)``,
-``theta_r(k+1) = theta_r + T*q_r``, ``q_r(k+1) = q_r + T*qdot_r``, so
-``Delta r(k+1)`` in eq. (18) is exactly what the model can follow.
-
-* outer: ``v = clamp((z_t - z_r)/tau_z, +-u0*sin(theta_max))``, the depth rate limited
-  as design §4 asks, and ``theta_cmd = clamp((w_b - v)/u0, +-sin(theta_max))``,
-  i.e. ``theta_r = -z_r_dot/u0`` when the drift estimate ``w_b`` (see the observer in
-  :mod:`autopilot.control.controllers`) is zero;
-* inner: ``theta_r`` follows ``theta_cmd`` as a critically damped second-order system
-  (natural frequency ``w``) with ``|q_r| <= q_max`` and ``|qdot_r| <= qdot_max``, so the
-  feed-forward pitch acceleration never asks for more fin than the vehicle has (the
-  controller tightens ``qdot_max`` to a share of the current model's fin authority);
-* closed-loop reference: while the vehicle lags the reference on its way to the target,
-  the depth-rate command is cut in proportion to the lag.
-
-It never reads the clock: :meth:`ReferenceGovernor.advance` is given ``u0`` and ``T``.
+A 10 m step fed raw to the sliding law would saturate it for seconds. The governor turns
+the target depth into a trajectory of the model's own kinematics (forward Euler, as the
+discrete model), so ``Delta r(k+1)`` in eq. (18) is exactly what the model can follow: an
+outer loop limits the depth rate to ``u0 sin(theta_max)`` plus the drift ``w_b`` (the
+observer's, :mod:`autopilot.control.observer`) and asks for the pitch that flies it; an
+inner one follows that pitch as a critically damped second-order system with bounded
+``q_r`` and ``qdot_r`` (the controller tightens ``qdot_max`` to a share of the model's fin
+authority), so the feed-forward never asks for more fin than the vehicle has; while the
+vehicle lags the reference the depth-rate command is cut in proportion to the lag. It
+never reads the clock: :meth:`ReferenceGovernor.advance` is given ``u0`` and ``T``. The
+equations, the braking curve and the leash: docs/control.md section 5.
 """
 
 from __future__ import annotations

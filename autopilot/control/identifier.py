@@ -1,25 +1,16 @@
 """Online identifier: RLS with forgetting and dead zone (paper eqs. 25-29), guarded.
 
-Regression (the choice, see docs/control.md for the figures): the *pitch-rate* row
-of the discrete model,
-
-    y = q(k+1),   phi = [q(k), theta(k), u(k) (, 1)],   p = [A11, A12, B1 (, d)]
-
-instead of the paper's pitch regression ``theta(k+2) = -a1*theta(k+1) - a2*theta(k)
-+ b*u(k)``. Both carry the same three numbers (``autopilot.control.model`` converts),
-but at 20 Hz ``theta(k+1) ~ theta(k)`` makes the paper's regressor nearly collinear
-and ``b = T^2*beta ~ 4e-3`` tiny, so its information matrix is orders of magnitude
-worse conditioned. The estimate is always reported as the paper's ``[a1, a2, b]``.
-
-Update, with a priori error ``eps = y - phi^T p``::
-
-    K = P phi / (rho + phi^T P phi)
-    p = p + K*eps,  P = (P - K phi^T P)/rho        only when |eps| > g (dead zone)
-
-Guards (design §4): ``trace(P) <= trace_max`` (rescaled, so forgetting with no
-excitation cannot wind P up); ``sign(B1)`` kept and ``|B1| >= T*beta_min`` (the law
-divides by it); non-finite data or results rejected and counted, the previous
-estimate kept; :meth:`reset` returns to the prior.
+It regresses the *pitch-rate* row of the discrete model, ``y = q(k+1)``, ``phi = [q(k),
+theta(k), u(k) (, 1)]``, ``p = [A11, A12, B1 (, d)]``, instead of the paper's pitch
+regression: both carry the same three numbers (:mod:`autopilot.control.model` converts),
+but at 20 Hz ``theta(k+1) ~ theta(k)`` makes the paper's regressor nearly collinear and its
+``b`` tiny, so its information matrix is far worse conditioned. The estimate is always
+reported as the paper's ``[a1, a2, b]``. The update (``K = P phi / (rho + phi^T P phi)``)
+runs only outside the dead zone ``|eps| > g``. Guards (design §4): ``trace(P) <=
+trace_max`` (so forgetting with no excitation cannot wind P up), ``sign(B1)`` kept and
+``|B1| >= T*beta_min`` (the law divides by it), non-finite data or results rejected and
+counted with the previous estimate kept; :meth:`reset` returns to the prior. The choice
+and its figures: docs/control.md section 2.
 """
 
 from __future__ import annotations
