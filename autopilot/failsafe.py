@@ -1,23 +1,15 @@
 """Failsafes (design §8): bad or old telemetry and envelope limits never reach the controller.
 
-Each tick :meth:`Failsafe.assess` turns the latest samples into either a
-:class:`~autopilot.control.types.Measurement` for the controller, or a reason
-why not (missing, non-finite, out of range, frozen, stale, beyond the envelope). The
-tick loop then sends the configured safe position instead of a control output.
-:meth:`Failsafe.update` keeps the mode across ticks and returns the transitions
-(enter, reason changed, resume) that the service announces with STATUSTEXT;
-control resumes only after ``resume_ticks`` consecutive good ticks, and the
-controller can be reset at that point so no stale reference or integrator
-carries over (``reset_on_resume``).
-
-The safe elevator is trim (0 rad) or a small nose-up angle. In the project's
-convention (design §4) a positive stern-plane angle gives a nose-down moment, so nose-up is
-``-nose_up_rad``.
-
-The **surface envelope** is here too (``failsafe.min_depth_m``, docs/service.md
-"Failsafes"): :meth:`Failsafe.control_target` hands the controller a depth target no
-shallower than the floor, and :meth:`Failsafe.envelope_command` replaces a nose-up
-command by trim while the vehicle is above the floor and already pitched nose-up.
+Each tick :meth:`Failsafe.assess` turns the latest samples into a
+:class:`~autopilot.control.types.Measurement`, or a reason why not (missing, non-finite,
+out of range, frozen, stale, beyond the envelope), and the tick sends the safe position
+instead. :meth:`Failsafe.update` keeps the mode across ticks and returns the transitions
+(enter, reason changed, resume) the service announces; control resumes after
+``resume_ticks`` good ticks, the controller reset if ``reset_on_resume``. The safe elevator
+is trim or ``-nose_up_rad`` (a positive stern-plane angle is nose-down, design §4). The
+surface envelope is here too (``failsafe.min_depth_m``): :meth:`Failsafe.control_target`
+keeps the target below the floor and :meth:`Failsafe.envelope_command` replaces a nose-up
+command by trim while above the floor and pitched nose-up (docs/service.md "Failsafes").
 """
 
 from __future__ import annotations

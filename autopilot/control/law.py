@@ -1,24 +1,16 @@
 """The discrete sliding-mode law (paper eqs. 15-24, design §4, corrected).
 
-With ``e = x - r`` (``x = [q, theta, z (, xi)]``, ``xi`` the depth-error integral with
-``xi(k+1) = xi(k) + T*(z - z_r)``) and ``s = G^T e`` (eq. 16), imposing
-``s(k+1) = s(k)`` (eq. 17) on the model ``x(k+1) = A0 x + B u + d`` gives eq. (18)::
+With ``e = x - r`` and ``s = G^T e`` (eq. 16), imposing ``s(k+1) = s(k)`` (eq. 17) on
+``x(k+1) = A0 x + B u + d`` gives the equivalent control (eq. 18)::
 
-    u_eq = alpha^-1 [ G^T (r(k+1) - r(k)) - G^T (A0 - I) x(k) - G^T d - g4*T*(z - z_r) ],
-    d = [d_q, 0, T*w_b]  (pitch-rate bias if estimated; depth-rate bias from the observer)
-    alpha = G^T B = g1*B1
+    u_eq = alpha^-1 [ G^T (r(k+1) - r(k)) - G^T (A0 - I) x(k) - G^T d - g4*T*(z - z_r) ]
+    u = u_eq - alpha^-1 * K * sat(s/Delta),   alpha = G^T B = g1*B1
 
-and the switching term, sign corrected (the paper prints ``+ k sgn(s)``) and smoothed
-by the boundary layer (eq. 24)::
-
-    u = u_eq - alpha^-1 * K * sat(s/Delta)    =>   s(k+1) = s(k) - K*sat(s(k)/Delta)
-
-so outside the layer ``|s|`` falls by ``K`` per tick (finite reaching) and inside it
-``s(k+1) = (1 - K/Delta) s(k)``, which contracts only for ``0 < K/Delta < 2``.
-The result is clamped to the stern-plane limit; anything non-finite gives ``None``
-(the caller outputs the safe position).
-
-Plain floats, one function: this is the hot path.
+with the switching term's sign corrected (the paper prints ``+ k sgn(s)``), so outside the
+boundary layer ``|s|`` falls by ``K`` per tick and inside it contracts by ``1 - K/Delta``
+(only for ``0 < K/Delta < 2``). The result is clamped to the stern-plane limit; anything
+non-finite gives ``None`` (the caller outputs the safe position). Plain floats, one
+function: this is the hot path. The derivation: docs/control.md section 4.
 """
 
 from __future__ import annotations

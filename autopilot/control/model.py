@@ -1,24 +1,13 @@
 """The discrete pitch/depth model of design §4 and its parameterisations.
 
-Continuous (paper eq. 5, heave neglected), ``x = [q, theta, z]``::
-
-    q_dot = alpha_q*q + alpha_th*theta + beta*delta,  theta_dot = q,  z_dot = -u0*theta
-
-Forward-Euler sampled with period ``T`` (the form the paper's eq. 10 implies; its
-printed eq. 7 drops ``T`` and the identity terms)::
-
-    A = [[1 + T*alpha_q, T*alpha_th, 0], [T, 1, 0], [0, -u0*T, 1]],  B = [T*beta, 0, 0]
-
-Three equivalent parameter sets are used:
-
-* continuous ``(alpha_q, alpha_th, beta)``;
-* the first row of ``A`` and ``B``: ``row = (A11, A12, B1)`` -- what the identifier
-  estimates (pitch-rate regression ``q(k+1) = A11*q + A12*theta + B1*u``);
-* the paper's pitch input-output model (eq. 10) ``(a1, a2, b)`` with
-  ``a1 = -(2 + T*alpha_q)``, ``a2 = 1 + T*alpha_q - T^2*alpha_th``, ``b = T^2*beta``.
-
-Everything is plain Python floats: these are evaluated every tick and a 3x3 model
-is far cheaper without numpy call overhead.
+Continuous (paper eq. 5, heave neglected), ``x = [q, theta, z]``: ``q_dot = alpha_q*q +
+alpha_th*theta + beta*delta``, ``theta_dot = q``, ``z_dot = -u0*theta``; forward-Euler
+sampled with period ``T`` (the form the paper's eq. 10 implies; its printed eq. 7 drops
+``T`` and the identity terms). Three equivalent parameter sets: continuous ``(alpha_q,
+alpha_th, beta)``; the first row of ``A`` and ``B``, ``(A11, A12, B1)``, what the
+identifier estimates; and the paper's input-output ``(a1, a2, b)`` (eq. 10). Plain Python
+floats: these are evaluated every tick and a 3x3 model is far cheaper without numpy call
+overhead. The matrices and conversions: docs/control.md section 1.
 """
 
 from __future__ import annotations

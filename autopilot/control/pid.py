@@ -2,23 +2,13 @@
 
 As field teams run it (ArduSub, MOOS-IvP pMarinePID, DUNE): conditional-integration
 anti-windup on both loops, derivative on measured rates, never on the error. Two choices
-(:class:`PidConfig`) make it a baseline worth beating:
-
-* ``reference: governor`` -- it flies behind the same reference governor as the sliding
-  controllers (:class:`~autopilot.control.governor.ReferenceGovernor`, with its pitch
-  acceleration capped at the same share of the model's fin authority). The depth loop
-  tracks ``z_r``, its pitch reference is ``theta_r`` plus the depth correction, the
-  pitch loop's derivative acts on ``q - q_r``, and the fin gets the model's feed-forward
-  ``(qdot_r - alpha_q q_r - alpha_th theta_r)/beta``. ``step``: the raw target, as before.
-* ``gains: model`` -- the gains come from the nominal model at the measured speed, not
-  from constants: the pitch loop places the closed-loop pitch mode
-  ``s^2 - (alpha_q + beta kd) s - (alpha_th + beta kp)`` at a double pole
-  ``-pitch_bandwidth_radps``, and the depth loop closes ``z_dot = -u0 theta`` at
-  ``depth_bandwidth_radps`` (``kp_z = w_z/u0``, ``ki_z = w_z^2/(4 u0)``: a double pole
-  at ``-w_z/2`` with the integral). ``fixed``: the declared gains.
-
-Signs: a deeper target needs nose-down (``theta_ref < 0``); nose-down needs a positive
-stern plane (``M_delta < 0``).
+(:class:`PidConfig`) make it a baseline worth beating: ``reference: governor`` flies it
+behind the sliding controllers' reference governor, with the model's fin feed-forward, and
+``gains: model`` places its gains from the nominal model at the measured speed (the pitch
+mode at a double pole ``-pitch_bandwidth_radps``, the depth loop at
+``depth_bandwidth_radps``); ``step`` and ``fixed`` are the raw target and the declared
+gains. Signs: a deeper target needs nose-down (``theta_ref < 0``), and nose-down a positive
+stern plane (``M_delta < 0``). The gain formulas and the sweep: docs/control.md section 7.
 """
 
 from __future__ import annotations

@@ -2,19 +2,14 @@
 
 One block of the sliding-mode controller (its section is
 :class:`~autopilot.control.identifier.IdentifierConfig`), around
-:class:`~autopilot.control.identifier.RlsIdentifier`:
-
-* lifecycle: a new identifier from the nominal prior, its estimate carried over when the
-  tick period changes (rescale through the continuous model) or the speed does
-  (reschedule: ``alpha_q ~ u0``, ``beta ~ u0^2``), a restart on demand;
-* health: the identified model's one-step error against the nominal model's; a diverged
-  identifier falls back to the nominal model and restarts from it;
-* covariance restart when the error stays correlated with a regressor;
-* the ``|alpha| <= alpha_abs_max`` guard (with hysteresis) on the model the law uses;
-* the heave regressor's low-pass.
-
-Pure: numbers in, numbers out; :meth:`IdentifierSupervisor.reset` forgets everything,
-:meth:`IdentifierSupervisor.status` is a snapshot.
+:class:`~autopilot.control.identifier.RlsIdentifier`: a new identifier from the nominal
+prior, its estimate carried over a change of tick period (rescale) or speed (reschedule),
+a restart on demand; health (the identified model's one-step error against the nominal
+model's: a diverged identifier falls back to the nominal model and restarts from it); a
+covariance restart when the error stays correlated with a regressor; the ``|alpha| <=
+alpha_abs_max`` guard on the model the law uses; the heave regressor's low-pass. Pure:
+:meth:`IdentifierSupervisor.reset` forgets everything, :meth:`IdentifierSupervisor.status`
+is a snapshot (docs/control.md section 2).
 """
 
 from __future__ import annotations

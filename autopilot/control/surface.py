@@ -1,26 +1,13 @@
 """Sliding surface ``s = G^T e`` (paper eq. 16), designed against the current model.
 
-Design by Ackermann's formula for sliding surfaces (Ackermann & Utkin 1998), in
-discrete time: with ``n`` states and ``n-1`` chosen sliding poles ``z_i``,
-
-    G^T ~ e_n^T C^-1 P1(A0),   P1(lambda) = prod(lambda - z_i),   C = [B, A0 B, ...]
-
-On ``s = 0`` held by the equivalent control (eq. 18) the remaining motion has exactly
-the eigenvalues ``z_i``; the reaching mode adds ``1 - K/Delta``. For this model
-(``B`` only in the ``q`` row, each state driven by the one before: q -> theta -> z ->
-integral) ``e_n^T C^-1`` is a multiple of ``e_n^T``, so ``G^T ~ e_n^T P1(A0)`` and is
-then normalised to ``g1 = 1`` (``s`` in rad/s). A consequence worth stating: rows
-``e_n^T A0^j`` for ``j < n`` never reach ``A0``'s first row, so the designed ``G``
-depends on ``u0`` and ``T`` but not on ``[a1, a2, b]``; the estimates enter the law
-through ``A0``, ``B`` in the equivalent control.
-
-The sliding poles are configured as continuous rates ``p`` (1/s) and mapped to
-``z = exp(p*T)`` each tick, so the same sliding dynamics hold at 10, 20 or 50 Hz.
-
-The paper's printed ``G = [1, 0.15, 0.0001]`` is kept as :data:`PAPER_G`. On
-``s = 0`` it gives ``theta_dot = -0.15*theta - 1e-4*(z - z_r)`` with ``z_dot = -u0*theta``:
-``s^2 + 0.15 s - 1e-4*u0``, one root positive (about ``+1e-3`` 1/s at 1.5 m/s), i.e.
-unstable -- slowly, so a 50 s run hides it, but depth errors are never corrected.
+Ackermann's formula for sliding surfaces in discrete time: with ``n-1`` chosen sliding
+poles ``z_i``, ``G^T ~ e_n^T C^-1 P1(A0)``, normalised to ``g1 = 1`` (``s`` in rad/s); on
+``s = 0`` the remaining motion has exactly the eigenvalues ``z_i``. For this model ``G``
+depends on ``u0`` and ``T`` but not on the estimates, which enter the law through ``A0``
+and ``B``. The poles are configured as continuous rates (1/s) and mapped to ``exp(p*T)``
+each tick, so the same sliding dynamics hold at 10, 20 or 50 Hz. The paper's printed ``G =
+[1, 0.15, 0.0001]`` is kept as :data:`PAPER_G`: one root of its sliding motion is
+positive, so depth errors are never corrected. The derivation: docs/control.md section 3.
 """
 
 from __future__ import annotations
