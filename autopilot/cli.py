@@ -1,4 +1,4 @@
-"""``autopilot``: the onboard depth autopilot service.
+"""``autopilot``: the onboard depth autopilot service (also ``python -m autopilot.cli``).
 
     autopilot run [--config FILE] [--connect URL] [--clock wall|vehicle] [--record FILE]
                   [--tlog FILE] [--log-level LEVEL]
@@ -12,8 +12,7 @@
 ``run`` and ``check-config`` exit 1 on a bad config (every problem listed with file, key
 and bound) or an unusable signing key file; ``run`` exits 0 after SIGTERM/SIGINT once the
 elevator is safe and the record flushed. ``params`` prints the MAVLink parameter table as
-Markdown; ``default-config`` the shipped, commented ``autopilot.yaml`` (``--path``: where
-it is installed). Also ``python -m autopilot.cli``; docs/usage.md.
+Markdown; ``default-config`` the shipped ``autopilot.yaml`` (``--path``: where; docs/usage.md).
 """
 
 from __future__ import annotations

@@ -1,26 +1,16 @@
 """The MAVLink link: a pymavlink connection string, decoded from the asyncio event loop.
 
 pymavlink has no asyncio API, so the bytes are read by asyncio itself (a datagram
-protocol for UDP, a stream protocol for TCP, ``loop.add_reader`` on the serial
-file descriptor): nothing polls and nothing sleeps. A datagram of whole MAVLink 2
-frames is decoded frame by frame (the fast path of :mod:`auv_common.wire`, else
-pymavlink's decode); anything else is fed to one ``MAVLink.parse_buffer()`` parser. Each
-decoded message is handed to ``on_message(msg, t_rx_s)`` with its monotonic arrival time.
-MAVLink 2, ``ardupilotmega`` dialect.
-
-Connection strings (as pymavlink and MAVProxy spell them, :func:`auv_common.wire.parse_url`):
-
-- ``udpin:HOST:PORT`` (or ``udp:``): listen; replies go to the last sender;
-- ``udpout:HOST:PORT``: send to HOST:PORT (the vehicle or a router listening there);
-- ``tcp:HOST:PORT``: connect (reconnects after a loss), ``tcpin:HOST:PORT``: listen;
-- ``/dev/ttyXXX`` or ``/dev/ttyXXX,BAUD``: a serial port (baud from config otherwise).
-
-Everything that is rejected is counted in :attr:`Link.stats` (bad CRC/prefix,
-bad signature, unknown ids, send failures) so floods and garbage stay visible
-without ever stalling the loop.
-
-Optional MAVLink 2 signing (:meth:`Link.setup_signing`) is in :mod:`autopilot.signing`;
-the ``.tlog`` writer in :mod:`autopilot.tlog`.
+protocol for UDP, a stream protocol for TCP, ``loop.add_reader`` on the serial file
+descriptor): nothing polls and nothing sleeps. A datagram of whole MAVLink 2 frames is
+decoded frame by frame (the fast path of :mod:`auv_common.wire`, else pymavlink's decode);
+anything else is fed to one ``MAVLink.parse_buffer()`` parser; each message goes to
+``on_message(msg, t_rx_s)`` with its monotonic arrival time. Connection strings are
+pymavlink's and MAVProxy's (``udpin:``, ``udpout:``, ``tcp:``, ``tcpin:``,
+``/dev/ttyX[,BAUD]``; :func:`auv_common.wire.parse_url`). Everything rejected is counted
+in :attr:`Link.stats`, so floods and garbage stay visible without stalling the loop.
+Signing is :mod:`autopilot.signing`, the ``.tlog`` :mod:`autopilot.tlog`; the receive
+budget and the connection forms: docs/service.md "Architecture".
 """
 
 from __future__ import annotations

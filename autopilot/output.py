@@ -1,23 +1,15 @@
 """Elevator output: the three command forms of design §6.2 behind one small interface.
 
-- :class:`ServoOutput` — ``MAV_CMD_DO_SET_SERVO`` (COMMAND_LONG: servo number, PWM).
-  ArduPilot holds the last value with no timeout, so the service owns the failsafe.
-- :class:`RcOverrideOutput` — ``RC_CHANNELS_OVERRIDE`` on one channel, every other
-  channel "ignore". ArduSub obeys it only from its GCS system id (``SYSID_MYGCS``),
-  so it is sent as that id, and releases it after ``RC_OVERRIDE_TIME``.
-- :class:`ActuatorOutput` — ``MAV_CMD_DO_SET_ACTUATOR`` (PX4), normalized -1..1,
-  the other five actuator slots NaN ("no change").
-
+:class:`ServoOutput` (``MAV_CMD_DO_SET_SERVO``: ArduPilot holds the last value with no
+timeout, so the service owns the failsafe), :class:`RcOverrideOutput`
+(``RC_CHANNELS_OVERRIDE`` on one channel, sent as the GCS system id, the only one ArduSub
+obeys) and :class:`ActuatorOutput` (``MAV_CMD_DO_SET_ACTUATOR``, PX4, normalized -1..1).
 Every form clamps to the stern-plane limit and maps through the configured
-:class:`~auv_common.pwm.PwmMap` (trim, min, max, reversal). A non-finite angle is
-refused with a ValueError: the tick loop replaces it with the safe position before
-it gets here, so this is the last line of defence, not the failsafe.
-
-:class:`CommandFate` is what became of the commands: it reads the evidence each form
-has (the COMMAND_ACK of DO_SET_SERVO and DO_SET_ACTUATOR; the servo echo,
-SERVO_OUTPUT_RAW, for every form; RC override has no ACK) and says, each tick, whether
-the last commands took effect (docs/service.md "Command fate and no_actuation"). It is
-pure: no I/O, no clock; the tick hands it the times.
+:class:`~auv_common.pwm.PwmMap`; a non-finite angle is refused with a ValueError (the last
+line of defence: the tick replaces it with the safe position before it gets here).
+:class:`CommandFate` says each tick whether the last commands took effect, from the
+evidence each form has (COMMAND_ACK, the servo echo); pure: the tick hands it the times
+(docs/service.md "Command fate and no_actuation").
 """
 
 from __future__ import annotations

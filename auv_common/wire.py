@@ -1,22 +1,15 @@
 """MAVLink 2 on the wire, shared by the service and the simulator: one implementation of each.
 
-- the dialect (:data:`mavlink`: pymavlink's ``ardupilotmega`` for MAVLink 2);
-- the frame checksum (:func:`frame_crc`: CRC-16/MCRF4XX with the message's ``crc_extra``)
-  and the packing of one unsigned frame from a packed payload (:func:`pack_frame`,
-  :class:`Encoder`: straight from a pymavlink class's wire layout);
-- the receive fast path: :func:`whole_frames` cuts a datagram of whole MAVLink 2 frames
-  from the length bytes of the headers alone, :func:`decode_plain` decodes a frame of a
-  message type without arrays or strings into the message pymavlink would return, and
-  :func:`decode_frame` / :func:`decode_datagram` fall back to pymavlink for everything
-  else; :func:`frame_span` bounds the work of one receive turn the same way;
-- connection strings as pymavlink and MAVProxy spell them (:func:`parse_url`);
-- parameter ids (:func:`param_id_text`, :func:`param_id_bytes`) and ArduPilot's
-  ``SERVOn_FUNCTION`` numbers the two sides agree on (:data:`SET_SERVO_FUNCTIONS`).
-
-Why a fast path: every message of a lockstep frame is decoded before the elevator command
-can leave (and the simulator packs the same few types every frame); pymavlink's general
-code (MAVLink 1, signing, arrays, strings, a header object built twice) costs about a
-third more per message for these. The bytes and messages are pymavlink's own (tested in
+The dialect (:data:`mavlink`), the frame checksum and packing (:func:`frame_crc`,
+:func:`pack_frame`, :class:`Encoder`), the receive fast path (:func:`whole_frames` cuts a
+datagram of whole frames from the headers' length bytes, :func:`decode_plain` decodes a
+type without arrays or strings into the message pymavlink would return,
+:func:`decode_frame` / :func:`decode_datagram` fall back to pymavlink, :func:`frame_span`
+bounds one receive turn), connection strings (:func:`parse_url`), parameter ids
+(:func:`param_id_text`, :func:`param_id_bytes`) and ArduPilot's ``SERVOn_FUNCTION`` numbers
+(:data:`SET_SERVO_FUNCTIONS`). Why a fast path: every message of a lockstep frame is decoded
+before the elevator command can leave, and pymavlink's general code costs about a third
+more per message for these. The bytes and messages are pymavlink's own (tested in
 ``tests/service/test_link_decode.py`` and ``tests/sitl/test_endpoint_wire.py``); unsigned
 frames only: signing goes through pymavlink.
 """

@@ -1,23 +1,13 @@
 """UDP links of the SITL, addressed with pymavlink connection strings.
 
-The SITL does its own datagram I/O (one plain non-blocking socket per link,
-multiplexed with ``select``) instead of ``mavutil`` connections: each datagram
-is parsed on its own, so a truncated datagram can never corrupt the next one,
-and the lockstep loop has no per-message overheads beyond the encoder.
-
-Forms accepted (as pymavlink spells them):
-
-- ``udpin:HOST:PORT`` (or ``udp:HOST:PORT``): bind HOST:PORT and answer every
-  peer that has sent a valid MAVLink message (up to ``max_peers``, oldest
-  forgotten first) -- what ArduPilot SITL and ``mavutil`` ``udpin`` do.
-- ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral port and read the
-  replies on it (MAVProxy ``--master udpin:...`` or QGroundControl listening).
-- ``serial:pty``: a pseudo-terminal pair the SITL creates (:class:`PtyLink`); the
-  service opens the other end as a serial device (``--connect /dev/pts/N,921600``),
-  as it would open a flight controller's UART. A byte stream, not datagrams.
-- ``tcpin:HOST:PORT``: listen on HOST:PORT for one TCP client at a time (:class:`TcpLink`),
-  as ArduPilot's SITL serves its SERIALn ports (the service: ``--connect tcp:HOST:PORT``).
-  A byte stream; a new client replaces the old one.
+The SITL does its own datagram I/O (one plain non-blocking socket per link, multiplexed
+with ``select``) instead of ``mavutil`` connections: each datagram is parsed on its own,
+so a truncated one can never corrupt the next, and the lockstep loop has no per-message
+overheads beyond the encoder. Forms: ``udpin:HOST:PORT`` (answer every peer that has sent
+a valid message, up to ``max_peers``), ``udpout:HOST:PORT``, ``serial:pty`` (a
+pseudo-terminal pair, :class:`PtyLink`, the service opening the other end as a serial
+device) and ``tcpin:HOST:PORT`` (one TCP client at a time, :class:`TcpLink`, as ArduPilot's
+SITL serves its SERIALn ports). The forms in use: docs/sitl-mavlink.md "Start it".
 """
 
 from __future__ import annotations

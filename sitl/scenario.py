@@ -1,20 +1,12 @@
 """Scenario files: duration, initial conditions and timed events, loaded into frozen objects.
 
-A scenario is YAML::
-
-    name: paper
-    duration_s: 50
-    noise: true
-    initial: {depth_m: 0, pitch_deg: 0, speed_mps: 1.5}
-    events:
-      - {time_s: 0, kind: depth_target, depth_m: 10}
-      - {time_s: 25, kind: scale_coefficients, factor: 1.25}
-
-Every event is checked against the declaration of its kind (:data:`EVENT_KINDS`),
-with the same rules as every other config file (auv_common.settings): unknown keys,
-wrong types and out-of-range values are all reported at once, each naming the
-file, the key (``events[2].depth_m``) and the bound. An event later than
-``duration_s`` is an error too.
+A scenario is YAML (``name``, ``duration_s``, ``noise``, ``initial: {depth_m, pitch_deg,
+speed_mps}``, ``events: [{time_s, kind, ...}]``). Every event is checked against the
+declaration of its kind (:data:`EVENT_KINDS`) with the same rules as every other config
+file (:mod:`auv_common.settings`): unknown keys, wrong types and out-of-range values are
+all reported at once, each naming the file, the key (``events[2].depth_m``) and the bound;
+an event later than ``duration_s`` is an error too. Writing one: docs/sitl-model.md
+section 5.
 """
 
 from __future__ import annotations

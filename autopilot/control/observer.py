@@ -27,20 +27,14 @@ from auv_common.settings import param
 class ObserverConfig:
     """State observer of the SMC: depth with a vertical-velocity bias, and pitch.
 
-    Depth: ``z_dot = -u0*theta + w_b``. ``z_hat`` (filtered depth, no lag: it is
-    predicted by the kinematics) replaces the 2 cm-noisy pressure depth in the
-    surface, and ``w_b`` (current, net buoyancy drift, angle of attack) is the paper's
-    disturbance ``d`` of the depth row, fed forward in the equivalent control and in
-    the reference: ``z_hat += T*(-u0*theta_hat + w_b + 2w*nu)``, ``w_b += T*wb^2*nu``,
-    ``nu = z - z_hat`` (error dynamics ``s^2 + 2w s + wb^2``).
-
-    Pitch (``pitch_enabled``): ``q_hat`` is predicted by the current model's first row
-    (``A11 q_hat + A12 theta_hat + B1 u_fin + d_q``, the identified one for asmc) and
-    corrected toward the gyro with gain ``1 - exp(-w_q T)``; ``d_q`` (model error as a
-    per-tick pitch-rate bias) integrates the same innovation with gain ``(w_d T)^2``;
-    ``theta_hat`` integrates the measured rate (trapezoid) and is corrected toward the
-    attitude sample with gain ``1 - exp(-w_th T)`` (a complementary filter: no model,
-    no lag for an unbiased gyro). The law then sees ``(q_hat, theta_hat, z_hat)``.
+    Depth: ``z_dot = -u0*theta + w_b``; ``z_hat`` (predicted by the kinematics, so no lag)
+    replaces the 2 cm-noisy pressure depth in the surface, and ``w_b`` (current, net buoyancy
+    drift, angle of attack) is the paper's disturbance ``d`` of the depth row, fed forward in
+    the equivalent control and in the reference (error dynamics ``s^2 + 2w s + wb^2``). Pitch
+    (``pitch_enabled``): ``q_hat`` is predicted by the current model's first row plus a
+    pitch-rate bias ``d_q`` and corrected toward the gyro; ``theta_hat`` integrates the
+    measured rate and is corrected toward the attitude (a complementary filter). The law then
+    sees ``(q_hat, theta_hat, z_hat)``; the update equations: docs/control.md section 6.
     """
 
     enabled: bool = param(

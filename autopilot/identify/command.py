@@ -1,20 +1,16 @@
 """``autopilot identify``: the manoeuvre flown by the real service, the fit, OUT.yaml.
 
-The service (:class:`autopilot.service.Service`) flies as in ``autopilot run``: the same
-link, telemetry, failsafes, output and authority monitor, with the configured controller
-holding ``--depth-m`` and the manoeuvre's input added to its fin
+The service (:class:`autopilot.service.Service`) flies as in ``autopilot run`` (the same
+link, telemetry, failsafes, output and authority monitor), the configured controller
+holding ``--depth-m`` with the manoeuvre's input added to its fin
 (:class:`~autopilot.identify.excited.ExcitedController`). Its per-tick record feeds the
 state machine (:mod:`~autopilot.identify.manoeuvre`) through ``Service.on_tick``; when it
 is done the service stops (elevator safe), both model structures are fitted
-(:mod:`~autopilot.identify.fit`) on the first two thirds of the sequences and judged on
-the last third, and OUT.yaml is IN with ``control.vehicle`` replaced.
-
-Which coefficients OUT takes: each of ``M_uq``, ``zG`` (restoring), ``M_uu_delta`` is
-taken from the paper-structure fit (the structure the controller flies) only when it is
-*determined*: its 95 % interval excludes zero, has the configured sign and is narrower
-than its own magnitude; otherwise the configured value stays and the report says so. A
-level hold ties heave to pitch (``w ~ u theta``), so the restoring and damping terms are
-often not separable from the Munk moment there, while the fin's effectiveness is.
+(:mod:`~autopilot.identify.fit`) on the first two thirds and judged on the last third, and
+OUT.yaml is IN with ``control.vehicle`` replaced. A coefficient is taken only when the fit
+*determines* it (its 95 % interval excludes zero, has the configured sign and is narrower
+than its magnitude): a level hold ties heave to pitch, so the restoring and damping terms
+are often not separable there while the fin's effectiveness is (docs/identify.md).
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ on the first one that leads nowhere, naming the file and line.
 
 from __future__ import annotations
 
+import ast
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -349,3 +350,51 @@ def test_the_section_checker_flags_a_missing_title_and_number(tmp_path: Path) ->
         "code.py:3: no page docs/b.md",
         "code.py:3: docs/a.md has no section 1",
     ]
+
+
+#: A docstring says what a piece is and why, in at most this many lines; the detail (rules,
+#: equations, tables, figures) is in the doc it names.
+DOCSTRING_MAX_LINES = 15
+DOCSTRING_DIRS = ("autopilot", "sitl", "auv_common")
+#: Docstrings still over the limit, at their present length: they may shrink, not grow
+#: (an entry whose docstring is now within the limit is harmless, and dropped when seen).
+DOCSTRING_CEILINGS = {
+    "autopilot/clock.py:<module>": 29,
+    "autopilot/control/authority.py:<module>": 35,
+    "autopilot/telemetry.py:<module>": 53,
+}
+
+
+def long_docstrings(path: Path, limit: int, root: Path = ROOT) -> dict[str, int]:
+    """``{"file:name": lines}`` of each module, class or function docstring over ``limit``."""
+    out = {}
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            doc = ast.get_docstring(node, clean=False)
+            n = len(doc.splitlines()) if doc else 0
+            if n > limit:
+                out[f"{path.relative_to(root)}:{getattr(node, 'name', '<module>')}"] = n
+    return out
+
+
+def test_docstrings_stay_short() -> None:
+    paths = list(_files(DOCSTRING_DIRS, (".py",)))
+    assert len(paths) > 80, "is the scan reading the packages?"
+    found = {k: n for p in paths for k, n in long_docstrings(p, DOCSTRING_MAX_LINES).items()}
+    problems = [
+        f"{k}: docstring of {n} lines (limit {DOCSTRING_CEILINGS.get(k, DOCSTRING_MAX_LINES)})"
+        for k, n in sorted(found.items())
+        if n > DOCSTRING_CEILINGS.get(k, DOCSTRING_MAX_LINES)
+    ]
+    assert not problems, "\n".join(problems)
+
+
+def test_the_docstring_check_names_a_long_one(tmp_path: Path) -> None:
+    mod = tmp_path / "m.py"
+    body = "\n".join(f"line {k}" for k in range(4))
+    mod.write_text(
+        f'"""Short."""\n\n\ndef f():\n    """{body}\n    """\n\n\nclass C:\n    """One."""\n'
+    )
+    assert long_docstrings(mod, 3, root=tmp_path) == {"m.py:f": 5}
+    assert long_docstrings(mod, 5, root=tmp_path) == {}
