@@ -27,6 +27,11 @@ next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (design §3, §6.4):
   on the next event-loop pass: the frame-to-command path has no loop pass in it. The tick
   task then only waits out the timeout (one timer per ``timeout_s``, not one per tick),
   and raises what an immediate tick raised, so a tick failure still ends the service.
+  With :attr:`VehicleClock.start_gate` set (the service does, in lockstep: its start-up
+  reads), the first frame's tick waits for the gate (at most half ``timeout_s`` of wall
+  time, ``start_gate_timeouts``): the vehicle, waiting for that frame's command, answers
+  the start-up requests within the same frame of vehicle time on every run, so the run
+  does not depend on how fast the processes started (a reproducible lockstep run).
 """
 
 from __future__ import annotations
@@ -210,6 +215,8 @@ class VehicleClock:
         # next_tick instead (the service's stall test hook). None: next_tick runs every tick.
         self.on_due: Callable[[Tick], bool] | None = None
         self._error: BaseException | None = None  # raised by an immediate tick
+        # Set before the first frame's tick runs (see the module docstring); None: no gate.
+        self.start_gate: asyncio.Event | None = None
 
     def on_frame(self, vehicle_ms: int, t_rx_s: float) -> None:
         """A frame ended at vehicle time ``vehicle_ms``; it arrived at monotonic ``t_rx_s``."""
@@ -237,10 +244,12 @@ class VehicleClock:
             self.period_ms / 2
         ):
             self._next_deadline_ms = vehicle_ms + self.period_ms
-            if self.on_due is not None and self._frame is None and self._error is None:
+            # the first frame's tick waits for the start gate: next_tick's, not run here
+            on_due = self.on_due if self.start_gate is None else None
+            if on_due is not None and self._frame is None and self._error is None:
                 tick = self._frame_tick(vehicle_ms, t_rx_s)
                 try:  # the tick runs here, in the frame's callback: no event-loop pass
-                    if self.on_due(tick):
+                    if on_due(tick):
                         return
                 except BaseException as exc:  # handed to next_tick, which raises it
                     self._error = exc
@@ -279,6 +288,16 @@ class VehicleClock:
         self.stats["ticks"] += 1
         return tick
 
+    async def _pass_gate(self) -> None:
+        """Wait (at most half the timeout) for :attr:`start_gate`, then drop it."""
+        gate, self.start_gate = self.start_gate, None
+        assert gate is not None
+        try:
+            async with asyncio.timeout(self.timeout_s / 2):
+                await gate.wait()
+        except TimeoutError:
+            self.stats["start_gate_timeouts"] += 1
+
     async def next_tick(self) -> Tick:
         start = self._now()
         while True:
@@ -300,6 +319,8 @@ class VehicleClock:
                 error, self._error = self._error, None
                 raise error
             if self._frame is not None:
+                if self.start_gate is not None:  # the first frame: the start-up gate
+                    await self._pass_gate()
                 vehicle_ms, t_rx = self._frame
                 self._frame = None
                 return self._frame_tick(vehicle_ms, t_rx)

@@ -76,6 +76,9 @@ class DepthReferenceKeeper:
         self._surface_cal: SurfaceCalibration | None = None
         self.vehicle_seen = asyncio.Event()  # set on the vehicle's first heartbeat
         self.baro_recal = asyncio.Event()  # set when the barometers are calibrated again
+        # Set once the start-up read is done and its reference applied (the lockstep
+        # clock's start gate: the first frame's tick waits for it).
+        self.started = asyncio.Event()
         self.telemetry.depth_ref = self.reference()
 
     def reference(self) -> DepthReference | None:
@@ -185,6 +188,7 @@ class DepthReferenceKeeper:
         if self.baro is not None and got.depth is None:
             self.start_surface_calibration()
         self.apply()
+        self.started.set()
         while True:
             await self.baro_recal.wait()
             self.baro_recal.clear()

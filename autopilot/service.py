@@ -123,6 +123,7 @@ class Service:
             self.clock = VehicleClock(
                 cfg.period_s, cfg.failsafe.link_timeout_s, on_mismatch=self._period_mismatch
             )
+            self.clock.start_gate = self.depth_ref.started  # reproducible start (clock.py)
         else:
             self.clock = WallClock(cfg.period_s, cfg.fine_wait_s)
         # why the record could not be opened ("" = it was): reported in run()
@@ -187,7 +188,8 @@ class Service:
         if self._record_problem:
             self.say(cmdr.record_failing(self._record_problem, opened=False))
         self._send_heartbeat()
-        self.rates.request("start")
+        if not self.vehicle_clock:  # lockstep: in the first frame (vehicle found), every run
+            self.rates.request("start")
         # Everything built so far lives for the whole run: keep the collector from walking
         # it during ticks (a full collection of the import-time heap is a multi-ms pause).
         gc.collect()

@@ -88,6 +88,7 @@ class Endpoint:
         self._readers: list[Any] = [*self.links, self._wake_r]
         self._stop = False
         self.started = False
+        self._running = False  # the loop has begun (lockstep: frame 0 is on its way)
         self._pending_targets: list[Event] = []
         # Forwarding between links, as ArduPilot's routing (one link: nothing to forward).
         self.router: Router[Link] | None = (
@@ -107,6 +108,7 @@ class Endpoint:
     def run(self) -> dict[str, int]:
         """Wait for the first peer, run the scenario to its end (or a stop), return the stats."""
         if self._wait_for_start():
+            self._running = True
             self.fc.unix_start_us = int(time.time() * 1e6)
             if self.opt.lockstep:
                 self._run_lockstep()
@@ -442,13 +444,19 @@ class Endpoint:
         if handler is None:
             stats["rx_ignored"] += 1
             return
+        fin = mtype == "RC_CHANNELS_OVERRIDE" or (
+            mtype == "COMMAND_LONG" and msg.command in _FIN_COMMANDS
+        )
+        if fin and self.opt.lockstep and not self._running:
+            # before frame 0 vehicle time has not begun: a command answers no frame, and
+            # acting on it would make frame 0 depend on what reached us first (discarded)
+            stats["rx_fin_before_start"] += 1
+            return
         if self.started and not self._reading:  # read_stall: it waits, unhandled
             self._unread.append((msg, link))
             stats["rx_read_stall_deferred"] += 1
             # lockstep pacing only (the frame's command has arrived); it acts after the stall
-            if mtype == "RC_CHANNELS_OVERRIDE" or (
-                mtype == "COMMAND_LONG" and msg.command in _FIN_COMMANDS
-            ):
+            if fin:
                 self.fc.got_command = True
             return
         handler(self.fc, msg, link)

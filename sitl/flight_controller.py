@@ -79,6 +79,7 @@ STAT_KINDS: tuple[str, ...] = (
     "rx_dropped_link_loss",
     "frames_read_stalled",
     "rx_read_stall_deferred",
+    "rx_fin_before_start",
     "tx_messages",
     "tx_nonfinite_skipped",
     "depth_targets_sent",

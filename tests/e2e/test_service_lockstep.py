@@ -6,9 +6,13 @@ import math
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
+
+from auv_lab.processes import wait_for
+from tests.support.flight import Flight
 
 pytestmark = pytest.mark.e2e
 
@@ -186,3 +190,58 @@ def test_vehicle_reboot_rates_are_requested_again_and_control_resumes(loop, tool
     assert second_flight and all(r["mode"] == "control" for r in second_flight), _summary(
         rows[back:]
     )
+
+
+# Columns that hold wall-clock time (how late the tick started after its frame arrived).
+WALL_CLOCK_COLUMNS = frozenset({"lateness_s"})
+
+
+def _vehicle_columns(row: dict) -> dict:
+    """A record row without its wall-clock columns, NaN as None (NaN != NaN)."""
+    return {
+        k: None if isinstance(v, float) and math.isnan(v) else v
+        for k, v in row.items()
+        if k not in WALL_CLOCK_COLUMNS
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_two_lockstep_runs_with_one_seed_give_the_same_flight_record(loop, tools) -> None:
+    """Same code, seed and config: the same record, row for row, whatever the start-up
+    timing (every column but the wall-clock lateness). The first run starts the SITL
+    first; the second starts the service first and the SITL 0.3 s after it: the service's
+    first heartbeat and requests went nowhere. (A link timeout longer than the SITL's
+    start-up keeps the service from ticking on its timeout before the first frame: those
+    ticks would be the second run's own history.) A noisy depth step: the rows carry
+    sensor noise, estimates and commands."""
+    scen = tools.scenario_file(
+        loop.tmp,
+        "duration_s: 6.0\nnoise: true\ninitial: {depth_m: 5.0, pitch_deg: 0.0, speed_mps: 1.5}\n"
+        "events:\n  - {time_s: 0.0, kind: depth_target, depth_m: 5.0}\n"
+        "  - {time_s: 1.0, kind: depth_target, depth_m: 6.0}\n",
+    )
+    config = {"failsafe": {"link_timeout_s": 10.0}}
+    records = []
+    for name, service_first in (("sitl-first", False), ("service-first", True)):
+        run = Flight(loop.tmp / name, loop.started)
+        run.tmp.mkdir()
+        if service_first:
+            svc = run.service(config=config, name=f"autopilot-{name}")
+            wait_for(lambda out=svc.output: '"event": "started"' in out(), 30.0)
+            time.sleep(0.3)
+        sitl = run.sitl(scen, "--seed", "11", name=f"sitl-{name}")
+        if not service_first:
+            svc = run.service(config=config, name=f"autopilot-{name}")
+        assert tools.finish(sitl, svc, 60) == 0, svc.output()[-3000:]
+        assert tools.sitl_stats(sitl)["lockstep_timeouts"] == 0
+        rows = [r for r in run.rows() if not r["failsafe_reason"].startswith("no vehicle frame")]
+        records.append([_vehicle_columns(r) for r in rows])
+    first, second = records
+    times = [{r["t_s"] for r in rows} for rows in records]
+    assert len(first) == len(second) >= 100, sorted(times[0] ^ times[1])
+    assert sum(r["mode"] == "control" for r in first) >= len(first) - 5
+    assert max(r["depth_m"] or 0.0 for r in first) > 5.5  # the step was flown
+    pairs = enumerate(zip(first, second, strict=True))
+    diffs = [(i, k) for i, (a, b) in pairs for k in a if a[k] != b.get(k)]
+    assert not diffs, [(i, k, first[i][k], second[i][k]) for i, k in diffs[:10]]

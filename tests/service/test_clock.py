@@ -236,3 +236,42 @@ def test_vehicle_clock_hands_a_refused_or_failed_tick_to_next_tick() -> None:
             await clock.next_tick()
 
     asyncio.run(main())
+
+
+def test_the_first_frames_tick_waits_for_the_start_gate_then_ticks_run_in_on_frame() -> None:
+    """The start-up gate holds the first frame's tick (the vehicle waits for its command)
+    until the gate is set; the next frames tick inside on_frame again."""
+
+    async def main() -> None:
+        clock = VehicleClock(0.05, 1.0)
+        ran: list[int | None] = []
+        clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
+        gate = clock.start_gate = asyncio.Event()
+        clock.on_frame(0, 0.0)
+        assert ran == []  # not run in the callback: the gate is not set
+        waiting = asyncio.create_task(clock.next_tick())
+        await asyncio.sleep(0.05)
+        assert not waiting.done()  # held while the start-up is not done
+        gate.set()
+        tick = await waiting
+        assert tick.vehicle_ms == 0 and tick.index == 0
+        clock.on_frame(50, 0.0)
+        assert ran == [50] and clock.stats["ticks"] == 2
+        assert clock.stats["start_gate_timeouts"] == 0
+
+    asyncio.run(main())
+
+
+def test_a_start_gate_never_set_holds_the_first_tick_half_the_timeout_and_is_counted() -> None:
+    async def main() -> None:
+        clock = VehicleClock(0.05, 0.2)
+        clock.start_gate = asyncio.Event()  # never set
+        loop = asyncio.get_running_loop()
+        clock.on_frame(0, 0.0)
+        t0 = loop.time()
+        tick = await clock.next_tick()
+        assert tick.vehicle_ms == 0 and not tick.timed_out
+        assert loop.time() - t0 >= 0.1 - 0.01
+        assert clock.stats["start_gate_timeouts"] == 1 and clock.start_gate is None
+
+    asyncio.run(main())
