@@ -165,22 +165,70 @@ class WallClock:
         return tick
 
 
-# A frame whose time is not ahead of the last one, or further ahead than this (or four tick
+# A frame whose time is not ahead of the last one, or further ahead than this (or four
 # periods, when longer), breaks the vehicle's timeline: it is held until the next frame
-# continues it (VehicleClock.on_frame).
+# continues it (Timeline.feed).
 CONTINUITY_MS = 1000
+
+
+class Timeline:
+    """The continuity of one stream of vehicle times (``time_boot_ms``), one message every
+    ``period_ms``: the one rule for what a vehicle restart is (the lockstep clock's frames
+    and the telemetry's stamps both use it).
+
+    :meth:`feed` returns ``"first"``, ``"continues"`` (ahead of the last time by at most
+    :attr:`continuity_ms`), ``"held"`` (anything else: a time going back, a duplicate, a
+    jump far ahead; held, not believed), ``"back"`` or ``"jump"``: the stream's next time
+    after a held one continued from it (:meth:`_confirms`), so the vehicle's time really
+    went back (a restart) or jumped ahead (a return after a gap). A time that continues the
+    old timeline drops the held one: a replayed, reordered or forged time never confirms
+    itself, and a real restart costs one message.
+    """
+
+    def __init__(self, period_ms: float) -> None:
+        self.period_ms = period_ms
+        self.continuity_ms = max(CONTINUITY_MS, 4.0 * period_ms)
+        self.last_ms: int | None = None
+        self.held_ms: int | None = None  # a time that broke the timeline
+        self.step_ms: float = period_ms  # the last step between two times of the timeline
+
+    def feed(self, vehicle_ms: int) -> str:
+        """Judge the stream's next time (see the class); the timeline moves on unless held."""
+        last = self.last_ms
+        verdict = "first" if last is None else "continues"
+        if last is not None and not self._continues(last, vehicle_ms):
+            held, self.held_ms = self.held_ms, vehicle_ms
+            if held is None or not self._confirms(held, vehicle_ms):
+                return "held"
+            verdict = "back" if vehicle_ms < last else "jump"
+            last = held
+        self.held_ms = None
+        self.last_ms = vehicle_ms
+        if last is not None:
+            self.step_ms = vehicle_ms - last
+        return verdict
+
+    def _continues(self, last_ms: int, vehicle_ms: int) -> bool:
+        """Whether ``vehicle_ms`` continues a timeline whose last time was ``last_ms``."""
+        return 0 < vehicle_ms - last_ms <= self.continuity_ms
+
+    def _confirms(self, held_ms: int, vehicle_ms: int) -> bool:
+        """Whether ``vehicle_ms`` is the stream's next time after the held one: at least
+        half a period after it (what comes sooner is no step: forged neighbours such as 0
+        and 1 ms), at most two periods (or 1.5 of the stream's own step when longer): two
+        replayed times seconds apart make no timeline."""
+        step = vehicle_ms - held_ms
+        return self.period_ms / 2 <= step <= max(2.0 * self.period_ms, 1.5 * self.step_ms)
 
 
 class VehicleClock:
     """Lockstep ticks on the vehicle's frames (SYSTEM_TIME terminates each SITL frame).
 
-    A tick is due only for a frame that continues the vehicle's timeline: a time ahead of
-    the last frame's by at most :data:`CONTINUITY_MS`. Anything else (a time going back, a
-    duplicate, a jump far ahead) is held, not ticked (``frames_held``): a replayed or
-    reordered frame, a forged time, or the first frame of a real vehicle restart or of a
-    return after a gap. The vehicle's next frame after the held one (:meth:`_confirms`)
-    confirms it (a restart: ``time_backwards``; a gap: ``time_jumps``) and ticks; one that
-    continues the old timeline drops it. Why: in lockstep each command releases the
+    A tick is due only for a frame that continues the vehicle's :class:`Timeline`. A frame
+    the timeline holds is not ticked (``frames_held``): a replayed or reordered frame, a
+    forged time, or the first frame of a real vehicle restart or of a return after a gap.
+    The vehicle's next frame confirms it (a restart: ``time_backwards``; a gap:
+    ``time_jumps``) and ticks. Why: in lockstep each command releases the
     vehicle's next frame, so a tick for a frame that is not the vehicle's latest puts one
     more frame in flight for good (the commands then lag the vehicle by that many frames,
     and the loop goes unstable); and a replayed frame must not re-anchor the ticks in the
@@ -201,10 +249,7 @@ class VehicleClock:
         self._now = now
         self._due = asyncio.Event()
         self._frame: tuple[int, float] | None = None  # (time_boot_ms, arrival) of the due frame
-        self._last_frame_ms: int | None = None
-        self._held_ms: int | None = None  # a frame that broke the timeline (see the class)
-        self.continuity_ms = max(CONTINUITY_MS, 4.0 * self.period_ms)
-        self._step_ms = self.period_ms  # the last step between two frames of the timeline
+        self.timeline = Timeline(self.period_ms)  # the frames' vehicle times
         self._next_deadline_ms: float | None = None
         self._last_tick_ms: int | None = None
         self._last_tick_wall: float | None = None
@@ -221,20 +266,15 @@ class VehicleClock:
     def on_frame(self, vehicle_ms: int, t_rx_s: float) -> None:
         """A frame ended at vehicle time ``vehicle_ms``; it arrived at monotonic ``t_rx_s``."""
         self.stats["frames"] += 1
-        last = self._last_frame_ms
-        if last is not None and not self._continues(last, vehicle_ms):
-            held, self._held_ms = self._held_ms, vehicle_ms
-            if held is None or not self._confirms(held, vehicle_ms):
-                self.stats["frames_held"] += 1  # not a tick: see the class docstring
-                return
-            # confirmed: the vehicle's time really went back (a restart) or jumped ahead
-            self.stats["time_backwards" if vehicle_ms < last else "time_jumps"] += 1
+        verdict = self.timeline.feed(vehicle_ms)
+        if verdict == "held":
+            self.stats["frames_held"] += 1  # not a tick: see the class docstring
+            return
+        if verdict in ("back", "jump"):  # confirmed: a restart, or a return after a gap
+            self.stats["time_backwards" if verdict == "back" else "time_jumps"] += 1
             self._next_deadline_ms = None  # re-anchor
-            last = held
-        self._held_ms = None
-        self._last_frame_ms = vehicle_ms
-        if last is not None:
-            step = self._step_ms = vehicle_ms - last
+        if verdict != "first":
+            step = round(self.timeline.step_ms)
             if abs(step - self.period_ms) > max(1.5, 0.1 * self.period_ms):
                 self.stats["period_mismatch"] += 1
                 if step != self._reported_step and self.on_mismatch is not None:
@@ -263,19 +303,6 @@ class VehicleClock:
             self._due.set()
         else:
             self.stats["frames_early"] += 1
-
-    def _continues(self, last_ms: int, vehicle_ms: int) -> bool:
-        """Whether a frame at ``vehicle_ms`` continues a timeline whose last frame was at
-        ``last_ms`` (ahead of it, by at most :attr:`continuity_ms`)."""
-        return 0 < vehicle_ms - last_ms <= self.continuity_ms
-
-    def _confirms(self, held_ms: int, vehicle_ms: int) -> bool:
-        """Whether a frame at ``vehicle_ms`` is the vehicle's next frame after the held one:
-        at least half a tick period after it (what comes sooner is no frame step: forged
-        neighbours such as 0 and 1 ms), at most two periods (or 1.5 of the vehicle's own
-        frame step when longer): two replayed frames seconds apart make no timeline."""
-        step = vehicle_ms - held_ms
-        return self.period_ms / 2 <= step <= max(2.0 * self.period_ms, 1.5 * self._step_ms)
 
     def _frame_tick(self, vehicle_ms: int, t_rx_s: float) -> Tick:
         now = self._now()

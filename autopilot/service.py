@@ -101,7 +101,7 @@ class Service:
         self.vehicle = (cfg.link.vehicle_system, cfg.link.vehicle_component)
         self.telemetry = Telemetry(
             cfg.telemetry, cfg.output.pwm, *self.vehicle, on_restart=self._vehicle_restarted,
-            frame_s=cfg.period_s,
+            frame_s=cfg.period_s, vehicle_clock=self.vehicle_clock,
         )  # fmt: skip
         input_events: list[str] = []  # outside values refused or held: the next row's
         self.failsafe = Failsafe(cfg.failsafe, cfg.telemetry, cfg.control.vehicle.min_speed_mps)

@@ -37,9 +37,15 @@ Three checks catch sensors that lie with plausible values (design §8):
   the configured speed) until ``speed_jump_confirm`` readings in a row agree
   (``speed_step_accepted``). Readings alternating between two values never agree.
 
-A vehicle reboot (``time_boot_ms`` going backwards, or a heartbeat returning
-after a loss) is reported to ``on_restart`` so the service asks for its message
-rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot).
+A vehicle reboot is reported to ``on_restart`` so the service asks for its message
+rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot): a heartbeat
+returning after a loss, or a confirmed restart of the vehicle's time. That time is the
+frames' (``SYSTEM_TIME``) with the vehicle clock, the lockstep clock's own timeline, and
+``ATTITUDE``'s (always requested) in real time; the rule is the clock's
+(:class:`autopilot.clock.Timeline`): a time going back is held until the next message
+of that kind continues from it, so a replayed or reordered message, whose successor
+continues the old timeline, is no restart, and the restart is counted on the very frame
+the lockstep clock counts ``time_backwards``.
 
 **Freshness** (:meth:`Telemetry.age_s`) never goes negative, whatever the
 stamps say. In wall-clock mode a sample's age is the time since it *arrived*. In
@@ -61,6 +67,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from autopilot.clock import Timeline
 from autopilot.config import TelemetryConfig
 from autopilot.vehicle_params import DepthReference, resolve_reference
 from auv_common.pressure import STANDARD_SURFACE_PA, press_hpa_to_depth
@@ -81,8 +88,6 @@ DEPTH_MESSAGES = {
 }
 
 PITCH_VALID_RAD = math.pi / 2 + 1e-6
-# time_boot_ms going back by more than this means the vehicle restarted.
-REBOOT_BACKSTEP_MS = 100
 # SERVO_OUTPUT_RAW beyond SERVOn_MIN/MAX by more than this is rejected (not an angle).
 SERVO_SLACK_US = 50
 # A sample stamped further ahead of the last SYSTEM_TIME than this is not believed.
@@ -138,6 +143,7 @@ class Telemetry:
         on_restart: Callable[[str], None] | None = None,
         frame_s: float = 0.05,
         depth_ref: DepthReference | None = None,
+        vehicle_clock: bool = False,
     ) -> None:
         self.cfg = cfg
         # The service hands its reference in (None until known: depth invalid). A
@@ -177,7 +183,10 @@ class Telemetry:
         self.heartbeat_lost = False
         self.rejected: Counter[str] = Counter()
         self._depth_type = DEPTH_MESSAGES[cfg.depth_source][0]
-        self._last_boot_ms: dict[str, int] = {}
+        # The vehicle's time the restart check follows (see the module docstring).
+        self._time_kind = "SYSTEM_TIME" if vehicle_clock else "ATTITUDE"
+        period_ms = frame_s * 1000.0 if vehicle_clock else 1000.0 / cfg.attitude_hz
+        self._timeline = Timeline(period_ms)
         self._repeats: dict[str, tuple[float, int]] = {}  # quantity -> (last value, run)
         self._outliers: list[Sample] = []  # depth readings held back by the spike gate
         self._speed_ok: Sample | None = None  # the last speed reading the gate accepted
@@ -413,15 +422,18 @@ class Telemetry:
         self.servo_undriven = Sample(raw, t_rx, stamp, False, why, self.frames, self.boot)
 
     def _check_boot_time(self, kind: str, boot_ms: int) -> None:
-        last = self._last_boot_ms.get(kind)
-        self._last_boot_ms[kind] = boot_ms
-        if last is not None and boot_ms < last - REBOOT_BACKSTEP_MS:
+        if kind != self._time_kind:
+            return
+        line = self._timeline
+        last = line.last_ms
+        if line.feed(boot_ms) == "back":
             self._restart(f"vehicle time went back {last} -> {boot_ms} ms")
 
     def _heartbeat(self, t_rx_s: float) -> None:
         if self.heartbeat_lost:
             gap = t_rx_s - (self.heartbeat_rx_s or t_rx_s)
             self.heartbeat_lost = False
+            self._timeline = Timeline(self._timeline.period_ms)  # the new boot's, from its next
             self._restart(f"vehicle heartbeat back after {gap:.1f} s")
         self.heartbeat_rx_s = t_rx_s
 
@@ -435,7 +447,6 @@ class Telemetry:
         return False
 
     def _restart(self, why: str) -> None:
-        self._last_boot_ms.clear()
         self.boot += 1
         self.rejected["vehicle_restart"] += 1
         if self.on_restart is not None:

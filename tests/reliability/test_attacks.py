@@ -349,9 +349,11 @@ def test_param_set_is_decoded_by_its_param_type(rig, reliability) -> None:
 def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
     rig, reliability
 ) -> None:
-    """A forged SYSTEM_TIME flipping between 4e9 ms and 0 (each flip back a "restart"),
-    1,000 flips a second for 10 s. Before: 20,002 restarts counted and 60,006
-    SET_MESSAGE_INTERVAL sent. Measured: the requests on the wire during the storm."""
+    """A forged SYSTEM_TIME flipping between 4e9 ms and 0, 1,000 flips a second for 10 s:
+    each flip back looks like a restart, but no forged time is continued by the next one, so
+    none is confirmed (a storm that did count them once made 20,002 "restarts" and 60,006
+    SET_MESSAGE_INTERVAL). Measured: the restarts counted and the requests on the wire
+    during the storm (bounded by the rate limit whatever the count)."""
     flip = _pack(mavlink.MAVLink_system_time_message(0, 4_000_000_000)) + _pack(
         mavlink.MAVLink_system_time_message(0, 0)
     )
@@ -373,7 +375,7 @@ def test_system_time_flip_flop_storm_sends_a_bounded_number_of_rate_requests(
         note=f"{flips} flips in 10 s: {restarts} restarts counted, {len(requests)} "
         f"SET_MESSAGE_INTERVAL sent, {lines} log lines in the whole run",
     )
-    assert flips >= 5000 and restarts >= flips // 2, (flips, restarts)
+    assert flips >= 5000 and restarts == 0, (flips, restarts)
     assert len(requests) <= 50, len(requests)
     assert lines <= 1000, lines
 

@@ -370,6 +370,7 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         part: sum(int(counters[part].get(k, 0)) for k in keys) for part, keys in REJECT_KEYS.items()
     }
     tel = {k: v for k, v in counters["telemetry_rejected"].items() if k != "vehicle_restart"}
+    restarts = counters["telemetry_rejected"].get("vehicle_restart", 0)  # all false here
     rejected["telemetry"] = sum(tel.values())
     total_rejected = sum(rejected.values())
     last_rejected = rows[-1]["rejected"]
@@ -396,7 +397,8 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
             f"inputs; {len(window)} commands during {fuzz_s:.1f}s of fuzz, max gap "
             f"{gap_s * 1e3:.0f} ms; {stats['lockstep_timeouts']} lockstep timeouts; "
             f"{clock['ticks']} ticks for {stats['frames']} frames ({clock.get('frames_held', 0)} "
-            f"frame times held); vehicle within {worst_depth:.2f} m and {worst_pitch:.1f} deg; "
+            f"frame times held); {restarts} vehicle restarts counted; "
+            f"vehicle within {worst_depth:.2f} m and {worst_pitch:.1f} deg; "
             f"{queued_after} bytes queued after"
         ),
     )

@@ -54,7 +54,8 @@ def _stale_after(tel: Telemetry, fs: Failsafe, decoded, start_ms: int, times: li
 
 
 def test_a_vehicle_time_reset_cannot_keep_old_samples_fresh(make_decoded) -> None:
-    tel = Telemetry(TelemetryConfig(frozen_samples=0), PwmMap(), 1, 1, frame_s=0.05)
+    cfg = TelemetryConfig(frozen_samples=0)
+    tel = Telemetry(cfg, PwmMap(), 1, 1, frame_s=0.05, vehicle_clock=True)
     fs = Failsafe(FailsafeConfig(stale_s=0.5), TelemetryConfig())
     for ms in range(0, 3000, 50):
         _frame(tel, make_decoded, ms)
@@ -299,9 +300,9 @@ def test_rate_requests_are_bounded_in_a_restart_storm(svc, make_decoded) -> None
     sent: list = []
     svc.link.send = lambda m: sent.append(m) or True  # type: ignore[method-assign]
     st = mavlink.MAVLink_system_time_message
-    for _ in range(2000):  # 2000 forged restarts at once
-        svc.dispatch(make_decoded(st(0, 4_000_000_000)), 0.0)
-        svc.dispatch(make_decoded(st(0, 0)), 0.0)
+    for _ in range(2000):  # 2000 forged restarts at once, each confirmed by its next frame
+        for ms in (100_000, 100_050, 0, 50):  # a jump ahead, then back to 0: a restart
+            svc.dispatch(make_decoded(st(0, ms)), 0.0)
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
     from autopilot.rates import REQUEST_BURST
 

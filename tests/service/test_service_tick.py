@@ -123,9 +123,11 @@ def test_rates_are_requested_again_after_a_vehicle_reboot(svc, make_decoded) -> 
     svc.link.send = sent.append  # type: ignore[method-assign]
     hb = mavlink.MAVLink_heartbeat_message(12, 3, 0, 0, 4, 3)
     svc.dispatch(make_decoded(hb), 0.0)  # vehicle found: one batch
-    att = mavlink.MAVLink_attitude_message
-    svc.dispatch(make_decoded(att(90_000, 0, 0, 0, 0, 0, 0)), 0.1)
-    svc.dispatch(make_decoded(att(20, 0, 0, 0, 0, 0, 0)), 0.2)  # rebooted: another batch
+    frame = mavlink.MAVLink_system_time_message
+    for k, ms in enumerate((90_000, 90_050, 20)):  # the vehicle's frames; then it rebooted
+        svc.dispatch(make_decoded(frame(0, ms)), 0.1 * k)
+    assert not any("Vehicle restart" in t for t in svc.texts)  # held until the next frame
+    svc.dispatch(make_decoded(frame(0, 70)), 0.4)  # continues the new boot: another batch
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
     n = len(svc.rates.requests)
     assert len(reqs) == 2 * n

@@ -53,11 +53,48 @@ def test_reboot_is_detected_from_time_going_back_and_heartbeat_return(make_decod
     t.handle(make_decoded(mavlink.MAVLink_attitude_message(60_050, 0, 0, 0, 0, 0, 0)), 0.0)
     assert why == []
     t.handle(make_decoded(mavlink.MAVLink_attitude_message(300, 0, 0, 0, 0, 0, 0)), 0.0)
-    assert len(why) == 1 and "back" in why[0]
+    assert why == []  # held: a time going back is a restart once the next one continues it
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(320, 0, 0, 0, 0, 0, 0)), 0.0)
+    assert len(why) == 1 and "back" in why[0] and t.rejected["vehicle_restart"] == 1
     assert not t.check_heartbeat(2.0)
     assert t.check_heartbeat(3.5)  # lost
     t.handle(make_decoded(hb), 10.0)
     assert len(why) == 2 and "heartbeat" in why[1]
+
+
+@pytest.mark.parametrize("vehicle_clock", [False, True])
+def test_a_replayed_older_time_or_a_time_flip_flop_is_no_restart(
+    make_decoded, vehicle_clock: bool
+) -> None:
+    """The vehicle's time (ATTITUDE in real time, the SYSTEM_TIME frames with the vehicle
+    clock): an older message replayed after each genuine one, and a forged time flipping
+    between 4e9 and 0 ms, never make a timeline of their own: no restart, no rates renewed.
+    A genuine restart still is one, on its second message (the lockstep clock's frame)."""
+    why: list[str] = []
+    t = Telemetry(
+        TelemetryConfig(), PwmMap(), 1, 1, on_restart=why.append, vehicle_clock=vehicle_clock
+    )
+
+    def send(ms: int) -> None:
+        if vehicle_clock:
+            msg = mavlink.MAVLink_system_time_message(0, ms)
+        else:
+            msg = mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0)
+        t.handle(make_decoded(msg), 0.0)
+
+    step = 50 if vehicle_clock else 20
+    for k in range(100):
+        send(10_000 + step * k)
+        send(9_000 + step * k)  # a replay of a message a second old, after each genuine one
+    for _ in range(100):
+        send(4_000_000_000)
+        send(0)
+    send(10_000 + step * 100)  # the vehicle's own next time: drops the held one
+    assert why == [] and t.rejected["vehicle_restart"] == 0
+    send(40)  # the new boot's first time: held
+    assert why == []
+    send(40 + step)  # continues it: a restart
+    assert len(why) == 1 and t.boot == 1
 
 
 def test_requests_cover_what_the_tick_needs() -> None:
