@@ -334,3 +334,30 @@ def test_a_dropped_out_sensor_means_its_messages_are_not_sent(sitl: Start) -> No
             assert depth_msgs <= types, t_ms
             assert pressure_ok
     _stop(child)
+
+
+def test_a_fin_command_before_frame_0_is_discarded_and_counted(tmp_path: Path) -> None:
+    """Vehicle time begins at frame 0: a command that reaches the SITL before it (here the
+    very message that starts the scenario clock) answers no frame and moves no fin, so
+    frame 0 is the same whichever message arrived first."""
+    scen = write_scenario(tmp_path / "scenario.yaml", DEEP)
+    args = ["--lockstep", "--scenario", str(scen)]
+    with children(tmp_path / "logs") as kids:
+        child, port = start_sitl(kids, tmp_path / "logs", args)
+        deadline = time.monotonic() + 20.0
+        while "waiting for the first message" not in output(child):
+            assert time.monotonic() < deadline, output(child)
+            time.sleep(0.05)
+        with Client(port) as client:
+            client.set_servo(1900)  # the first message: starts the clock, moves nothing
+            frames = [client.frame()]
+            client.set_interval(ID.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 1e6 / 20)
+            for _ in range(3):
+                client.set_servo(1700)  # frame k's command: acts from frame k + 1
+                frames.append(client.frame())
+            pwm = [[m.servo9_raw for m in f if m.get_type() == "SERVO_OUTPUT_RAW"] for f in frames]
+            stats = _stop(child)
+    assert stats["rx_fin_before_start"] == 1 and stats["cmd_set_servo"] == 3, stats
+    assert 1900 not in {p for f in pwm for p in f}, pwm
+    assert pwm[0] == [0], pwm  # frame 0: the output never driven
+    assert pwm[1:] == [[1700]] * 3, pwm
