@@ -1,6 +1,8 @@
 """The message-rate request/ack machine: MAV_CMD_SET_MESSAGE_INTERVAL for every message
-the tick needs, at start, when the vehicle is found or restarts, and again while one is
-missing, slow or unacknowledged.
+the tick needs, at start (real time only: in lockstep the vehicle-found batch, sent on the
+HEARTBEAT of frame 0, is the first, so the SITL takes it in the same frame on every run),
+when the vehicle is found or restarts, and again while one is missing, slow or
+unacknowledged.
 
 Bounded: at most ``REQUEST_BURST`` batches at once, then one every ``REQUEST_RETRY_S``
 (a forged SYSTEM_TIME flip-flop once made 20,002 "restarts" and 60,006 requests); a
