@@ -205,7 +205,6 @@ def _vehicle_columns(row: dict) -> dict:
     }
 
 
-@pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_two_lockstep_runs_with_one_seed_give_the_same_flight_record(loop, tools) -> None:
     """Same code, seed and config: the same record, row for row, whatever the start-up
