@@ -9,6 +9,7 @@ import io
 import json
 import math
 import struct
+import time
 
 import pytest
 
@@ -300,14 +301,20 @@ def test_rate_requests_are_bounded_in_a_restart_storm(svc, make_decoded) -> None
     sent: list = []
     svc.link.send = lambda m: sent.append(m) or True  # type: ignore[method-assign]
     st = mavlink.MAVLink_system_time_message
+    t0 = time.monotonic()
     for _ in range(2000):  # 2000 forged restarts at once, each confirmed by its next frame
         for ms in (100_000, 100_050, 0, 50):  # a jump ahead, then back to 0: a restart
             svc.dispatch(make_decoded(st(0, ms)), 0.0)
+    elapsed_s = time.monotonic() - t0
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
-    from autopilot.rates import REQUEST_BURST
+    from autopilot.rates import REQUEST_BURST, REQUEST_RETRY_S
 
     assert svc.telemetry.rejected["vehicle_restart"] == 2000
-    assert len(reqs) == REQUEST_BURST * len(svc.rates.requests)
+    # the burst, then one batch per REQUEST_RETRY_S of the (wall-clock) storm: a busy
+    # machine stretches the storm, and the limit lets a batch through per period
+    batches = REQUEST_BURST + int(elapsed_s / REQUEST_RETRY_S)
+    assert len(reqs) % len(svc.rates.requests) == 0
+    assert REQUEST_BURST * len(svc.rates.requests) <= len(reqs) <= batches * len(svc.rates.requests)
     assert svc.stats["rate_requests_deferred"] > 1900
     assert svc.rates.pending == "vehicle restart"  # sent when the limit allows
 
