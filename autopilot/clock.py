@@ -1,37 +1,14 @@
 """Tick clocks: when the control tick runs and what ``dt`` it hands the controller.
 
-The controller never reads a clock; the tick loop asks a :class:`Clock` for the
-next :class:`Tick` and passes ``tick.dt_s`` on. Two modes (design §3, §6.4):
-
-- :class:`WallClock` — real time. Tick ``k`` is due at the absolute deadline
-  ``t0 + k*T`` (never ``sleep(T)`` after the work, which drifts by the work's
-  duration). The wait is an asyncio sleep to ``fine_wait_s`` (0.5 ms) before the
-  deadline, then a precise blocking sleep for the rest (timer slack); the service
-  runs on a ``select()`` loop (:func:`autopilot.service.event_loop`) because
-  epoll rounds timeouts up to whole milliseconds. The deadlines can be slewed
-  (:meth:`WallClock.slew`, :func:`align_step`) so they fall just after the
-  vehicle's telemetry arrives: the tick then always uses a sample about 2 ms old
-  instead of anything up to a period, and telemetry processing never collides
-  with a deadline. p99 lateness stays well under a millisecond
-  (``bench/service_tick.py``). A tick that starts a whole period or more late
-  skips the deadlines it missed (counted) instead of bursting to catch up; a tick
-  whose work runs past the next deadline is an overrun (counted).
-- :class:`VehicleClock` — lockstep with the SITL (contracts section 4). Each
-  ``SYSTEM_TIME`` from the vehicle ends a frame; the tick runs on each frame whose
-  ``time_boot_ms`` reaches the next deadline. A frame step that differs from the
-  tick period is reported (the discrete model depends on ``T``). If no frame
-  arrives for ``timeout_s`` of wall time the clock still ticks (``timed_out``),
-  so the service can put the elevator in its safe position: the tick never stalls.
-  With :attr:`VehicleClock.on_due` set (the service does, in lockstep), a due frame runs
-  its tick at once, inside the frame's datagram callback, instead of waking the tick task
-  on the next event-loop pass: the frame-to-command path has no loop pass in it. The tick
-  task then only waits out the timeout (one timer per ``timeout_s``, not one per tick),
-  and raises what an immediate tick raised, so a tick failure still ends the service.
-  With :attr:`VehicleClock.start_gate` set (the service does, in lockstep: its start-up
-  reads), the first frame's tick waits for the gate (at most half ``timeout_s`` of wall
-  time, ``start_gate_timeouts``): the vehicle, waiting for that frame's command, answers
-  the start-up requests within the same frame of vehicle time on every run, so the run
-  does not depend on how fast the processes started (a reproducible lockstep run).
+The controller never reads a clock; the tick loop asks a :class:`Clock` for the next
+:class:`Tick` and passes ``tick.dt_s`` on. :class:`WallClock` ticks in real time on
+absolute deadlines (slewed to fall just after the vehicle's telemetry; missed deadlines
+skipped and counted). :class:`VehicleClock` ticks in lockstep with the SITL on each
+``SYSTEM_TIME`` frame that continues the vehicle's timeline (:class:`Timeline`), runs a
+due tick inside the frame's callback, still ticks after ``timeout_s`` without frames so
+the elevator can go safe, and holds the first frame's tick for the start-up reads so a
+lockstep run does not depend on how fast the processes started.
+The rules in full: docs/service.md "Tick clocks and telemetry decoding", design §3, §6.4.
 """
 
 from __future__ import annotations

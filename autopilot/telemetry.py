@@ -1,62 +1,15 @@
 """Telemetry decoding: vehicle messages -> latest validated, timestamped samples.
 
-Only messages from the configured vehicle (system/component id) are used. Each
-quantity keeps its latest :class:`Sample`: the value in SI units, whether it is
-valid (finite, in its plausible range) and why not, and two timestamps — the
-monotonic arrival time (freshness in ``wall`` clock mode) and the vehicle's
-``time_boot_ms`` it belongs to (freshness in ``vehicle`` clock mode, where wall
-time means nothing). A bad reading replaces the previous good one at once, so it
-can never be used by mistake: the failsafe sees an invalid sample and says why.
-
-Decoding (design §6.1): ``ATTITUDE.pitch``/``pitchspeed``; depth from
-``SCALED_PRESSURE2.press_abs`` (ArduSub's conversion, :mod:`auv_common.pressure`,
-with :attr:`Telemetry.depth_ref`: the surface pressure and specific gravity the service
-took from the config or the flight controller; while it is None there is no depth yet,
-"missing"),
-``-VFR_HUD.alt`` or ``-GLOBAL_POSITION_INT.relative_alt``; the applied elevator
-from ``SERVO_OUTPUT_RAW`` through the configured :class:`~auv_common.pwm.PwmMap`.
-
-Three checks catch sensors that lie with plausible values (design §8):
-
-- **frozen**: ``frozen_samples`` bit-identical readings in a row of one quantity
-  (depth, pitch, pitch rate) make it invalid ("frozen"), so the failsafe takes
-  over until the value moves again: a stuck sensor or a flight controller that
-  keeps re-sending its last value. A live sensor with noise never repeats itself
-  for long (0 = off).
-- **depth spike gate**: a depth reading that jumps more than ``depth_spike_m`` +
-  ``depth_rate_max_mps`` * (time since the last accepted reading) is held back
-  and counted (``depth_spike``); the last accepted reading stays in use (it
-  ages, so a sensor that only produces outliers ends in the stale failsafe).
-  ``depth_spike_confirm`` outliers in a row that agree with each other are a
-  real step (a displaced vehicle, a re-zeroed sensor) and are accepted
-  (``depth_step_accepted``). Single-sample spikes, as Bar30/Keller sensors
-  produce, therefore never reach the controller.
-- **speed gate**: a speed reading further from the last accepted one than
-  ``SPEED_SLACK_MPS`` + ``speed_accel_max_mps2`` * (time since) is faster than the vehicle
-  can accelerate: it is made invalid (``speed_jump``, the failsafe's speed fallback flies
-  the configured speed) until ``speed_jump_confirm`` readings in a row agree
-  (``speed_step_accepted``). Readings alternating between two values never agree.
-
-A vehicle reboot is reported to ``on_restart`` so the service asks for its message
-rates again (ArduPilot forgets ``SET_MESSAGE_INTERVAL`` on reboot): a heartbeat
-returning after a loss, or a confirmed restart of the vehicle's time. That time is the
-frames' (``SYSTEM_TIME``) with the vehicle clock, the lockstep clock's own timeline, and
-``ATTITUDE``'s (always requested) in real time; the rule is the clock's
-(:class:`autopilot.clock.Timeline`): a time going back is held until the next message
-of that kind continues from it, so a replayed or reordered message, whose successor
-continues the old timeline, is no restart, and the restart is counted on the very frame
-the lockstep clock counts ``time_backwards``.
-
-**Freshness** (:meth:`Telemetry.age_s`) never goes negative, whatever the
-stamps say. In wall-clock mode a sample's age is the time since it *arrived*. In
-vehicle-clock mode it is the larger of two ages: the frames (``SYSTEM_TIME``) received
-since it arrived, times the frame period, and its stamp's age in vehicle time, counted
-only when the stamp belongs to the current boot and is not ahead of the clock. So a
-sample is fresh only if it arrived within the last ``stale_s / frame_s`` frames: a
-vehicle-time reset (a flight-controller reboot: time goes back, the boot counter moves
-on) or a forged stamp far ahead cannot keep old data alive. A stamp more than
-``STAMP_AHEAD_MS`` ahead of the last ``SYSTEM_TIME`` is counted (``stamp_ahead``) and
-replaced by the clock's time: it moves neither the vehicle time nor the reboot check.
+Only the configured vehicle's messages are used. Each quantity keeps its latest
+:class:`Sample`: the SI value, whether it is valid and why not, its arrival time and its
+vehicle time. A bad reading replaces the good one at once, so it is never used by mistake.
+Pitch and rate come from ``ATTITUDE``, depth from ``SCALED_PRESSURE2`` (or the altitude
+fallbacks) through the depth reference, the applied elevator from ``SERVO_OUTPUT_RAW``.
+Sensors that lie plausibly are caught by three checks (frozen readings, the depth spike
+gate, the speed gate); a vehicle restart (a heartbeat back after a loss, or a confirmed
+restart of vehicle time, the clock's :class:`~autopilot.clock.Timeline` rule) asks for the
+message rates again; freshness never goes negative and cannot be kept alive by forged stamps.
+The rules in full: docs/service.md "Tick clocks and telemetry decoding", design §6.1, §8.
 """
 
 from __future__ import annotations

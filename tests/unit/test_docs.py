@@ -359,9 +359,7 @@ DOCSTRING_DIRS = ("autopilot", "sitl", "auv_common")
 #: Docstrings still over the limit, at their present length: they may shrink, not grow
 #: (an entry whose docstring is now within the limit is harmless, and dropped when seen).
 DOCSTRING_CEILINGS = {
-    "autopilot/clock.py:<module>": 29,
     "autopilot/control/authority.py:<module>": 35,
-    "autopilot/telemetry.py:<module>": 53,
 }
 
 
