@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control.fin_response import FinResponse
+from autopilot.control.fin_stop import StopRun
 from auv_common.settings import param
 
 HEALTH_STATES = ("ok", "degraded", "lost", "no_authority")
@@ -278,6 +279,7 @@ class AuthoritySample:
     s: float = math.nan
     nominal_a12: float = math.nan  # the nominal model's A12 (with limit_rad: the pitch the
     limit_rad: float = math.nan  # fin at its limit holds; NaN: that check is off)
+    nominal_a11: float = math.nan  # with nominal_a12: what a nominal fin at the stop moves
 
 
 @dataclass(frozen=True)
@@ -313,10 +315,7 @@ class AuthorityMonitor:
         self._sat_s = 0.0
         self._sat_s_abs = math.nan
         self._sat_run_s = 0.0
-        self._stop_sign = 0  # the way the fin at its stop pushes q (+1, -1; 0: not at a stop)
-        self._stop_s = 0.0
-        self._stop_q0 = self._stop_th0 = 0.0  # q, theta when the run began
-        self._stop_dq = self._stop_dth = math.nan  # moved the fin's way since then
+        self._stop = StopRun()
         self._weak_s = 0.0
         self._strong_s = 0.0
         self._slow = ""  # why the fin has no authority at this speed ("" = it has)
@@ -375,9 +374,9 @@ class AuthorityMonitor:
                 identified_effectiveness=ident_eff,
                 identifier_confident=confident,
                 saturated_growing_s=self._sat_s,
-                stop_run_s=self._stop_s,
-                stop_pitch_toward_rad=self._stop_dth,
-                stop_rate_toward_radps=self._stop_dq,
+                stop_run_s=self._stop.run_s,
+                stop_pitch_toward_rad=self._stop.dth,
+                stop_rate_toward_radps=self._stop.dq,
                 lost_since_s=self._lost_at_s,
                 time_s=self._t_s,
             )
@@ -402,6 +401,7 @@ class AuthorityMonitor:
             dt_s,
             sample.nominal_a12,
             sample.limit_rad,
+            sample.nominal_a11,
         )
         return self.status()
 
@@ -421,13 +421,17 @@ class AuthorityMonitor:
         dt_s: float,
         a12n: float = math.nan,
         limit_rad: float = math.nan,
+        a11n: float = math.nan,
     ) -> None:
         """:meth:`step` with the sample's fields as plain floats (the controller's hot path).
 
         A sample with a non-finite field, a non-positive ``dt_s`` or no nominal fin is
         skipped (a gap: the verdict is kept, the n-step history restarts). ``a12n`` (the
         nominal model's ``A12``) and ``limit_rad`` (the fin limit) give the fin's pitch
-        authority at this speed; without them that check is off.
+        authority at this speed; without them that check is off. With ``a11n`` too (the
+        nominal ``A11``) a run at the stop is judged only once a nominal fin would have
+        shown (:meth:`~autopilot.control.fin_stop.StopRun.shown`); without it after
+        ``stop_response_s``.
         """
         cfg = self.cfg
         if not cfg.enabled:
@@ -444,7 +448,7 @@ class AuthorityMonitor:
         self._t_s += dt_s
         if self._too_slow(b1n, a12n, limit_rad):
             self.gap()  # nothing the fin does now says anything about the fin
-            self._stop_run(0, q, th)
+            self._stop.reset()
             self._raw = (math.nan, math.nan, b1 / b1n, False, True)
             self._status = None
             return
@@ -476,7 +480,7 @@ class AuthorityMonitor:
         side = 0
         if saturated and u != 0.0:
             side = 1 if b1n * u > 0.0 else -1
-        self._stop_run(side, q, th, dt_s)
+        self._stop.update(side, q, th, dt_s, abs(b1n * u), a11n, a12n)
 
         # the identifier's b; in closed loop the trace bound keeps P_bb near p0, so a low
         # effectiveness that lasts degraded_hold_s is what confirms it in practice
@@ -506,16 +510,8 @@ class AuthorityMonitor:
                     f"no pitch response to the fin: effectiveness {kappa:.2f} +- {std:.2f} "
                     f"of nominal (< {cfg.lost_effectiveness:g}) for {self._below_s:.2f} s"
                 )
-            elif (
-                cfg.stop_response_s > 0.0
-                and self._stop_s + 1e-9 >= cfg.stop_response_s
-                and (verdict := self._stop_verdict(th))
-            ):
-                self._lost_reason = (
-                    f"fin at its stop {self._stop_s:.1f} s, pitch "
-                    f"{math.degrees(self._stop_dth):+.1f} deg and rate "
-                    f"{self._stop_dq:+.2f} rad/s its way: {verdict}"
-                )
+            elif self._stop.shown(cfg) and (verdict := self._stop.verdict(th, self._held_rad, cfg)):
+                self._lost_reason = self._stop.describe(verdict)
             elif (
                 cfg.saturation_lost_s > 0.0
                 and self._sat_s >= cfg.saturation_lost_s
@@ -551,40 +547,3 @@ class AuthorityMonitor:
             return True
         self._slow = ""
         return False
-
-    def _stop_verdict(self, th: float) -> str:
-        """What a run at the stop says ("" = nothing wrong): the vehicle clearly turning
-        against the fin, away from level; or neither pitch nor rate moving the fin's way
-        while the pitch is not one the fin holds."""
-        cfg = self.cfg
-        tol_th, tol_q = cfg.stop_pitch_tolerance_rad, cfg.stop_rate_tolerance_radps
-        dth, dq = self._stop_dth, self._stop_dq
-        if not (dth < tol_th and dq < tol_q) or self._stop_restored(th):
-            return ""
-        if dth < -tol_th and dq < -tol_q:
-            return "the vehicle turns against it"
-        held = self._held_rad
-        if math.isfinite(held) and self._stop_sign * th > cfg.stop_hold_fraction * held:
-            return ""  # a steady pitch the fin's way: the fin is holding it
-        return "no pitch response"
-
-    def _stop_restored(self, th: float) -> bool:
-        """The pitch moved against the fin, but back towards level: the restoring moment of
-        a steep pitch beating a healthy fin that the model credits with too much (heave),
-        not a moment of its own. A jam pitches the vehicle away from level."""
-        tol = self.cfg.stop_pitch_tolerance_rad
-        return self._stop_dth < -tol and abs(th) < abs(self._stop_th0)
-
-    def _stop_run(self, side: int, q: float, th: float, dt_s: float = 0.0) -> None:
-        """Follow the run at the stop: ``side`` the way the fin pushes q (0: not at a stop)."""
-        if side == 0:
-            self._stop_sign, self._stop_s = 0, 0.0
-            self._stop_dq = self._stop_dth = math.nan
-        elif side != self._stop_sign:
-            self._stop_sign, self._stop_s = side, 0.0
-            self._stop_q0, self._stop_th0 = q, th
-            self._stop_dq = self._stop_dth = 0.0
-        else:
-            self._stop_s += dt_s
-            self._stop_dq = side * (q - self._stop_q0)
-            self._stop_dth = side * (th - self._stop_th0)

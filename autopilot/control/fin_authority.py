@@ -65,7 +65,8 @@ class FinAuthority:
         or nominal on a fallback), the nominal ``B1`` at the measured speed, the
         identifier's ``P_bb`` and ``p0`` (NaN without one), and the law's saturation and
         ``s`` from the previous tick (none after a safe tick), the nominal ``A12`` and the
-        fin limit (the pitch the fin at its limit holds at this speed).
+        fin limit (the pitch the fin at its limit holds at this speed), and the nominal
+        ``A11`` (with ``A12``: what a nominal fin at its stop would have moved by now).
 
         The identified fin effectiveness is the running identifier's ``B1`` (smc runs one
         as evidence only; asmc's is the law's own unless it fell back), so a weak fin is
@@ -91,6 +92,7 @@ class FinAuthority:
             dt_s,
             nom.a12,
             self.fin_limit_rad,
+            nom.a11,
         )
 
     def scaled(self, model: DiscreteModel, fallback: bool) -> DiscreteModel:
