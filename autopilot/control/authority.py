@@ -161,11 +161,13 @@ class AuthorityConfig:
         lo=0.0,
         hi=60.0,
         unit="s",
-        doc="the law at its stop (one side) this long while neither the pitch nor the pitch "
-        "rate has moved the way the fin pushes since the run began: lost (0 = off). A fin with "
-        "no effect at a small error, and a jam the law fights (the vehicle accelerating "
-        "against the command); the pitch-only model is not used (at large pitch the heave "
-        "makes it wrong by several times)",
+        doc="the law at its stop (one side) this long, and until a nominal fin would have moved "
+        "the pitch or rate by its tolerance over lost_effectiveness (a weak fin, low speed: "
+        "longer), while neither the pitch nor the pitch rate has moved the way the fin pushes "
+        "since the run began: lost (0 = off). A fin with no effect at a small error, and a jam "
+        "the law fights (the vehicle accelerating against the command); the measured motion "
+        "is judged, not the pitch-only model's prediction (at large pitch the heave makes it "
+        "wrong by several times)",
     )
     stop_pitch_tolerance_rad: float = param(
         0.01,
