@@ -231,7 +231,9 @@ def _tuning_recipe(tmp_path: Path, gcs_port: int) -> None:
             words = line.split()
             if words[:2] == ["param", "show"]:
                 mp.command(line)  # once
-                want = re.compile(r"AP_CONTROLLER\s+[-0-9.]+\s+AP_TARGET_M\s+[-0-9.]+")
+                want = re.compile(  # every AP_ parameter, in order (AP_GAINS between)
+                    r"AP_CONTROLLER\s+[-0-9.]+\s+(?:AP_\w+\s+[-0-9.]+\s+)*AP_TARGET_M\s+[-0-9.]+"
+                )
                 assert wait_for(lambda w=want: w.search(out()), 10), out()[-2000:]
             elif words[:2] == ["param", "set"]:
                 name, value = words[2], float(words[3])
