@@ -54,12 +54,11 @@ class _Vehicle:
         self.plant.step(self.dt, self.steps)
 
 
-def _frame(k: int, servo9_pwm: int, vehicle: _Vehicle) -> bytes:
+def _frame(k: int, servo9_pwm: int, vehicle: _Vehicle, veh: Any) -> bytes:
     """Lockstep frame ``k`` as the SITL sends it (20 Hz vehicle time): the vehicle's pitch,
-    rate and depth, its servo echo showing ``servo9_pwm`` (the last commanded PWM)."""
+    rate and depth, its servo echo showing ``servo9_pwm`` (the last commanded PWM), packed
+    by ``veh`` (the vehicle's one MAVLink sender, so sequence numbers run on as on a link)."""
     from autopilot.link import mavlink
-
-    veh = mavlink.MAVLink(None, 1, 1)
 
     def pk(msg: Any) -> bytes:
         return bytes(msg.pack(veh))
@@ -137,14 +136,16 @@ def measure(n: int, config: str) -> dict[str, Any]:
             svc = Service(cfg)
             await svc.link.open()
             svc.clock.on_due = svc._tick_now  # type: ignore[attr-defined]  # as the tick task
+            svc.clock.start_gate = None  # no tick task to open it; the depth reference is set
             link_mod.Link._write = timed_write  # type: ignore[method-assign]
             to_cmd, whole = [], []
             feed = svc.link.feed_datagram
             pwm = 1500
             cpu = 0.0
             vehicle = _Vehicle()
+            veh = link_mod.mavlink.MAVLink(None, 1, 1)  # one sender: sequence numbers run on
             for i in range(1, n + 1):
-                frame = _frame(i, pwm, vehicle)  # built outside the timed part
+                frame = _frame(i, pwm, vehicle, veh)  # built outside the timed part
                 before = len(sent_at)
                 cpu0 = time.thread_time()
                 t0 = time.perf_counter()
