@@ -143,9 +143,17 @@ class WallClock:
 
 
 # A frame whose time is not ahead of the last one, or further ahead than this (or four
-# periods, when longer), breaks the vehicle's timeline: it is held until the next frame
-# continues it (Timeline.feed).
+# periods, when longer), breaks the vehicle's timeline: it is held, and the timeline moves
+# only when the stream's next time continues it (Timeline.feed).
 CONTINUITY_MS = 1000
+# ... and only once the timeline itself has been silent for this many periods: a vehicle's
+# own times stop while it restarts or while its link is down, whereas replayed or
+# reordered times arrive between its ongoing ones (two old neighbours replayed back to
+# back continue each other, and are no restart).
+QUIET_PERIODS = 4
+# Held runs followed at once (the newest kept): forged times between a restarting
+# vehicle's messages do not break the run its messages make.
+MAX_RUNS = 16
 
 
 class Timeline:
@@ -156,33 +164,51 @@ class Timeline:
     :meth:`feed` returns ``"first"``, ``"continues"`` (ahead of the last time by at most
     :attr:`continuity_ms`), ``"held"`` (anything else: a time going back, a duplicate, a
     jump far ahead; held, not believed), ``"back"`` or ``"jump"``: the stream's next time
-    after a held one continued from it (:meth:`_confirms`), so the vehicle's time really
-    went back (a restart) or jumped ahead (a return after a gap). A time that continues the
-    old timeline drops the held one: a replayed, reordered or forged time never confirms
-    itself, and a real restart costs one message.
+    continued a held one (:meth:`_confirms`) after the timeline had been silent for
+    :attr:`quiet_s`, so the vehicle's time really went back (a restart) or jumped ahead (a
+    return after a gap). Held times form runs (up to :data:`MAX_RUNS` at once, so forged
+    times in between do not break a real run); a time that continues the timeline drops
+    them all. A replayed, reordered or forged time never confirms itself, replayed
+    neighbours among the vehicle's ongoing times are no restart, and a real restart
+    costs one message.
     """
 
     def __init__(self, period_ms: float) -> None:
         self.period_ms = period_ms
         self.continuity_ms = max(CONTINUITY_MS, 4.0 * period_ms)
+        self.quiet_s = QUIET_PERIODS * period_ms / 1000.0
         self.last_ms: int | None = None
-        self.held_ms: int | None = None  # a time that broke the timeline
+        self.last_rx_s: float | None = None  # when the timeline was last continued
         self.step_ms: float = period_ms  # the last step between two times of the timeline
+        # The runs of held times, each as its newest time.
+        self._runs: list[int] = []
 
-    def feed(self, vehicle_ms: int) -> str:
-        """Judge the stream's next time (see the class); the timeline moves on unless held."""
+    def feed(self, vehicle_ms: int, t_rx_s: float) -> str:
+        """Judge the stream's next time, arrived at monotonic ``t_rx_s`` (see the class);
+        the timeline moves on unless held."""
         last = self.last_ms
-        verdict = "first" if last is None else "continues"
+        runs = self._runs
         if last is not None and not self._continues(last, vehicle_ms):
-            held, self.held_ms = self.held_ms, vehicle_ms
-            if held is None or not self._confirms(held, vehicle_ms):
+            i = next((i for i, tail in enumerate(runs) if self._confirms(tail, vehicle_ms)), -1)
+            if i < 0:
+                if vehicle_ms not in runs:  # a repeated time is no new run
+                    if len(runs) == MAX_RUNS:
+                        del runs[0]
+                    runs.append(vehicle_ms)
+                return "held"
+            assert self.last_rx_s is not None
+            if t_rx_s - self.last_rx_s < self.quiet_s:
+                runs[i] = vehicle_ms  # the run goes on; the timeline is not silent yet
                 return "held"
             verdict = "back" if vehicle_ms < last else "jump"
-            last = held
-        self.held_ms = None
-        self.last_ms = vehicle_ms
+            last = runs[i]
+        else:
+            verdict = "first" if last is None else "continues"
+        runs.clear()
         if last is not None:
             self.step_ms = vehicle_ms - last
+        self.last_ms = vehicle_ms
+        self.last_rx_s = t_rx_s
         return verdict
 
     def _continues(self, last_ms: int, vehicle_ms: int) -> bool:
@@ -205,11 +231,12 @@ class VehicleClock:
     the timeline holds is not ticked (``frames_held``): a replayed or reordered frame, a
     forged time, or the first frame of a real vehicle restart or of a return after a gap.
     The vehicle's next frame confirms it (a restart: ``time_backwards``; a gap:
-    ``time_jumps``) and ticks. Why: in lockstep each command releases the
-    vehicle's next frame, so a tick for a frame that is not the vehicle's latest puts one
-    more frame in flight for good (the commands then lag the vehicle by that many frames,
-    and the loop goes unstable); and a replayed frame must not re-anchor the ticks in the
-    past. A real restart costs one frame.
+    ``time_jumps``) once the vehicle's frames have been silent a while (in lockstep the
+    held frame waits for the link-timeout tick anyway) and ticks. Why: in lockstep each
+    command releases the vehicle's next frame, so a tick for a frame that is not the
+    vehicle's latest puts one more frame in flight for good (the commands then lag the
+    vehicle by that many frames, and the loop goes unstable); and a replayed frame must
+    not re-anchor the ticks in the past. A real restart costs one frame.
     """
 
     def __init__(
@@ -243,7 +270,7 @@ class VehicleClock:
     def on_frame(self, vehicle_ms: int, t_rx_s: float) -> None:
         """A frame ended at vehicle time ``vehicle_ms``; it arrived at monotonic ``t_rx_s``."""
         self.stats["frames"] += 1
-        verdict = self.timeline.feed(vehicle_ms)
+        verdict = self.timeline.feed(vehicle_ms, t_rx_s)
         if verdict == "held":
             self.stats["frames_held"] += 1  # not a tick: see the class docstring
             return

@@ -202,7 +202,7 @@ class Telemetry:
             if kind != "SYSTEM_TIME" and self._ahead(boot_ms):
                 boot_ms = None  # not believed: stamped with the clock's time instead
         if boot_ms is not None:
-            self._check_boot_time(kind, boot_ms)
+            self._check_boot_time(kind, boot_ms, t_rx_s)
             self.vehicle_ms = boot_ms
         if kind == "SYSTEM_TIME":
             self.frames += 1
@@ -374,12 +374,12 @@ class Telemetry:
         raw = float(pwm) if pwm is not None else 0.0
         self.servo_undriven = Sample(raw, t_rx, stamp, False, why, self.frames, self.boot)
 
-    def _check_boot_time(self, kind: str, boot_ms: int) -> None:
+    def _check_boot_time(self, kind: str, boot_ms: int, t_rx_s: float) -> None:
         if kind != self._time_kind:
             return
         line = self._timeline
         last = line.last_ms
-        if line.feed(boot_ms) == "back":
+        if line.feed(boot_ms, t_rx_s) == "back":
             self._restart(f"vehicle time went back {last} -> {boot_ms} ms")
 
     def _heartbeat(self, t_rx_s: float) -> None:

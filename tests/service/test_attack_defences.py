@@ -6,6 +6,7 @@ gcs, the one rate limiter in logs and its users. The attacks themselves run over
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import math
 import struct
@@ -34,19 +35,31 @@ class Clock:
 # ------------------------------------------------------------------- freshness
 
 
-def _frame(tel: Telemetry, decoded, ms: int, sensors: bool = True, stamp: int | None = None):
+def _frame(
+    tel: Telemetry,
+    decoded,
+    ms: int,
+    sensors: bool = True,
+    stamp: int | None = None,
+    t_rx: float | None = None,
+):
+    """One lockstep frame at vehicle time ``ms``, arriving at ``t_rx`` (default: ms / 1000)."""
     at = ms if stamp is None else stamp
+    t = ms / 1000.0 if t_rx is None else t_rx
     if sensors:
         p = depth_to_press_hpa(5.0, 101325.0, 1.0)
-        tel.handle(decoded(mavlink.MAVLink_attitude_message(at, 0, 0.02, 0, 0, 0.01, 0)), 0.0)
-        tel.handle(decoded(mavlink.MAVLink_scaled_pressure2_message(at, p, 0, 2000)), 0.0)
-    tel.handle(decoded(mavlink.MAVLink_system_time_message(0, ms)), 0.0)
+        tel.handle(decoded(mavlink.MAVLink_attitude_message(at, 0, 0.02, 0, 0, 0.01, 0)), t)
+        tel.handle(decoded(mavlink.MAVLink_scaled_pressure2_message(at, p, 0, 2000)), t)
+    tel.handle(decoded(mavlink.MAVLink_system_time_message(0, ms)), t)
 
 
-def _stale_after(tel: Telemetry, fs: Failsafe, decoded, start_ms: int, times: list[int]) -> int:
-    """Vehicle ms of the first frame (sensors silent) at which the failsafe says stale."""
+def _stale_after(
+    tel: Telemetry, fs: Failsafe, decoded, start_ms: int, times: list[int], t0_s: float = 0.0
+) -> int:
+    """Vehicle ms of the first frame (sensors silent) at which the failsafe says stale;
+    frame ``ms`` arrives at ``t0_s + ms / 1000``."""
     for ms in times:
-        _frame(tel, decoded, ms, sensors=False)
+        _frame(tel, decoded, ms, sensors=False, t_rx=t0_s + ms / 1000.0)
         a = fs.assess(tel, 0.0, ms, True, 0.0)
         if not a.ok:
             assert a.code.startswith("stale_"), a
@@ -61,8 +74,9 @@ def test_a_vehicle_time_reset_cannot_keep_old_samples_fresh(make_decoded) -> Non
     for ms in range(0, 3000, 50):
         _frame(tel, make_decoded, ms)
     assert fs.assess(tel, 0.0, 2950, True, 0.0).ok
-    # the flight controller reboots: time starts again at 0, the sensors are silent
-    after = _stale_after(tel, fs, make_decoded, 0, list(range(0, 2000, 50)))
+    # the flight controller reboots: time starts again at 0 a second later, the sensors
+    # are silent
+    after = _stale_after(tel, fs, make_decoded, 0, list(range(0, 2000, 50)), t0_s=4.0)
     assert after <= 550  # stale_s + one frame, counted in frames
     assert tel.rejected["vehicle_restart"] == 1 and tel.boot == 1
 
@@ -83,7 +97,7 @@ def test_a_stamp_ahead_of_the_clock_is_not_believed(make_decoded) -> None:
 
 def test_age_never_goes_negative_and_wall_age_is_arrival_time(make_decoded) -> None:
     tel = Telemetry(TelemetryConfig(), PwmMap(), 1, 1)
-    _frame(tel, make_decoded, 1000)
+    _frame(tel, make_decoded, 1000, t_rx=0.0)
     s = tel.pitch
     assert tel.age_s(s, 0.0, 500, True) == 0.0  # the clock behind the stamp: not negative
     assert tel.age_s(s, -5.0, None, False) == 0.0  # wall clock: arrival time, never < 0
@@ -302,9 +316,10 @@ def test_rate_requests_are_bounded_in_a_restart_storm(svc, make_decoded) -> None
     svc.link.send = lambda m: sent.append(m) or True  # type: ignore[method-assign]
     st = mavlink.MAVLink_system_time_message
     t0 = time.monotonic()
+    t_rx = itertools.count(0.0, 0.25)  # arrivals a quarter second apart: each time believed
     for _ in range(2000):  # 2000 forged restarts at once, each confirmed by its next frame
         for ms in (100_000, 100_050, 0, 50):  # a jump ahead, then back to 0: a restart
-            svc.dispatch(make_decoded(st(0, ms)), 0.0)
+            svc.dispatch(make_decoded(st(0, ms)), next(t_rx))
     elapsed_s = time.monotonic() - t0
     reqs = [m for m in sent if getattr(m, "command", None) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL]
     from autopilot.rates import REQUEST_BURST, REQUEST_RETRY_S

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import random
+from collections import Counter
 
 import pytest
 
-from autopilot.clock import VehicleClock, WallClock
+from autopilot.clock import Timeline, VehicleClock, WallClock
 
 
 class FakeTime:
@@ -107,16 +109,70 @@ def test_vehicle_clock_still_ticks_when_frames_stop() -> None:
 
 def test_vehicle_clock_reanchors_after_a_vehicle_restart_from_its_second_frame() -> None:
     """The first frame of a new boot goes back in time, as a replayed frame would: it is
-    held; the next one continues it, confirms the restart and ticks."""
-    clock = VehicleClock(0.05, 1.0)
+    held; the next one continues it after the old frames fell silent (in lockstep the
+    held frame waits for a link-timeout tick), confirms the restart and ticks."""
+    clock = VehicleClock(0.05, 0.5)
     ran: list[int | None] = []
     clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
-    clock.on_frame(90_000, 0.0)
-    clock.on_frame(50, 0.0)
+    clock.on_frame(90_000, 10.0)
+    clock.on_frame(50, 12.0)  # the vehicle restarted: two seconds without frames
     assert ran == [90_000] and clock.stats["frames_held"] == 1
-    clock.on_frame(100, 0.0)
-    clock.on_frame(150, 0.0)
+    clock.on_frame(100, 12.5)
+    clock.on_frame(150, 12.51)
     assert ran == [90_000, 100, 150] and clock.stats["time_backwards"] == 1
+
+
+def test_replayed_neighbouring_frames_among_the_vehicles_are_no_restart() -> None:
+    """Two old frames replayed back to back continue each other, but the vehicle's own
+    frames keep arriving: neither moves the timeline back and no vehicle frame is held."""
+    clock = VehicleClock(0.05, 0.5)
+    ran: list[int | None] = []
+    clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
+    t = itertools.count(10.0, 0.01)
+    for ms in (20_000, 20_050, 17_000, 17_050, 17_100, 20_100, 16_000, 16_050, 20_150):
+        clock.on_frame(ms, next(t))
+    assert ran == [20_000, 20_050, 20_100, 20_150]
+    assert clock.stats["frames_held"] == 5 and clock.stats["time_backwards"] == 0
+
+
+def test_a_restart_is_confirmed_through_forged_times_between_its_messages() -> None:
+    """Forged or replayed times arriving between a restarted vehicle's messages do not
+    break the run its messages make: the restart is still confirmed by its second."""
+    line = Timeline(50.0)
+    assert line.feed(90_000, 0.0) == "first"
+    verdicts = []
+    for k, ms in enumerate((50, 100, 150)):
+        verdicts.append(line.feed(ms, 5.0 + k * 0.05))
+        for forged in (4_000_000_000, 89_950, 2**31, 50):  # 50: a duplicate
+            assert line.feed(forged, 5.0 + k * 0.05) == "held"
+    assert verdicts == ["held", "back", "continues"]
+
+
+def test_vehicle_times_are_never_held_under_a_storm_of_replayed_and_forged_times() -> None:
+    """The fuzz test's storm offline: between the vehicle's times (one per 5 ms here, a
+    lockstep run as fast as it goes) come replays of its last 64 times, in any order and
+    often back to back, and forged times. Every vehicle time continues the timeline;
+    nothing is taken for a restart or a gap."""
+    rng = random.Random(20261213)
+    for per_frame in (5, 22, 60):
+        line = Timeline(50.0)
+        genuine: list[int] = []
+        verdicts: Counter[str] = Counter()
+        for k, ms in enumerate(range(10_000, 10_000 + 50 * 3000, 50)):
+            t = k * 0.005
+            assert line.feed(ms, t) in ("first", "continues"), (per_frame, ms)
+            genuine = [*genuine[-63:], ms]
+            for _ in range(per_frame):
+                pick = rng.random()
+                if pick < 0.5:
+                    forged = rng.choice(genuine)  # a replay, latest or older
+                elif pick < 0.9:
+                    forged = rng.randrange(2**32)
+                else:
+                    forged = rng.choice((0, 1, 2**31 - 1, 2**31, 2**32 - 1))
+                verdicts[line.feed(forged, t)] += 1
+        assert verdicts["back"] == verdicts["jump"] == 0, (per_frame, verdicts)
+        assert verdicts["held"] == per_frame * 3000, (per_frame, verdicts)
 
 
 def test_a_replayed_or_forged_frame_time_is_not_a_tick() -> None:
@@ -145,8 +201,8 @@ def test_a_gap_in_the_vehicle_time_is_confirmed_by_the_next_frame() -> None:
     clock = VehicleClock(0.05, 1.0)
     ran: list[int | None] = []
     clock.on_due = lambda tick: ran.append(tick.vehicle_ms) is None
-    for ms in (1000, 1050, 4050, 4100, 4150):
-        clock.on_frame(ms, 0.0)
+    for ms, t in ((1000, 1.0), (1050, 1.05), (4050, 4.05), (4100, 4.1), (4150, 4.15)):
+        clock.on_frame(ms, t)
     assert ran == [1000, 1050, 4100, 4150]
     assert clock.stats["time_jumps"] == 1 and clock.stats["frames_held"] == 1
 

@@ -112,6 +112,7 @@ def test_ftp_requests_go_through_the_gcs_trust_checks_first() -> None:
             return True
 
     cfg = config_mod.from_mapping({"link": {"allowed_sysids": [255]}})
+
     class Owner:  # what the parameter table publishes (autopilot.live.LiveSettings.state)
         def state(self) -> tuple[Any, bool, float]:
             return cfg, True, 5.0

@@ -52,9 +52,10 @@ def test_reboot_is_detected_from_time_going_back_and_heartbeat_return(make_decod
     t.handle(make_decoded(mavlink.MAVLink_attitude_message(60_000, 0, 0, 0, 0, 0, 0)), 0.0)
     t.handle(make_decoded(mavlink.MAVLink_attitude_message(60_050, 0, 0, 0, 0, 0, 0)), 0.0)
     assert why == []
-    t.handle(make_decoded(mavlink.MAVLink_attitude_message(300, 0, 0, 0, 0, 0, 0)), 0.0)
+    # a second later (the vehicle was silent while it rebooted), its time starts again
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(300, 0, 0, 0, 0, 0, 0)), 1.0)
     assert why == []  # held: a time going back is a restart once the next one continues it
-    t.handle(make_decoded(mavlink.MAVLink_attitude_message(320, 0, 0, 0, 0, 0, 0)), 0.0)
+    t.handle(make_decoded(mavlink.MAVLink_attitude_message(320, 0, 0, 0, 0, 0, 0)), 1.02)
     assert len(why) == 1 and "back" in why[0] and t.rejected["vehicle_restart"] == 1
     assert not t.check_heartbeat(2.0)
     assert t.check_heartbeat(3.5)  # lost
@@ -75,25 +76,26 @@ def test_a_replayed_older_time_or_a_time_flip_flop_is_no_restart(
         TelemetryConfig(), PwmMap(), 1, 1, on_restart=why.append, vehicle_clock=vehicle_clock
     )
 
-    def send(ms: int) -> None:
+    def send(ms: int, t_rx: float) -> None:
         if vehicle_clock:
             msg = mavlink.MAVLink_system_time_message(0, ms)
         else:
             msg = mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0)
-        t.handle(make_decoded(msg), 0.0)
+        t.handle(make_decoded(msg), t_rx)
 
     step = 50 if vehicle_clock else 20
-    for k in range(100):
-        send(10_000 + step * k)
-        send(9_000 + step * k)  # a replay of a message a second old, after each genuine one
+    for k in range(100):  # arrivals in real time
+        send(10_000 + step * k, step * k / 1000)
+        send(9_000 + step * k, step * k / 1000)  # a message a second old, after each genuine
+        send(9_000 + step * (k + 1), step * k / 1000)  # ... and its successor
     for _ in range(100):
-        send(4_000_000_000)
-        send(0)
-    send(10_000 + step * 100)  # the vehicle's own next time: drops the held one
+        send(4_000_000_000, 5.0)
+        send(0, 5.0)
+    send(10_000 + step * 100, 5.0)  # the vehicle's own next time: drops the held ones
     assert why == [] and t.rejected["vehicle_restart"] == 0
-    send(40)  # the new boot's first time: held
+    send(40, 8.0)  # the new boot's first time, after a silence: held
     assert why == []
-    send(40 + step)  # continues it: a restart
+    send(40 + step, 8.0 + step / 1000)  # continues it: a restart
     assert len(why) == 1 and t.boot == 1
 
 
