@@ -202,7 +202,11 @@ class Telemetry:
             if kind != "SYSTEM_TIME" and self._ahead(boot_ms):
                 boot_ms = None  # not believed: stamped with the clock's time instead
         if boot_ms is not None:
-            self._check_boot_time(kind, boot_ms, t_rx_s)
+            if kind == self._time_kind and not self._follow_time(boot_ms, t_rx_s):
+                # a time the vehicle's timeline holds (replayed, reordered, forged, or the
+                # first of a restart): neither its time nor its values are used
+                self.rejected["time_held"] += 1
+                return
             self.vehicle_ms = boot_ms
         if kind == "SYSTEM_TIME":
             self.frames += 1
@@ -374,13 +378,15 @@ class Telemetry:
         raw = float(pwm) if pwm is not None else 0.0
         self.servo_undriven = Sample(raw, t_rx, stamp, False, why, self.frames, self.boot)
 
-    def _check_boot_time(self, kind: str, boot_ms: int, t_rx_s: float) -> None:
-        if kind != self._time_kind:
-            return
+    def _follow_time(self, boot_ms: int, t_rx_s: float) -> bool:
+        """Feed the vehicle's time stream to its timeline: False when it holds the time;
+        a confirmed time going back is a restart."""
         line = self._timeline
         last = line.last_ms
-        if line.feed(boot_ms, t_rx_s) == "back":
+        verdict = line.feed(boot_ms, t_rx_s)
+        if verdict == "back":
             self._restart(f"vehicle time went back {last} -> {boot_ms} ms")
+        return verdict != "held"
 
     def _heartbeat(self, t_rx_s: float) -> None:
         if self.heartbeat_lost:
