@@ -370,7 +370,7 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
         part: sum(int(counters[part].get(k, 0)) for k in keys) for part, keys in REJECT_KEYS.items()
     }
     tel = {k: v for k, v in counters["telemetry_rejected"].items() if k != "vehicle_restart"}
-    restarts = counters["telemetry_rejected"].get("vehicle_restart", 0)  # all false here
+    restarts = counters["telemetry_rejected"].get("vehicle_restart", 0)  # none is real here
     rejected["telemetry"] = sum(tel.values())
     total_rejected = sum(rejected.values())
     last_rejected = rows[-1]["rejected"]
@@ -423,9 +423,13 @@ def test_fuzz_100k_datagrams_during_a_lockstep_run(rig, reliability) -> None:
     assert 0.9 * total_rejected <= last_rejected <= total_rejected, (last_rejected, rejected)
     assert published and published == sorted(published), published[-5:]
     assert 0.9 * total_rejected <= published[-1] <= total_rejected, (published[-1], rejected)
-    # the storm did not make the vehicle fly badly: no frame time replayed or forged was
-    # ticked (each tick releases a lockstep frame: a tick too many would leave the commands
-    # a frame late for good, and the loop unstable)
+    # one tick per vehicle frame: no replayed or forged frame time was ticked (each tick
+    # releases a lockstep frame: a tick too many would leave the commands a frame late for
+    # good, and the loop unstable) and none of the vehicle's was held (a held frame waits
+    # for the link-timeout tick, in failsafe); none was taken for a vehicle restart
+    assert abs(clock["ticks"] - stats["frames"]) <= 2, (clock, stats["frames"])
+    assert restarts == 0, (restarts, clock)
+    # the storm did not make the vehicle fly badly
     assert worst_depth < 1.0 and worst_pitch < 20.0, (worst_depth, worst_pitch, clock)
     # control resumed once the storm was over
     assert resumed, [(r["t_s"], r["mode"], r["failsafe_reason"]) for r in tail]
