@@ -96,7 +96,11 @@ def test_device_gone_is_one_event_no_busy_loop_and_it_is_reopened_by_its_path(
             os.write(master, frame)
             await _collect(link, got, 1, 3.0)
             assert len(got) == 1
-            os.close(master)  # unplugged: the pty's other end is gone
+            os.close(master)  # unplugged: the pty's other end is gone ...
+            master = -1
+            # ... and so is its name, as udev removes /dev/serial/by-id links (the pty's
+            # number is free again: another process's new pty may take it)
+            link_path.unlink()
             t0, c0 = os.times().elapsed, sum(os.times()[:2])
             await asyncio.sleep(3.0)  # gone for 3 s: the loop must stay idle
             cpu["share"] = (sum(os.times()[:2]) - c0) / (os.times().elapsed - t0)
@@ -104,7 +108,6 @@ def test_device_gone_is_one_event_no_busy_loop_and_it_is_reopened_by_its_path(
             link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))  # dropped, counted
             # a new adapter appears under the same name
             master, slave2, device2 = _pty()
-            link_path.unlink()
             link_path.symlink_to(device2)
             os.close(slave2)
             end = asyncio.get_running_loop().time() + 10.0  # the next reopen (every 1 s)
@@ -120,7 +123,8 @@ def test_device_gone_is_one_event_no_busy_loop_and_it_is_reopened_by_its_path(
             assert data[:1] == bytes([mavlink.PROTOCOL_MARKER_V2])
         finally:
             link.close()
-            os.close(master)
+            if master >= 0:
+                os.close(master)
 
     asyncio.run(main())
     assert cpu["share"] < 0.03, cpu  # a few % of a core at most (a busy loop takes ~97 %)
