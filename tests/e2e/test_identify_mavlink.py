@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +23,9 @@ from auv_common.record import read_columns
 from auv_common.shipped import shipped
 from auv_lab.campaign.case import draw, run_mavlink, setup
 from auv_lab.campaign.config import dump_yaml, load_campaign, plain
-from auv_lab.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from sitl.plant import make_coefficients
 from sitl.vehicle_config import load_vehicle
+from tests.support.identify import fly_identify
 
 REPO = Path(__file__).resolve().parents[2]
 CAMPAIGN = REPO / "config" / "campaigns" / "weak-remus.yaml"
@@ -51,7 +50,6 @@ def _identify(tmp: Path) -> tuple[int, Path, Path, dict, object]:
             {"time_s": 0.0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0},
         ],
     }  # fmt: skip
-    dump_yaml(scenario, tmp / "scenario.yaml")
     service = yaml.safe_load(campaign.service_config_path.read_text(encoding="utf-8"))
     telemetry = service.setdefault("telemetry", {})
     telemetry["speed_mps"] = case.plant_spec.speed_mps
@@ -60,22 +58,11 @@ def _identify(tmp: Path) -> tuple[int, Path, Path, dict, object]:
         case.sensors.spec_grav,
     )
     dump_yaml(service, tmp / "in.yaml")
-    port = free_udp_port()
     out, truth = tmp / "out.yaml", tmp / "truth.jsonl"
-    with children(tmp / "logs") as started:
-        start(started, "sitl", sitl_argv(port, tmp / "scenario.yaml", lockstep=True,
-              config=tmp / "vehicle.yaml", seed=3, truth=truth), tmp / "logs")  # fmt: skip
-        ident = start(started, "identify", [
-            *console_script("autopilot"), "identify", "--config", str(tmp / "in.yaml"),
-            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
-            "--depth-m", str(DEPTH_M), "--record", str(tmp / "identify.jsonl"),
-        ], tmp / "logs")  # fmt: skip
-        deadline = time.monotonic() + 600.0
-        while ident.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        code = ident.poll()
-        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
-        assert code is not None, f"identify did not finish within 600 s:\n{log[-3000:]}"
+    code, log = fly_identify(tmp, scenario, [
+        "--config", str(tmp / "in.yaml"), "--out", str(out), "--depth-m", str(DEPTH_M),
+        "--record", str(tmp / "identify.jsonl"),
+    ], seed=3, vehicle=tmp / "vehicle.yaml", truth=truth)  # fmt: skip
     assert code == 0, log[-3000:]
     report = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
     return code, out, truth, report, (campaign, case)
@@ -126,23 +113,11 @@ def test_identify_aborts_on_lost_depth_data_and_writes_nothing(tmp_path: Path) -
         "events": [{"time_s": 45.0, "kind": "sensor_dropout", "sensor": "depth",
                     "duration_s": 3.0}],
     }  # fmt: skip
-    dump_yaml(scenario, tmp_path / "scenario.yaml")
     service = {"telemetry": {"surface_pa": 102000.0, "spec_grav": 1.0}}
     dump_yaml(service, tmp_path / "in.yaml")
     out = tmp_path / "out.yaml"
-    port = free_udp_port()
-    with children(tmp_path / "logs") as started:
-        start(started, "sitl", sitl_argv(port, tmp_path / "scenario.yaml", lockstep=True,
-              seed=4), tmp_path / "logs")  # fmt: skip
-        ident = start(started, "identify", [
-            *console_script("autopilot"), "identify", "--config", str(tmp_path / "in.yaml"),
-            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
-        ], tmp_path / "logs")  # fmt: skip
-        deadline = time.monotonic() + 300.0
-        while ident.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        code = ident.poll()
-        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+    args = ["--config", str(tmp_path / "in.yaml"), "--out", str(out)]
+    code, log = fly_identify(tmp_path, scenario, args, seed=4, timeout_s=300.0)
     assert code == 2, log[-3000:]
     assert "aborted: the service was not in control (failsafe) at t = 45." in log
     assert "s, excite;" in log  # the dropout came while the fin was being excited
@@ -164,25 +139,13 @@ def test_two_speeds_fit_one_speed_scaled_model_whose_fin_matches_the_sitl_at_bot
             {"time_s": 120.0, "kind": "set_speed", "speed_mps": 1.8},
         ],
     }  # fmt: skip
-    dump_yaml(scenario, tmp_path / "scenario.yaml")
     telemetry = {"surface_pa": 102000.0, "spec_grav": 1.0, "speed_source": "vfr_hud",
                  "speed_mps": 1.2}  # fmt: skip
     dump_yaml({"telemetry": telemetry}, tmp_path / "in.yaml")
     out = tmp_path / "out.yaml"
-    port = free_udp_port()
-    with children(tmp_path / "logs") as started:
-        start(started, "sitl", sitl_argv(port, tmp_path / "scenario.yaml", lockstep=True,
-              seed=3), tmp_path / "logs")  # fmt: skip
-        ident = start(started, "identify", [
-            *console_script("autopilot"), "identify", "--config", str(tmp_path / "in.yaml"),
-            "--connect", udpout(port), "--clock", "vehicle", "--out", str(out),
-            "--speeds", "1.2", "1.8",
-        ], tmp_path / "logs")  # fmt: skip
-        deadline = time.monotonic() + 600.0
-        while ident.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        code = ident.poll()
-        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+    code, log = fly_identify(tmp_path, scenario, [
+        "--config", str(tmp_path / "in.yaml"), "--out", str(out), "--speeds", "1.2", "1.8",
+    ], seed=3)  # fmt: skip
     assert code == 0, log[-3000:]
     report = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
     assert [len(m["windows"]) for m in report["manoeuvres"]] == [6, 6]

@@ -9,16 +9,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from auv_lab import estimation
-from auv_lab.campaign.config import dump_yaml
-from auv_lab.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
 from sitl.plant import make_coefficients
 from sitl.vehicle_config import load_vehicle
+from tests.support.identify import fly_identify
 
 ROOT = Path(__file__).resolve().parents[2]
 T = 0.05
@@ -35,22 +33,11 @@ def _identify(tmp: Path) -> Path:
             {"time_s": 0.0, "kind": "current", "vertical_mps": 0.1, "horizontal_mps": 0.0},
         ],
     }  # fmt: skip
-    dump_yaml(scenario, tmp / "scenario.yaml")
     out = tmp / "out.yaml"
-    port = free_udp_port()
-    with children(tmp / "logs") as started:
-        start(started, "sitl", sitl_argv(port, tmp / "scenario.yaml", lockstep=True, seed=3),
-              tmp / "logs")  # fmt: skip
-        ident = start(started, "identify", [
-            *console_script("autopilot"), "identify",
-            "--config", str(ROOT / "config" / "autopilot.yaml"), "--connect", udpout(port),
-            "--clock", "vehicle", "--out", str(out), "--depth-m", "5",
-        ], tmp / "logs")  # fmt: skip
-        deadline = time.monotonic() + 600.0
-        while ident.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        code = ident.poll()
-        log = ident.log_path.read_text(encoding="utf-8", errors="replace")
+    code, log = fly_identify(tmp, scenario, [
+        "--config", str(ROOT / "config" / "autopilot.yaml"), "--out", str(out),
+        "--depth-m", "5",
+    ], seed=3)  # fmt: skip
     assert code == 0, log[-3000:]
     return out.with_suffix(".json")
 
