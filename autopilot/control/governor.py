@@ -20,6 +20,11 @@ from dataclasses import dataclass
 
 from auv_common.settings import param
 
+# The least pitch acceleration the reference's pitch follower may be limited to: below it,
+# it overshoots its command and rings (0.02 rad/s^2: the reference 5.4 m past the target).
+# The model's fin authority tightens the limit no further.
+PITCH_ACCEL_FLOOR_RADPS2 = 0.05
+
 
 @dataclass(frozen=True)
 class GovernorConfig:
@@ -44,7 +49,7 @@ class GovernorConfig:
     pitch_accel_max_radps2: float = param(
         0.35,
         mavlink="PIT_ACC_MAX",
-        lo=0.05,
+        lo=PITCH_ACCEL_FLOOR_RADPS2,
         hi=10.0,
         unit="rad/s^2",
         doc="limit on q_r_dot (fin authority); at least 0.05: below it the pitch follower "

@@ -14,7 +14,12 @@ from __future__ import annotations
 
 import math
 
-from autopilot.control.governor import GovernorConfig, Reference, ReferenceGovernor
+from autopilot.control.governor import (
+    PITCH_ACCEL_FLOOR_RADPS2,
+    GovernorConfig,
+    Reference,
+    ReferenceGovernor,
+)
 from autopilot.control.model import DiscreteModel
 from autopilot.control.types import NAN
 
@@ -73,7 +78,9 @@ class ReferenceStage:
         acc_lim = math.inf
         authority = abs(model.b1) / t * self.fin_limit_rad  # |beta|*limit, rad/s^2
         if gc.fin_authority_fraction > 0.0:
-            acc_lim = gc.fin_authority_fraction * authority
+            # never below the follower's own floor: slower, it overshoots its command, and a
+            # reference that cannot pitch out of its dive runs past the target
+            acc_lim = max(PITCH_ACCEL_FLOOR_RADPS2, gc.fin_authority_fraction * authority)
         pitch_lim = self.fixed_pitch_limit_rad
         if pitch_lim != pitch_lim:  # NaN: the limit depends on the model (hold authority)
             pitch_lim = self.pitch_limit(authority, -model.a12 / t)

@@ -45,13 +45,16 @@ def _set(cfg: ControlConfig, p: ParamInfo, v: float) -> ControlConfig:
     return replace_path(cfg, p.key, _value(p, v))
 
 
-def _fly(cfg: ControlConfig) -> str:
-    """Fly the paper dive with ``cfg`` set at SET_AT_S; '' or what went wrong."""
+def _fly(
+    cfg: ControlConfig, set_at_s: float = SET_AT_S, overshoot_max_m: float = OVERSHOOT_MAX_M
+) -> str:
+    """Fly the paper dive with ``cfg`` set at ``set_at_s``; '' or what went wrong (the
+    reference more than ``overshoot_max_m`` past the target, a bad command)."""
     ctl = make_controller(BASE, "asmc")
     done = []
 
     def hook(t_s: float, c: Any) -> None:
-        if not done and t_s >= SET_AT_S - 1e-9:
+        if not done and t_s >= set_at_s - 1e-9:
             c.reconfigure(cfg)
             done.append(t_s)
 
@@ -67,7 +70,7 @@ def _fly(cfg: ControlConfig) -> str:
     u = c["elevator_cmd_rad"][after]
     bad = int(np.sum(~np.isfinite(u) | (np.abs(u) > cfg.law.elevator_limit_rad + 1e-9)))
     problems = []
-    if not over <= OVERSHOOT_MAX_M:
+    if not over <= overshoot_max_m:
         problems.append(f"reference {over:.2f} m past the target")
     if bad:
         problems.append(f"{bad} non-finite or out-of-limit commands")
@@ -123,6 +126,23 @@ def _combinations(n: int) -> list[tuple[list[str], ControlConfig | None]]:
             cfg = None
         out.append((picked, cfg))
     return out
+
+
+@pytest.mark.parametrize("set_at_s", [0.0, SET_AT_S])
+@pytest.mark.parametrize("iyy_kgm2", [1e3, 1e4, 1e6])
+def test_a_model_far_heavier_than_the_vehicle_keeps_the_reference_short_of_the_target(
+    iyy_kgm2: float, set_at_s: float
+) -> None:
+    """A pitch inertia 300 to 300,000 times REMUS's (with the identifier's coefficients held
+    small, so it cannot learn its way out) makes the model's fin all but powerless. The
+    reference's pitch follower still turns at its own floor, so the reference pitches out
+    of its dive: at most 1.3 m past the target, measured (5.5-26.8 m without the floor).
+    Its braking curve plans with the configured pitch acceleration, not the floor, so the
+    reference's own 0.5 m bound is not met at the heaviest models."""
+    keys = {p.key: p for p in LIVE}
+    cfg = _set(_set(BASE, keys["vehicle.iyy_kgm2"], iyy_kgm2),
+               keys["identifier.alpha_abs_max_per_s2"], 0.11)  # fmt: skip
+    assert _fly(cfg, set_at_s, overshoot_max_m=1.5) == ""
 
 
 COMBINATIONS = 60
