@@ -4,6 +4,7 @@ NAMED_VALUE_FLOAT and STATUSTEXT — against pymavlink's own mavutil, not our li
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
@@ -187,10 +188,10 @@ def test_parameter_table_covers_the_control_core_with_short_unique_names() -> No
         next(d for d in table if d.name == "AP_TARGET_M").from_wire(1e6)
 
 
-def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
+def _recording_gcs() -> tuple[Any, list]:
+    """A Gcs on the shipped config whose link keeps every message it is given."""
     from autopilot.config import load
-    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_RATE_HZ, Gcs, build_params
-    from autopilot.logs import RateLimit
+    from autopilot.gcs import Gcs, build_params
 
     sent: list = []
 
@@ -199,7 +200,14 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
             sent.append(msg)
 
     cfg = load(None)
-    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=None)
+    return Gcs(Sink(), cfg.link, build_params(cfg), owner=None), sent
+
+
+def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_RATE_HZ
+    from autopilot.logs import RateLimit
+
+    gcs, sent = _recording_gcs()
     gcs.statustext(mavlink.MAV_SEVERITY_INFO, "x" * 120)  # 3 chunks, one id
     assert [len(m.text) for m in sent] == [50, 50, 20]
     assert len({m.id for m in sent}) == 1 and [m.chunk_seq for m in sent] == [0, 1, 2]
@@ -223,18 +231,10 @@ def test_statustext_is_rate_limited_and_long_text_is_chunked() -> None:
 
 
 def test_a_storm_of_events_drops_the_least_severe_first_and_says_the_rest_at_exit() -> None:
-    from autopilot.config import load
-    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_PENDING_MAX, Gcs, build_params
+    from autopilot.gcs import STATUSTEXT_BURST, STATUSTEXT_PENDING_MAX
     from autopilot.logs import RateLimit
 
-    sent: list = []
-
-    class Sink:
-        def send(self, msg) -> None:
-            sent.append(msg)
-
-    cfg = load(None)
-    gcs = Gcs(Sink(), cfg.link, build_params(cfg), owner=None)
+    gcs, sent = _recording_gcs()
     gcs._events.limit = RateLimit(1.0, STATUSTEXT_BURST, now=lambda: 0.0)  # the clock stands still
     for i in range(STATUSTEXT_BURST):
         gcs.statustext(mavlink.MAV_SEVERITY_INFO, f"burst {i}")
