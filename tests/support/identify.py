@@ -3,12 +3,19 @@ the identification tests share."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
 
 from auv_lab.campaign.config import dump_yaml
-from auv_lab.processes import children, console_script, free_udp_port, sitl_argv, start, udpout
+from auv_lab.processes import (
+    children,
+    console_script,
+    free_udp_port,
+    sitl_argv,
+    start,
+    udpout,
+    wait_for,
+)
 
 
 def fly_identify(
@@ -35,9 +42,7 @@ def fly_identify(
         start(started, "sitl", sitl, logs)
         argv = [*console_script("autopilot"), "identify", "--connect", udpout(port)]
         ident = start(started, "identify", [*argv, "--clock", "vehicle", *args], logs)
-        deadline = time.monotonic() + timeout_s
-        while ident.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
+        wait_for(lambda: ident.poll() is not None, timeout_s, interval_s=0.2)
         code = ident.poll()
         log = ident.log_path.read_text(encoding="utf-8", errors="replace")
         assert code is not None, f"identify did not finish within {timeout_s:g} s:\n{log[-3000:]}"
