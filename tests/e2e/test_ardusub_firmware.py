@@ -153,6 +153,11 @@ def test_jammed_fin_through_the_firmware_ends_in_surface_mode(tmp_path: Path) ->
     assert any(e.get("event") == "surface mode confirmed" for e in events), events[-5:]
     firmware = json.loads((run / "firmware.json").read_text())
     modes = [mode for _, mode in firmware["modes"]]
-    assert modes[0] == 19 and modes[-1] == 9, firmware["modes"]  # MANUAL, then SURFACE
     truth = [r for r in read(run / "truth.jsonl") if "fin_fault" in r]
+    # MANUAL, then SURFACE; ArduSub's SURFACE mode hands over to ALT_HOLD (2) itself once
+    # the vehicle is at the surface (ModeReason::SURFACE_COMPLETE), so a run that surfaces
+    # before its end shows that too, and only then
+    assert modes in ([19, 9], [19, 9, 2]), firmware["modes"]
+    if modes[-1] == 2:
+        assert truth[-1]["depth_m"] < 0.5, (firmware["modes"], truth[-1]["depth_m"])
     assert all(r["fin_fault"] == 1.0 for r in truth if r["t_s"] > 20.0)
